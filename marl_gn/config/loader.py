@@ -1,0 +1,213 @@
+"""Loading recipes: YAML files that may extend a base recipe, plus ``key=value`` overrides.
+
+Order of precedence, lowest first: schema defaults, the base recipes named by ``extends``
+(recursively), the recipe file, then command-line overrides. Mappings merge key by key; lists and
+scalars replace. ``${a.b}`` interpolations (OmegaConf) are resolved before validation.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import yaml
+from omegaconf import OmegaConf
+from omegaconf.errors import OmegaConfBaseException
+
+from marl_gn.config.errors import RecipeError
+from marl_gn.config.schema import RecipeConfig
+from marl_gn.config.validate import from_dict
+
+EXTENDS = "extends"
+_PACKAGE_RECIPES = Path(__file__).resolve().parents[2] / "recipes"
+
+
+def recipe_dirs() -> list[Path]:
+    """Folders searched for a recipe given by name: ``./recipes``, then the repository's."""
+    dirs = [Path.cwd() / "recipes", _PACKAGE_RECIPES]
+    return list(dict.fromkeys(d.resolve() for d in dirs if d.is_dir()))
+
+
+def available_recipes() -> list[str]:
+    """Names of the recipes found in :func:`recipe_dirs`."""
+    return sorted({p.stem for d in recipe_dirs() for p in d.glob("*.yaml")})
+
+
+def resolve_recipe_path(recipe: str | Path, relative_to: Path | None = None) -> Path:
+    """The YAML file of ``recipe``: a path, or a name looked up in :func:`recipe_dirs`.
+
+    Raises:
+        RecipeError: when nothing is found; the message lists the available recipes.
+    """
+    name = str(recipe)
+    candidates = [Path(name), Path(name + ".yaml")]
+    if relative_to is not None:
+        candidates = [relative_to / c for c in candidates] + candidates
+    candidates += [d / c.name for d in recipe_dirs() for c in candidates[:2] if not c.parent.name]
+    for path in candidates:
+        if path.is_file():
+            return path
+    allowed = ", ".join(available_recipes()) or "none"
+    raise RecipeError(f"recipe not found (available: {allowed})", source=name)
+
+
+def _read_yaml(path: Path) -> dict[str, Any]:
+    try:
+        data = yaml.safe_load(path.read_text())
+    except yaml.YAMLError as err:
+        mark = getattr(err, "problem_mark", None)
+        where = f" at line {mark.line + 1}" if mark else ""
+        problem = getattr(err, "problem", None) or "invalid YAML"
+        raise RecipeError(f"{problem}{where}", source=str(path)) from None
+    if data is None:
+        return {}
+    if not isinstance(data, dict):
+        raise RecipeError(f"a recipe must be a mapping, got {type(data).__name__}", source=str(path))
+    return data
+
+
+def _merge(base: dict, update: Mapping, origin: dict[str, str], source: str, prefix="") -> None:
+    """Merge ``update`` into ``base`` in place, recording the source of every key it sets."""
+    for key, value in update.items():
+        dotted = f"{prefix}{key}"
+        origin[dotted] = source
+        if isinstance(value, Mapping) and isinstance(base.get(key), dict):
+            _merge(base[key], value, origin, source, dotted + ".")
+        else:
+            base[key] = copy.deepcopy(value)
+
+
+def _load_chain(path: Path, origin: dict[str, str], seen: tuple[Path, ...]) -> dict:
+    path = path.resolve()
+    if path in seen:
+        chain = " -> ".join(p.name for p in (*seen, path))
+        raise RecipeError(f"recipes extend each other in a cycle: {chain}", source=str(path))
+    data = _read_yaml(path)
+    merged: dict = {}
+    bases = data.pop(EXTENDS, [])
+    for base in [bases] if isinstance(bases, str) else bases:
+        if not isinstance(base, str):
+            raise RecipeError(
+                "expected a recipe name or a list of them", source=str(path), key=EXTENDS
+            )
+        base_path = resolve_recipe_path(base, relative_to=path.parent)
+        _merge(merged, _load_chain(base_path, origin, (*seen, path)), {}, "")
+    _merge(merged, data, origin, str(path))
+    return merged
+
+
+def _apply_override(data: dict, override: str, origin: dict[str, str]) -> None:
+    source = f"override {override!r}"
+    key, sep, text = override.partition("=")
+    key = key.strip()
+    if not sep or not key:
+        raise RecipeError("expected key=value", source=source)
+    try:
+        value = yaml.safe_load(text) if text.strip() else ""
+    except yaml.YAMLError:
+        value = text
+    *parents, last = key.split(".")
+    node: Any = data
+    for i, part in enumerate(parents):
+        if isinstance(node, list):
+            node = node[_list_index(node, part, ".".join(parents[: i + 1]), source)]
+            continue
+        if not isinstance(node.get(part), dict | list):
+            node[part] = {} if part not in node else node[part]
+            if not isinstance(node[part], dict | list):
+                prefix = ".".join(parents[: i + 1])
+                raise RecipeError("is not a mapping or a list", source=source, key=prefix)
+        node = node[part]
+    if isinstance(node, list):
+        node[_list_index(node, last, key, source)] = value
+    else:
+        node[last] = value
+    origin[key] = source
+
+
+def _list_index(node: list, part: str, key: str, source: str) -> int:
+    if not part.lstrip("-").isdigit() or not -len(node) <= int(part) < len(node):
+        raise RecipeError(f"invalid list index (list has {len(node)} items)", source=source, key=key)
+    return int(part)
+
+
+def recipe_to_dict(config: Any) -> dict[str, Any]:
+    """A recipe dataclass as plain YAML-ready data (tuples become lists)."""
+
+    def plain(value: Any) -> Any:
+        if isinstance(value, Mapping):
+            return {k: plain(v) for k, v in value.items()}
+        if isinstance(value, list | tuple):
+            return [plain(v) for v in value]
+        return value
+
+    return plain(dataclasses.asdict(config))
+
+
+def load_recipe(
+    recipe: str | Path | Mapping[str, Any],
+    overrides: Sequence[str] = (),
+    *,
+    schema: type = RecipeConfig,
+) -> Any:
+    """Load, merge, override and validate a recipe.
+
+    Args:
+        recipe (str, Path or mapping): a YAML file, a recipe name from :func:`recipe_dirs`, or
+            already-parsed data.
+        overrides (sequence of str): ``dotted.key=value`` strings; values are parsed as YAML
+            (``3``, ``true``, ``null``, ``[a, b]``); ``key.0=v`` sets an item of a list.
+        schema (type): the dataclass to build (default :class:`RecipeConfig`).
+
+    Returns:
+        An instance of ``schema``. ``name`` defaults to the recipe file's stem.
+
+    Raises:
+        RecipeError: one line naming the file or override, the key and what is allowed.
+
+    Example:
+        >>> cfg = load_recipe({"env": {"num_agents": 3}}, ["env.num_envs=4", "seed=7"])
+        >>> cfg.env.num_agents, cfg.env.num_envs, cfg.seed
+        (3, 4, 7)
+        >>> load_recipe({}, ["env.num_agent=3"])
+        Traceback (most recent call last):
+        ...
+        marl_gn.config.errors.RecipeError: override 'env.num_agent=3': env.num_agent: unknown key \
+(allowed: task, num_agents, backend, num_envs, max_steps, task_kwargs); did you mean 'num_agents'?
+    """
+    origin: dict[str, str] = {}
+    data = recipe_to_dict(schema())
+    if isinstance(recipe, Mapping):
+        _merge(data, recipe, origin, "recipe")
+    else:
+        path = resolve_recipe_path(recipe)
+        _merge(data, _load_chain(path, origin, ()), {}, "")
+        if "name" not in origin and "name" in data:
+            data["name"] = path.stem
+    for override in overrides:
+        _apply_override(data, override, origin)
+
+    def source_of(key: str) -> str | None:
+        parts = key.split(".")
+        for end in range(len(parts), 0, -1):
+            if (found := origin.get(".".join(parts[:end]))) is not None:
+                return found
+        return None
+
+    if "${" in yaml.safe_dump(data):
+        try:
+            data = OmegaConf.to_container(OmegaConf.create(data), resolve=True)
+        except OmegaConfBaseException as err:
+            problem = str(err).splitlines()[0]
+            raise RecipeError(f"interpolation failed: {problem}", source="recipe") from None
+    return from_dict(schema, data, source_of)
+
+
+def save_recipe(config: Any, path: str | Path) -> Path:
+    """Write the resolved recipe as YAML; :func:`load_recipe` of the file gives it back."""
+    path = Path(path)
+    path.write_text(yaml.safe_dump(recipe_to_dict(config), sort_keys=False))
+    return path

@@ -1,0 +1,178 @@
+"""The MPE task registry: names, groups and size arguments per backend.
+
+Each task is a :class:`TaskSpec`. ``num_agents`` is the task's one size knob and is translated into
+the size argument of each simulator (``N`` for mpe2, ``n_agents`` for VMAS, ...).
+
+Example:
+    >>> from marl_gn.envs.tasks import get_task
+    >>> spec = get_task("simple_spread")
+    >>> spec.groups
+    (('agents', 'agent'),)
+    >>> spec.size_kwargs(10, "pettingzoo")
+    {'N': 10}
+    >>> spec.size_kwargs(10, "vmas")
+    {'n_agents': 10}
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from marl_gn import keys
+
+BACKENDS = ("pettingzoo", "vmas")
+
+
+@dataclass(frozen=True)
+class TaskSpec:
+    """One MPE task.
+
+    Args:
+        name (str): Task name, as passed to :func:`~marl_gn.envs.make_env`.
+        mpe2_module (str): Module of ``mpe2`` holding ``raw_env``.
+        vmas_scenario (str): VMAS scenario name.
+        groups (tuple[tuple[str, str], ...]): ``(group, agent-name prefix)`` in simulator order;
+            every agent whose name starts with ``prefix + "_"`` belongs to ``group``.
+        default_num_agents (int | None): Value of ``num_agents`` when it is ``None``; ``None`` for
+            tasks with a fixed number of agents.
+        size_arg (dict[str, Callable[[int], dict]]): Per backend, ``num_agents`` to simulator
+            keyword arguments.
+        metrics (tuple[str, ...]): Names of the task metrics (``marl_gn.envs.metrics``).
+        description (str): One line for the docs.
+    """
+
+    name: str
+    mpe2_module: str
+    vmas_scenario: str
+    groups: tuple[tuple[str, str], ...]
+    default_num_agents: int | None
+    size_arg: dict[str, Callable[[int], dict]]
+    metrics: tuple[str, ...]
+    description: str
+
+    def size_kwargs(self, num_agents: int | None, backend: str) -> dict:
+        """Simulator keyword arguments for ``num_agents``.
+
+        Args:
+            num_agents (int | None): Requested size; ``None`` for the task default.
+            backend (str): ``"pettingzoo"`` or ``"vmas"``.
+
+        Returns:
+            dict: Keyword arguments for the simulator's constructor.
+
+        Raises:
+            ValueError: ``num_agents`` is below 1, or given for a task whose size is fixed.
+        """
+        if num_agents is None:
+            num_agents = self.default_num_agents
+            if num_agents is None:
+                return {}
+        if isinstance(num_agents, bool) or not isinstance(num_agents, int) or num_agents < 1:
+            raise ValueError(f"num_agents must be an integer >= 1, got {num_agents!r}")
+        if self.default_num_agents is None:
+            raise ValueError(
+                f"num_agents: task {self.name!r} has a fixed number of agents; pass None"
+            )
+        return self.size_arg[backend](num_agents)
+
+
+TASKS: dict[str, TaskSpec] = {
+    spec.name: spec
+    for spec in (
+        TaskSpec(
+            name="simple_spread",
+            mpe2_module="simple_spread_v3",
+            vmas_scenario="simple_spread",
+            groups=((keys.AGENTS, "agent"),),
+            default_num_agents=3,
+            size_arg={"pettingzoo": lambda n: {"N": n}, "vmas": lambda n: {"n_agents": n}},
+            metrics=("collisions", "min_dist_sum", "landmarks_covered"),
+            description="Cooperative Navigation: N agents cover N landmarks (num_agents = N).",
+        ),
+        TaskSpec(
+            name="simple_speaker_listener",
+            mpe2_module="simple_speaker_listener_v4",
+            vmas_scenario="simple_speaker_listener",
+            groups=((keys.SPEAKER, "speaker"), (keys.LISTENER, "listener")),
+            default_num_agents=None,
+            size_arg={},
+            metrics=("goal_dist",),
+            description="Cooperative Communication: a static speaker guides a listener.",
+        ),
+        TaskSpec(
+            name="simple_tag",
+            mpe2_module="simple_tag_v3",
+            vmas_scenario="simple_tag",
+            groups=((keys.ADVERSARIES, "adversary"), (keys.AGENTS, "agent")),
+            default_num_agents=3,
+            size_arg={
+                "pettingzoo": lambda n: {"num_adversaries": n},
+                "vmas": lambda n: {"num_adversaries": n},
+            },
+            metrics=("catches",),
+            description="Predator-Prey: num_agents predators chase one faster prey.",
+        ),
+        TaskSpec(
+            name="simple_adversary",
+            mpe2_module="simple_adversary_v3",
+            vmas_scenario="simple_adversary",
+            groups=((keys.ADVERSARIES, "adversary"), (keys.AGENTS, "agent")),
+            default_num_agents=2,
+            size_arg={
+                "pettingzoo": lambda n: {"N": n},
+                "vmas": lambda n: {"n_agents": n + 1, "n_adversaries": 1},
+            },
+            metrics=("good_goal_dist", "adversary_goal_dist"),
+            description="Physical Deception: num_agents good agents and one adversary.",
+        ),
+        TaskSpec(
+            name="simple_push",
+            mpe2_module="simple_push_v3",
+            vmas_scenario="simple_push",
+            groups=((keys.ADVERSARIES, "adversary"), (keys.AGENTS, "agent")),
+            default_num_agents=None,
+            size_arg={},
+            metrics=("agent_goal_dist", "adversary_goal_dist"),
+            description="Keep-away: an adversary pushes the agent away from its goal.",
+        ),
+    )
+}
+
+
+def get_task(task: str) -> TaskSpec:
+    """Look a task up by name.
+
+    Args:
+        task (str): One of :data:`TASKS`.
+
+    Returns:
+        TaskSpec: The task.
+
+    Raises:
+        ValueError: Unknown task; the message lists the known ones.
+    """
+    if task not in TASKS:
+        raise ValueError(f"task: unknown MPE task {task!r}; choose one of {sorted(TASKS)}")
+    return TASKS[task]
+
+
+def group_indices(spec: TaskSpec, agent_names: list[str]) -> dict[str, list[int]]:
+    """Split the simulator's agents into the task's groups.
+
+    Args:
+        spec (TaskSpec): The task.
+        agent_names (list[str]): Agent names in simulator order.
+
+    Returns:
+        dict[str, list[int]]: Group name to the simulator indices of its agents, each group
+        contiguous and in simulator order.
+    """
+    out = {
+        group: [i for i, n in enumerate(agent_names) if n.startswith(prefix + "_")]
+        for group, prefix in spec.groups
+    }
+    flat = [i for idx in out.values() for i in idx]
+    if flat != list(range(len(agent_names))):
+        raise RuntimeError(f"agents {agent_names} do not split into the groups of {spec.name}")
+    return out

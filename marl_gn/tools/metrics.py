@@ -1,0 +1,202 @@
+"""The metric logger facade used by every ``marl-gn`` command.
+
+Metrics always go to the run folder's ``metrics.csv`` (one row per metric and step:
+``step,metric,value,wall_time``, flushed at every call, so a crash loses nothing). Weights & Biases
+and TensorBoard are added through TorchRL's loggers. Names follow one scheme, checked here:
+``train/...``, ``eval/...``, ``predict/...`` and ``time/...`` (see ``docs/metrics.md``).
+"""
+
+from __future__ import annotations
+
+import csv
+import logging
+import math
+import re
+import time
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from marl_gn.config import LoggerConfig
+from marl_gn.tools.run_dir import METRICS_FILE
+from marl_gn.tools.wandb_mode import resolve_wandb_mode
+
+PREFIXES = ("train", "eval", "predict", "time")
+_NAME = re.compile(rf"^({'|'.join(PREFIXES)})/[A-Za-z0-9_.\-/]+$")
+CSV_COLUMNS = ("step", "metric", "value", "wall_time")
+
+log = logging.getLogger("marl_gn")
+
+
+def check_metric_name(name: str) -> str:
+    """Return ``name`` if it follows the naming scheme, else raise ``ValueError``.
+
+    Example:
+        >>> check_metric_name("train/loss_actor")
+        'train/loss_actor'
+        >>> check_metric_name("loss")
+        Traceback (most recent call last):
+        ...
+        ValueError: metric name 'loss' must start with one of train/, eval/, predict/, time/
+    """
+    if not _NAME.match(name):
+        allowed = ", ".join(f"{p}/" for p in PREFIXES)
+        raise ValueError(f"metric name {name!r} must start with one of {allowed}")
+    return name
+
+
+def read_metrics(path: str | Path) -> dict[str, list[tuple[int, float]]]:
+    """Read a ``metrics.csv`` (or the run folder holding it) into ``{metric: [(step, value)]}``."""
+    path = Path(path)
+    if path.is_dir():
+        path = path / METRICS_FILE
+    out: dict[str, list[tuple[int, float]]] = {}
+    with path.open(newline="") as f:
+        for row in csv.DictReader(f):
+            out.setdefault(row["metric"], []).append((int(row["step"]), float(row["value"])))
+    return out
+
+
+class MetricLogger:
+    """Log scalar metrics of a run to CSV, and to W&B and TensorBoard when selected.
+
+    Args:
+        run_dir (str or Path): the run folder (created if missing).
+        config (LoggerConfig): which backends, W&B settings.
+        name (str): the run's name (W&B run name, TensorBoard experiment).
+        hparams (mapping, optional): the resolved recipe, stored as the W&B config.
+        resume_step (int, optional): continue an existing ``metrics.csv``, dropping rows logged
+            after this step (they were not covered by the checkpoint being resumed).
+        wandb_id (str, optional): W&B run id to continue.
+
+    Example:
+        >>> import tempfile
+        >>> from marl_gn.config import LoggerConfig
+        >>> with tempfile.TemporaryDirectory() as d:
+        ...     with MetricLogger(d, LoggerConfig(console=False), name="demo") as logger:
+        ...         logger.log({"train/loss": 0.5, "time/fps": 100.0}, step=10)
+        ...     read_metrics(d)
+        {'train/loss': [(10, 0.5)], 'time/fps': [(10, 100.0)]}
+    """
+
+    def __init__(
+        self,
+        run_dir: str | Path,
+        config: LoggerConfig,
+        *,
+        name: str,
+        hparams: Mapping[str, Any] | None = None,
+        resume_step: int | None = None,
+        wandb_id: str | None = None,
+    ):
+        self.run_dir = Path(run_dir)
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        self.config = config
+        self.csv_path = self.run_dir / METRICS_FILE
+        if resume_step is not None and self.csv_path.exists():
+            self._truncate(resume_step)
+        new_file = not self.csv_path.exists()
+        self._file = self.csv_path.open("a", newline="")
+        self._csv = csv.writer(self._file)
+        if new_file:
+            self._csv.writerow(CSV_COLUMNS)
+            self._file.flush()
+        self.wandb = None
+        self.wandb_mode = None
+        self.tensorboard = None
+        if "wandb" in config.backends:
+            self._start_wandb(name, hparams, wandb_id)
+        if "tensorboard" in config.backends:
+            from torchrl.record.loggers import TensorboardLogger
+
+            self.tensorboard = TensorboardLogger(exp_name=name, log_dir=str(self.run_dir / "tb"))
+
+    def _start_wandb(self, name: str, hparams: Mapping | None, wandb_id: str | None) -> None:
+        from torchrl.record.loggers import WandbLogger
+
+        cfg = self.config.wandb
+        self.wandb_mode = resolve_wandb_mode(cfg.mode)
+        self.wandb = WandbLogger(
+            exp_name=name,
+            offline=self.wandb_mode == "offline",
+            save_dir=str(self.run_dir),
+            id=wandb_id,
+            project=cfg.project,
+            entity=cfg.entity,
+            group=cfg.group or name,
+            tags=list(cfg.tags),
+            config=dict(hparams or {}),
+            mode=self.wandb_mode,
+            log_env_packages=False,
+        )
+        log.info("W&B run %s (%s)", self.wandb_run_id, self.wandb_mode)
+
+    @property
+    def wandb_run_id(self) -> str | None:
+        """The W&B run id (store it in checkpoints to resume the same W&B run)."""
+        return None if self.wandb is None else self.wandb.experiment.id
+
+    def _truncate(self, step: int) -> None:
+        with self.csv_path.open(newline="") as f:
+            rows = [r for r in csv.reader(f)]
+        kept = [rows[0]] + [r for r in rows[1:] if int(r[0]) <= step]
+        tmp = self.csv_path.with_suffix(".tmp")
+        with tmp.open("w", newline="") as f:
+            csv.writer(f).writerows(kept)
+        tmp.replace(self.csv_path)
+
+    def log(self, metrics: Mapping[str, float | int | torch.Tensor], step: int) -> None:
+        """Log scalar ``metrics`` at ``step`` (frames or iterations) to every backend.
+
+        Raises:
+            ValueError: a name outside the scheme, or a value that is not a scalar.
+        """
+        values = {}
+        for name, value in metrics.items():
+            check_metric_name(name)
+            if isinstance(value, torch.Tensor):
+                if value.numel() != 1:
+                    raise ValueError(f"metric {name!r} must be a scalar, got shape {value.shape}")
+                value = value.item()
+            values[name] = float(value)
+        now = time.time()
+        self._csv.writerows((step, k, repr(v), f"{now:.3f}") for k, v in values.items())
+        self._file.flush()
+        if self.wandb is not None:
+            for k, v in values.items():
+                self.wandb.log_scalar(k, v, step=step, override_global_step=True)
+        if self.tensorboard is not None:
+            for k, v in values.items():
+                self.tensorboard.log_scalar(k, v, step=step)
+        if self.config.console:
+            shown = ", ".join(f"{k}={_fmt(v)}" for k, v in values.items())
+            log.info("step %d: %s", step, shown)
+
+    def set_summary(self, metrics: Mapping[str, float]) -> None:
+        """Record final values in the W&B run summary (the CSV keeps the logged history)."""
+        if self.wandb is not None:
+            for k, v in metrics.items():
+                self.wandb.experiment.summary[check_metric_name(k)] = float(v)
+
+    def close(self) -> None:
+        """Flush and close every backend."""
+        if not self._file.closed:
+            self._file.close()
+        if self.wandb is not None:
+            self.wandb.experiment.finish()
+            self.wandb = None
+        if self.tensorboard is not None:
+            self.tensorboard.experiment.close()
+            self.tensorboard = None
+
+    def __enter__(self) -> MetricLogger:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def _fmt(value: float) -> str:
+    return f"{value:.4g}" if math.isfinite(value) else str(value)

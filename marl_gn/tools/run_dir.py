@@ -1,0 +1,73 @@
+"""The run folder: one per run, holding the resolved recipe, metrics, log file and checkpoints."""
+
+from __future__ import annotations
+
+import logging
+import sys
+from datetime import datetime
+from pathlib import Path
+
+from marl_gn.config import RecipeConfig, save_recipe
+
+RECIPE_FILE = "recipe.yaml"
+METRICS_FILE = "metrics.csv"
+LOG_FILE = "log.txt"
+
+log = logging.getLogger("marl_gn")
+
+
+def run_dir_for(config: RecipeConfig, now: datetime | None = None) -> Path:
+    """The folder a run of ``config`` writes to: ``run.dir`` or ``<run.root>/<name>/<timestamp>``.
+
+    A timestamp already taken gets a ``-1``, ``-2``... suffix, so two runs never share a folder.
+    """
+    if config.run.dir is not None:
+        return Path(config.run.dir)
+    stamp = (now or datetime.now()).strftime("%Y%m%d-%H%M%S")
+    base = Path(config.run.root) / config.name / stamp
+    path, i = base, 0
+    while path.exists():
+        i += 1
+        path = base.with_name(f"{stamp}-{i}")
+    return path
+
+
+def create_run_dir(config: RecipeConfig, *, resume: bool = False) -> Path:
+    """Create the run folder, write ``recipe.yaml`` and send the ``marl_gn`` log to ``log.txt``.
+
+    Args:
+        config (RecipeConfig): the resolved recipe.
+        resume (bool, default False): the folder already holds a run to continue; its recipe is
+            kept and the log file is appended to.
+
+    Returns:
+        The run folder.
+
+    Raises:
+        FileExistsError: ``run.dir`` holds another run and ``resume`` is False.
+    """
+    path = run_dir_for(config)
+    if (path / RECIPE_FILE).exists() and not resume:
+        raise FileExistsError(f"{path} already holds a run; choose another run.dir or resume it")
+    path.mkdir(parents=True, exist_ok=True)
+    if not resume:
+        save_recipe(config, path / RECIPE_FILE)
+    setup_logging(path / LOG_FILE)
+    log.info("run folder: %s", path)
+    return path
+
+
+def setup_logging(log_file: Path | None = None, *, level: int = logging.INFO) -> None:
+    """Log ``marl_gn`` messages to stderr and, when given, to ``log_file`` (appending)."""
+    log.setLevel(level)
+    log.propagate = False
+    fmt = logging.Formatter("%(asctime)s %(levelname)s %(message)s", "%Y-%m-%d %H:%M:%S")
+    for handler in list(log.handlers):
+        log.removeHandler(handler)
+        handler.close()
+    handlers: list[logging.Handler] = [logging.StreamHandler(sys.stderr)]
+    if log_file is not None:
+        handlers.append(logging.FileHandler(log_file, mode="a"))
+    for handler in handlers:
+        handler.setFormatter(fmt)
+        log.addHandler(handler)

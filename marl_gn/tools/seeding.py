@@ -1,0 +1,41 @@
+"""One seed for Python, NumPy and torch (environments are seeded by ``make_env``)."""
+
+from __future__ import annotations
+
+import os
+import random
+
+import numpy as np
+import torch
+
+
+def seed_everything(seed: int, *, deterministic: bool = False) -> torch.Generator:
+    """Seed Python's ``random``, NumPy and torch (CPU and CUDA) with ``seed``.
+
+    Args:
+        seed (int): a non-negative seed.
+        deterministic (bool, default False): also make torch use deterministic algorithms
+            (``torch.use_deterministic_algorithms``), cuDNN included. Ops without a deterministic
+            implementation then raise.
+
+    Returns:
+        A ``torch.Generator`` seeded with ``seed``, for code that wants its own stream.
+
+    Example:
+        >>> _ = seed_everything(0)
+        >>> a = torch.rand(2)
+        >>> _ = seed_everything(0)
+        >>> torch.equal(a, torch.rand(2))
+        True
+    """
+    if seed < 0:
+        raise ValueError(f"seed must be >= 0, got {seed}")
+    random.seed(seed)
+    np.random.seed(seed % 2**32)
+    torch.manual_seed(seed)
+    if deterministic:
+        os.environ.setdefault("CUBLAS_WORKSPACE_CONFIG", ":4096:8")
+    torch.use_deterministic_algorithms(deterministic)
+    torch.backends.cudnn.deterministic = deterministic
+    torch.backends.cudnn.benchmark = False
+    return torch.Generator().manual_seed(seed)
