@@ -10,6 +10,7 @@ from __future__ import annotations
 import ast
 import dataclasses
 import inspect
+import itertools
 import textwrap
 from collections.abc import Callable, Collection
 from functools import cache
@@ -62,13 +63,10 @@ def field_docs(cls: type) -> dict[str, str]:
     """The docstring of each field of dataclass ``cls``, read from its source.
 
     Example:
-        >>> from dataclasses import dataclass
-        >>> @dataclass
-        ... class Opt:
-        ...     lr: float = 1e-3
-        ...     "Learning rate of Adam."
-        >>> field_docs(Opt)
-        {'lr': 'Learning rate of Adam.'}
+        >>> from marl_gn.config import EnvConfig
+        >>> field_docs(EnvConfig)["max_steps"]
+        'Episode length in steps (MPE default 25).'
+
     """
     docs: dict[str, str] = {}
     for klass in reversed(cls.__mro__[:-1]):
@@ -77,7 +75,7 @@ def field_docs(cls: type) -> dict[str, str]:
         except (OSError, TypeError):
             continue
         body = ast.parse(source).body[0].body  # type: ignore[attr-defined]
-        for node, after in zip(body, body[1:], strict=False):
+        for node, after in itertools.pairwise(body):
             if (
                 isinstance(node, ast.AnnAssign)
                 and isinstance(node.target, ast.Name)

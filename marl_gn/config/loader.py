@@ -65,7 +65,9 @@ def _read_yaml(path: Path) -> dict[str, Any]:
     if data is None:
         return {}
     if not isinstance(data, dict):
-        raise RecipeError(f"a recipe must be a mapping, got {type(data).__name__}", source=str(path))
+        raise RecipeError(
+            f"a recipe must be a mapping, got {type(data).__name__}", source=str(path)
+        )
     return data
 
 
@@ -116,7 +118,7 @@ def _apply_override(data: dict, override: str, origin: dict[str, str]) -> None:
             node = node[_list_index(node, part, ".".join(parents[: i + 1]), source)]
             continue
         if not isinstance(node.get(part), dict | list):
-            node[part] = {} if part not in node else node[part]
+            node[part] = node.get(part, {})
             if not isinstance(node[part], dict | list):
                 prefix = ".".join(parents[: i + 1])
                 raise RecipeError("is not a mapping or a list", source=source, key=prefix)
@@ -130,7 +132,9 @@ def _apply_override(data: dict, override: str, origin: dict[str, str]) -> None:
 
 def _list_index(node: list, part: str, key: str, source: str) -> int:
     if not part.lstrip("-").isdigit() or not -len(node) <= int(part) < len(node):
-        raise RecipeError(f"invalid list index (list has {len(node)} items)", source=source, key=key)
+        raise RecipeError(
+            f"invalid list index (list has {len(node)} items)", source=source, key=key
+        )
     return int(part)
 
 

@@ -14,7 +14,13 @@ from typing import Any, Literal
 
 from marl_gn.config.fields import setting
 
-TASKS = ("simple_spread", "simple_speaker_listener", "simple_tag", "simple_adversary", "simple_push")
+TASKS = (
+    "simple_spread",
+    "simple_speaker_listener",
+    "simple_tag",
+    "simple_adversary",
+    "simple_push",
+)
 
 Task = Literal[
     "simple_spread", "simple_speaker_listener", "simple_tag", "simple_adversary", "simple_push"

@@ -125,7 +125,7 @@ def _check_constraints(f: dataclasses.Field, value: Any, key: str) -> None:
         if name in meta and not ok(meta[name]):
             raise _Mismatch(f"invalid value {value!r} (allowed: {describe_constraints(f)})", key)
     if "choices" in meta and value not in meta["choices"]:
-        allowed = ", ".join(map(str, meta["choices"]))
+        allowed = ", ".join(map(str, meta["choices"])) or "none registered"
         raise _Mismatch(f"invalid value {value!r} (allowed: {allowed})", key)
     if "check" in meta and (problem := meta["check"](value)):
         raise _Mismatch(problem, key)

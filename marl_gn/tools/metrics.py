@@ -164,9 +164,8 @@ class MetricLogger:
         now = time.time()
         self._csv.writerows((step, k, repr(v), f"{now:.3f}") for k, v in values.items())
         self._file.flush()
-        if self.wandb is not None:
-            for k, v in values.items():
-                self.wandb.log_scalar(k, v, step=step, override_global_step=True)
+        if self.wandb is not None:  # one W&B row per call, indexed by our step
+            self.wandb.experiment.log(values, step=step)
         if self.tensorboard is not None:
             for k, v in values.items():
                 self.tensorboard.log_scalar(k, v, step=step)

@@ -1,0 +1,140 @@
+from pathlib import Path
+
+import pytest
+
+from marl_gn.config import RecipeConfig, RecipeError, load_recipe, save_recipe
+
+
+def write(path: Path, text: str) -> Path:
+    path.write_text(text)
+    return path
+
+
+@pytest.fixture
+def recipes(tmp_path):
+    write(tmp_path / "base.yaml", "seed: 1\nenv:\n  num_agents: 3\n  max_steps: 30\n")
+    write(tmp_path / "child.yaml", "extends: base\nenv:\n  num_agents: 10\n")
+    return tmp_path
+
+
+def test_defaults_are_the_schema_defaults():
+    assert load_recipe({}) == RecipeConfig()
+
+
+def test_extends_merges_sections_key_by_key(recipes):
+    cfg = load_recipe(recipes / "child.yaml")
+    assert (cfg.seed, cfg.env.num_agents, cfg.env.max_steps) == (1, 10, 30)
+    assert cfg.name == "child"
+
+
+def test_extends_a_list_later_wins(tmp_path):
+    write(tmp_path / "a.yaml", "seed: 1\ndevice: cuda\n")
+    write(tmp_path / "b.yaml", "seed: 2\n")
+    cfg = load_recipe(write(tmp_path / "c.yaml", "extends: [a, b.yaml]\n"))
+    assert (cfg.seed, cfg.device) == (2, "cuda")
+
+
+def test_extends_cycle_is_an_error(tmp_path):
+    write(tmp_path / "a.yaml", "extends: b\n")
+    write(tmp_path / "b.yaml", "extends: a\n")
+    with pytest.raises(RecipeError, match="cycle: a.yaml -> b.yaml -> a.yaml"):
+        load_recipe(tmp_path / "a.yaml")
+
+
+def test_name_set_in_file_wins_over_stem(tmp_path):
+    assert load_recipe(write(tmp_path / "x.yaml", "name: other\n")).name == "other"
+
+
+def test_nested_overrides_and_types(recipes):
+    cfg = load_recipe(
+        recipes / "child.yaml",
+        ["env.num_agents=4", "deterministic=true", "env.task_kwargs.local_ratio=0.25", "seed=9"],
+    )
+    assert cfg.env.num_agents == 4
+    assert cfg.deterministic is True
+    assert cfg.env.task_kwargs == {"local_ratio": 0.25}
+    assert cfg.seed == 9
+
+
+def test_list_overrides_whole_and_by_index():
+    cfg = load_recipe({}, ["logger.wandb.tags=[a, b, c]", "logger.wandb.tags.1=z"])
+    assert cfg.logger.wandb.tags == ["a", "z", "c"]
+    cfg = load_recipe({}, ["logger.backends=[wandb, tensorboard]"])
+    assert cfg.logger.backends == ["wandb", "tensorboard"]
+
+
+def test_null_override():
+    assert load_recipe({"env": {"num_agents": 3}}, ["env.num_agents=null"]).env.num_agents is None
+
+
+def test_int_is_accepted_for_float_but_not_bool_for_int():
+    with pytest.raises(RecipeError, match="seed: expected int, got True"):
+        load_recipe({"seed": True})
+
+
+def test_interpolation_is_resolved():
+    cfg = load_recipe({"env": {"num_agents": 5, "num_envs": "${env.num_agents}"}})
+    assert cfg.env.num_envs == 5
+
+
+def test_saved_recipe_loads_back_equal(tmp_path, recipes):
+    cfg = load_recipe(recipes / "child.yaml", ["logger.wandb.tags=[x]", "env.task_kwargs.a=1"])
+    path = save_recipe(cfg, tmp_path / "saved.yaml")
+    assert load_recipe(path) == cfg
+
+
+@pytest.mark.parametrize(
+    ("data", "overrides", "expected"),
+    [
+        ({"sed": 1}, [], "recipe: sed: unknown key (allowed: name, seed,"),
+        ({"env": {"tsk": "x"}}, [], "did you mean 'task'?"),
+        ({}, ["env.num_agents=abc"], "override 'env.num_agents=abc': env.num_agents: expected int"),
+        ({}, ["env.num_agents=0"], "env.num_agents: invalid value 0 (allowed: >= 1)"),
+        ({}, ["env.backend=gym"], "invalid value 'gym' (allowed: pettingzoo, vmas)"),
+        ({}, ["device=tpu"], "invalid device 'tpu' (allowed: cpu, cuda, cuda:N, mps)"),
+        ({}, ["seed"], "override 'seed': expected key=value"),
+        ({}, ["logger.wandb.tags.3=x"], "invalid list index (list has 0 items)"),
+        ({"env": 3}, [], "env: expected a mapping of settings, got 3 (int)"),
+        ({"name": "a b"}, [], "invalid name 'a b'"),
+        ({"logger": {"backends": "wandb"}}, [], "expected list of one of 'wandb', 'tensorboard'"),
+    ],
+)
+def test_errors_name_source_key_and_allowed(data, overrides, expected):
+    with pytest.raises(RecipeError) as info:
+        load_recipe(data, overrides)
+    message = str(info.value)
+    assert expected in message
+    assert "\n" not in message
+
+
+def test_error_names_the_file_that_set_the_key(recipes):
+    write(recipes / "bad.yaml", "extends: child\nenv:\n  max_steps: -1\n")
+    with pytest.raises(RecipeError) as info:
+        load_recipe(recipes / "bad.yaml")
+    assert str(info.value).startswith(f"{(recipes / 'bad.yaml').resolve()}: env.max_steps:")
+
+
+def test_error_in_a_base_names_the_base(recipes):
+    write(recipes / "base.yaml", "seed: -3\n")
+    with pytest.raises(RecipeError, match=r"base\.yaml: seed: invalid value -3"):
+        load_recipe(recipes / "child.yaml")
+
+
+def test_invalid_yaml_names_the_line(tmp_path):
+    path = write(tmp_path / "broken.yaml", "seed: 1\nenv: [\n")
+    with pytest.raises(RecipeError, match=r"broken\.yaml: .* at line \d"):
+        load_recipe(path)
+
+
+def test_not_a_mapping(tmp_path):
+    with pytest.raises(RecipeError, match="a recipe must be a mapping, got list"):
+        load_recipe(write(tmp_path / "l.yaml", "- 1\n"))
+
+
+def test_missing_recipe_lists_available():
+    with pytest.raises(RecipeError, match=r"recipe not found \(available: .*quickstart"):
+        load_recipe("no_such_recipe")
+
+
+def test_shipped_recipes_by_name():
+    assert load_recipe("quickstart").env.num_agents == 3

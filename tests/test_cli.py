@@ -1,0 +1,107 @@
+"""The real ``marl-gn`` command, run in a subprocess."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+from marl_gn.config import load_recipe
+
+ROOT = Path(__file__).resolve().parents[1]
+SCRIPT = Path(sys.executable).with_name("marl-gn")
+COMMAND = [str(SCRIPT)] if SCRIPT.exists() else [sys.executable, "-m", "marl_gn.cli"]
+
+
+def marl_gn(*args, cwd=ROOT):
+    return subprocess.run([*COMMAND, *args], capture_output=True, text=True, cwd=cwd, timeout=120)
+
+
+def test_help_lists_only_working_subcommands():
+    out = marl_gn("--help")
+    assert out.returncode == 0
+    assert "show" in out.stdout and "recipes" in out.stdout
+    for missing in ("train", "predict", "evaluate", "plot"):
+        assert f"    {missing} " not in out.stdout
+
+
+def test_show_prints_the_resolved_recipe_which_loads_back(tmp_path):
+    out = marl_gn("show", "quickstart", "env.num_agents=10", "logger.wandb.tags=[a,b]")
+    assert out.returncode == 0, out.stderr
+    data = yaml.safe_load(out.stdout)
+    assert data["env"]["num_agents"] == 10 and data["logger"]["wandb"]["tags"] == ["a", "b"]
+    saved = tmp_path / "shown.yaml"
+    saved.write_text(out.stdout)
+    expected = load_recipe("quickstart", ["env.num_agents=10", "logger.wandb.tags=[a,b]"])
+    assert load_recipe(saved) == expected
+
+
+def test_recipes_lists_the_shipped_recipes():
+    out = marl_gn("recipes")
+    assert out.returncode == 0 and "quickstart" in out.stdout.split()
+
+
+@pytest.fixture
+def bad_recipes(tmp_path):
+    files = {
+        "unknown.yaml": "env:\n  num_agnts: 3\n",
+        "wrong_type.yaml": "seed: three\n",
+        "invalid.yaml": "env:\n  backend: gym\n",
+    }
+    for name, text in files.items():
+        (tmp_path / name).write_text(text)
+    return tmp_path
+
+
+@pytest.mark.parametrize(
+    ("file", "overrides", "expected"),
+    [
+        ("unknown.yaml", [], "env.num_agnts: unknown key (allowed: task, num_agents,"),
+        ("wrong_type.yaml", [], "seed: expected int, got 'three' (str)"),
+        ("invalid.yaml", [], "env.backend: invalid value 'gym' (allowed: pettingzoo, vmas)"),
+        (None, ["env.num_agnts=3"], "override 'env.num_agnts=3': env.num_agnts: unknown key"),
+        (None, ["seed=x"], "override 'seed=x': seed: expected int, got 'x' (str)"),
+        (None, ["env.max_steps=0"], "override 'env.max_steps=0': env.max_steps: invalid value 0"),
+        (None, ["logger.backends=[csv]"], "invalid value 'csv' (allowed: wandb, tensorboard)"),
+        (None, ["seed"], "override 'seed': expected key=value"),
+    ],
+)
+def test_recipe_errors_print_one_line_and_exit_2(bad_recipes, file, overrides, expected):
+    recipe = str(bad_recipes / file) if file else "quickstart"
+    out = marl_gn("show", recipe, *overrides)
+    assert out.returncode == 2
+    assert out.stdout == ""
+    lines = out.stderr.strip().splitlines()
+    assert len(lines) == 1, out.stderr
+    assert lines[0].startswith("marl-gn: error: ")
+    assert expected in lines[0]
+    if file:
+        assert str(bad_recipes / file) in lines[0]
+    assert "Traceback" not in out.stderr
+
+
+def test_missing_recipe_is_a_one_line_error():
+    out = marl_gn("show", "no_such_recipe")
+    assert out.returncode == 2
+    line = out.stderr.strip()
+    assert line.startswith("marl-gn: error: no_such_recipe: recipe not found (available: ")
+    assert "quickstart" in line and "\n" not in line
+
+
+def test_debug_shows_the_traceback():
+    out = marl_gn("--debug", "show", "quickstart", "seed=x")
+    assert out.returncode != 0
+    assert "Traceback" in out.stderr and "RecipeError" in out.stderr
+
+
+def test_recipe_found_from_another_working_directory(tmp_path):
+    out = marl_gn("show", "quickstart", cwd=tmp_path)
+    assert out.returncode == 0, out.stderr
+    assert yaml.safe_load(out.stdout)["name"] == "quickstart"
+
+
+def test_make_train_says_training_is_not_available_yet():
+    out = subprocess.run(["make", "-s", "train"], capture_output=True, text=True, cwd=ROOT)
+    assert out.returncode != 0
+    assert "not available yet" in out.stdout

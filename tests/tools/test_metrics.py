@@ -1,0 +1,103 @@
+import csv
+import math
+
+import pytest
+import torch
+
+from marl_gn.config import LoggerConfig, WandbConfig
+from marl_gn.tools import MetricLogger, check_metric_name, read_metrics
+from marl_gn.tools.wandb_read import find_offline_runs, read_offline_run
+
+
+def test_csv_holds_every_logged_metric(tmp_path):
+    with MetricLogger(tmp_path, LoggerConfig(console=False), name="t") as logger:
+        logger.log({"train/loss": 1.5, "time/fps": torch.tensor(3.0)}, step=0)
+        logger.log({"train/loss": 0.5, "eval/return": -2}, step=100)
+        logger.log({"predict/error": float("nan")}, step=100)
+    metrics = read_metrics(tmp_path)
+    assert metrics["train/loss"] == [(0, 1.5), (100, 0.5)]
+    assert metrics["time/fps"] == [(0, 3.0)]
+    assert metrics["eval/return"] == [(100, -2.0)]
+    assert math.isnan(metrics["predict/error"][0][1])
+    with (tmp_path / "metrics.csv").open() as f:
+        assert next(csv.reader(f)) == ["step", "metric", "value", "wall_time"]
+
+
+def test_csv_is_flushed_at_every_call(tmp_path):
+    logger = MetricLogger(tmp_path, LoggerConfig(console=False), name="t")
+    logger.log({"train/x": 1.0}, step=1)
+    assert read_metrics(tmp_path) == {"train/x": [(1, 1.0)]}
+    logger.close()
+
+
+def test_resume_drops_rows_after_the_checkpoint_step(tmp_path):
+    with MetricLogger(tmp_path, LoggerConfig(console=False), name="t") as logger:
+        for step in (10, 20, 30):
+            logger.log({"train/x": float(step)}, step=step)
+    with MetricLogger(tmp_path, LoggerConfig(console=False), name="t", resume_step=20) as logger:
+        logger.log({"train/x": 30.5}, step=30)
+    assert read_metrics(tmp_path)["train/x"] == [(10, 10.0), (20, 20.0), (30, 30.5)]
+
+
+@pytest.mark.parametrize("name", ["loss", "training/loss", "train/", "eval/a b"])
+def test_names_outside_the_scheme_are_rejected(tmp_path, name):
+    with pytest.raises(ValueError, match="must start with one of train/, eval/, predict/, time/"):
+        check_metric_name(name)
+    with MetricLogger(tmp_path, LoggerConfig(console=False), name="t") as logger:
+        with pytest.raises(ValueError, match=repr(name)):
+            logger.log({name: 1.0}, step=0)
+
+
+def test_non_scalar_tensor_is_rejected(tmp_path):
+    with MetricLogger(tmp_path, LoggerConfig(console=False), name="t") as logger:
+        with pytest.raises(ValueError, match="must be a scalar"):
+            logger.log({"train/x": torch.ones(2)}, step=0)
+
+
+def test_console_echo_goes_to_the_marl_gn_log(tmp_path, caplog):
+    import logging
+
+    logger_obj = logging.getLogger("marl_gn")
+    caplog.set_level(logging.INFO, logger="marl_gn")
+    logger_obj.addHandler(caplog.handler)
+    try:
+        with MetricLogger(tmp_path, LoggerConfig(), name="t") as logger:
+            logger.log({"train/x": 0.125}, step=7)
+    finally:
+        logger_obj.removeHandler(caplog.handler)
+    assert "step 7: train/x=0.125" in caplog.text
+
+
+def test_wandb_offline_without_network_stores_the_logged_values(tmp_path, monkeypatch):
+    monkeypatch.setenv("HOME", str(tmp_path))  # no netrc: no credentials
+    monkeypatch.delenv("WANDB_API_KEY", raising=False)
+    monkeypatch.delenv("WANDB_MODE", raising=False)
+
+    def no_network(*args, **kwargs):
+        raise AssertionError("auto mode without credentials must not touch the network")
+
+    monkeypatch.setattr("marl_gn.tools.wandb_mode.can_reach", no_network)
+    config = LoggerConfig(backends=["wandb"], wandb=WandbConfig(tags=["test"]), console=False)
+    run_dir = tmp_path / "run"
+    with MetricLogger(run_dir, config, name="offline", hparams={"seed": 5}) as logger:
+        assert logger.wandb_mode == "offline"
+        run_id = logger.wandb_run_id
+        logger.log({"train/loss": 0.5, "eval/return": -3.0}, step=10)
+        logger.log({"train/loss": 0.25}, step=20)
+        logger.set_summary({"eval/return": -2.5})
+    assert len(find_offline_runs(run_dir)) == 1
+    stored = read_offline_run(run_dir)
+    assert stored.run_id == run_id
+    rows = [{k: v for k, v in row.items() if not k.startswith("_")} for row in stored.history]
+    assert rows == [{"train/loss": 0.5, "eval/return": -3.0}, {"train/loss": 0.25}]
+    assert [row["_step"] for row in stored.history] == [10, 20]
+    assert stored.summary["eval/return"] == -2.5
+    assert stored.config["seed"] == 5
+    assert read_metrics(run_dir)["train/loss"] == [(10, 0.5), (20, 0.25)]
+
+
+def test_tensorboard_writes_event_files(tmp_path):
+    config = LoggerConfig(backends=["tensorboard"], console=False)
+    with MetricLogger(tmp_path, config, name="tb") as logger:
+        logger.log({"train/x": 1.0}, step=1)
+    assert list((tmp_path / "tb").rglob("events.out.tfevents.*"))

@@ -1,0 +1,30 @@
+from datetime import datetime
+
+import pytest
+
+from marl_gn.config import load_recipe
+from marl_gn.tools import create_run_dir, run_dir_for
+
+
+def test_default_layout_is_root_name_timestamp(tmp_path):
+    cfg = load_recipe({"name": "demo", "run": {"root": str(tmp_path)}})
+    path = run_dir_for(cfg, now=datetime(2026, 1, 2, 3, 4, 5))
+    assert path == tmp_path / "demo" / "20260102-030405"
+
+
+def test_same_timestamp_gets_a_suffix(tmp_path):
+    cfg = load_recipe({"name": "demo", "run": {"root": str(tmp_path)}})
+    now = datetime(2026, 1, 2, 3, 4, 5)
+    (tmp_path / "demo" / "20260102-030405").mkdir(parents=True)
+    assert run_dir_for(cfg, now=now).name == "20260102-030405-1"
+
+
+def test_create_writes_recipe_and_log_and_reloads_equal(tmp_path):
+    cfg = load_recipe("quickstart", [f"run.dir={tmp_path / 'r'}", "seed=4"])
+    path = create_run_dir(cfg)
+    assert path == tmp_path / "r"
+    assert load_recipe(path / "recipe.yaml") == cfg
+    assert "run folder" in (path / "log.txt").read_text()
+    with pytest.raises(FileExistsError, match="already holds a run"):
+        create_run_dir(cfg)
+    assert create_run_dir(cfg, resume=True) == path

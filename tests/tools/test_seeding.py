@@ -1,0 +1,34 @@
+import random
+
+import numpy as np
+import pytest
+import torch
+
+from marl_gn.tools import seed_everything
+
+
+def draw():
+    return random.random(), float(np.random.rand()), float(torch.rand(()))
+
+
+def test_same_seed_same_draws_other_seed_other_draws():
+    seed_everything(3)
+    a = draw()
+    seed_everything(3)
+    assert draw() == a
+    seed_everything(4)
+    assert draw() != a
+
+
+def test_deterministic_switch():
+    try:
+        seed_everything(0, deterministic=True)
+        assert torch.are_deterministic_algorithms_enabled()
+    finally:
+        seed_everything(0)
+    assert not torch.are_deterministic_algorithms_enabled()
+
+
+def test_negative_seed():
+    with pytest.raises(ValueError, match="seed must be >= 0"):
+        seed_everything(-1)
