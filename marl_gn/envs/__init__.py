@@ -1,0 +1,33 @@
+"""MPE tasks as batched multi-agent TorchRL environments (PettingZoo/mpe2 and VMAS backends).
+
+See ``docs/envs.md`` for the TensorDict layout, the metrics and the differences between backends.
+"""
+
+from marl_gn.envs.base import MPEEnvBase
+from marl_gn.envs.factory import make_env
+from marl_gn.envs.metrics import episode_metrics, spread_metrics, task_metrics
+from marl_gn.envs.policies import (
+    GreedySpreadPolicy,
+    RandomPolicy,
+    hungarian_targets,
+    mean_episode_return,
+    normalized_score,
+)
+from marl_gn.envs.tasks import BACKENDS, TASKS, TaskSpec, get_task
+
+__all__ = [
+    "BACKENDS",
+    "TASKS",
+    "GreedySpreadPolicy",
+    "MPEEnvBase",
+    "RandomPolicy",
+    "TaskSpec",
+    "episode_metrics",
+    "get_task",
+    "hungarian_targets",
+    "make_env",
+    "mean_episode_return",
+    "normalized_score",
+    "spread_metrics",
+    "task_metrics",
+]
