@@ -1,7 +1,7 @@
 """Directed edge sets over the N agents of each graph.
 
-Every edge index follows the PyTorch Geometric convention: row 0 holds the senders ``s_k``, row 1 the
-receivers ``r_k``, and a message flows from ``s_k`` to ``r_k`` (``flow="source_to_target"``).
+Every edge index follows the PyTorch Geometric convention: row 0 holds the senders ``s_k``, row 1
+the receivers ``r_k``, and a message flows from ``s_k`` to ``r_k`` (``flow="source_to_target"``).
 
 Two layouts appear in this package:
 
@@ -9,8 +9,8 @@ Two layouts appear in this package:
   shared by every graph of a batch; a ``[*B, 2, E]`` index gives each graph its own ``E`` edges.
   :func:`fully_connected` and :func:`knn_graph` return this layout, which the dense models accept.
 * **flat** ``[2, E_total]``: node ids in ``[0, prod(B) * N)`` of a flat PyG batch (graph ``g`` owns
-  nodes ``g * N ... g * N + N - 1``). :func:`radius_graph` returns this layout, since its graphs have
-  different edge counts; use it with :meth:`marl_gn.graph.GNBlock.forward_flat`.
+  nodes ``g * N ... g * N + N - 1``). :func:`radius_graph` returns this layout, since its graphs
+  have different edge counts; use it with :meth:`marl_gn.graph.GNBlock.forward_flat`.
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ def fully_connected(
     r"""Edges between every ordered pair of distinct nodes (the paper's agent graph).
 
     .. math::
-        \mathcal{E} = \{(s, r) : s, r \in \{0, \dots, N-1\},\ s \neq r\}, \qquad |\mathcal{E}| = N(N-1)
+        \mathcal{E} = \{(s, r) : 0 \le s, r < N,\ s \neq r\}, \qquad |\mathcal{E}| = N(N-1)
 
     Edges are sorted by receiver, then sender.
 
@@ -107,7 +107,9 @@ def knn_graph(pos: Tensor, k: int, *, loop: bool = False) -> Tensor:
     num_nodes = pos.size(-2)
     max_k = num_nodes if loop else num_nodes - 1
     if not isinstance(k, int) or not 1 <= k <= max_k:
-        raise ValueError(f"knn_graph: k must be an int in [1, {max_k}] for N={num_nodes}, got {k!r}")
+        raise ValueError(
+            f"knn_graph: k must be an int in [1, {max_k}] for N={num_nodes}, got {k!r}"
+        )
     dist = _pairwise_distances(pos.detach(), loop)
     senders = dist.topk(k, dim=-1, largest=False).indices  # [*B, N, k]
     receivers = torch.arange(num_nodes, device=pos.device).view(-1, 1).expand_as(senders)
@@ -120,9 +122,9 @@ def radius_graph(pos: Tensor, r: float, *, loop: bool = False) -> Tensor:
     .. math::
         \mathcal{E} = \{(s, r_k) : \lVert p_s - p_{r_k} \rVert \le r\}
 
-    Graphs get different edge counts, so the result uses the **flat** layout of a PyG batch: graph
-    ``g`` (in row-major order over ``B``) owns node ids ``g * N ... g * N + N - 1``. Edges are sorted by
-    receiver, then sender.
+    Graphs get different edge counts, so the result uses the **flat** layout of a PyG batch:
+    graph ``g`` (in row-major order over ``B``) owns node ids ``g * N ... g * N + N - 1``. Edges
+    are sorted by receiver, then sender.
 
     Args:
         pos (Tensor): Node positions.
@@ -166,7 +168,7 @@ def edge_features(pos: Tensor, edge_index: Tensor) -> Tensor:
             (``[*B, 2, E]``).
 
     Returns:
-        Tensor: Edge attributes ordered like ``edge_index``, ready as ``edge_attr`` of a dense model.
+        Tensor: Edge attributes ordered like ``edge_index``, the ``edge_attr`` of a dense model.
 
     Example:
         >>> pos = torch.tensor([[0.0, 0.0], [3.0, 4.0]])

@@ -1,0 +1,27 @@
+"""Graph Networks over agents: topology, dense <-> flat batching, GN block, GN module, baselines.
+
+Tensors in, tensors out: this package imports only torch and torch_geometric. Every model takes
+dense per-agent features ``x: [*B, N, F]`` with any leading batch shape. See ``docs/graph.md``.
+"""
+
+from marl_gn.graph.batching import batch_edge_index, to_dense, to_flat
+from marl_gn.graph.block import AGGREGATIONS, GNBlock, InteractionNetwork
+from marl_gn.graph.mlp import MLP, MLPModel
+from marl_gn.graph.module import GNModule
+from marl_gn.graph.topology import edge_features, fully_connected, knn_graph, radius_graph
+
+__all__ = [
+    "AGGREGATIONS",
+    "MLP",
+    "GNBlock",
+    "GNModule",
+    "InteractionNetwork",
+    "MLPModel",
+    "batch_edge_index",
+    "edge_features",
+    "fully_connected",
+    "knn_graph",
+    "radius_graph",
+    "to_dense",
+    "to_flat",
+]

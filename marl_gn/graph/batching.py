@@ -1,0 +1,173 @@
+"""Dense per-agent tensors ``[*B, N, F]`` <-> a flat PyG batch ``(x, edge_index, batch)``.
+
+The models of this package take dense tensors with any leading batch shape ``B``; message passing
+runs on the flat batch of ``G = prod(B)`` graphs with ``N`` nodes each. Graph ``g`` (row-major over
+``B``) owns the nodes ``g * N ... g * N + N - 1``, so the node features flatten by a reshape and the
+edge index is the per-graph index tiled with offsets ``g * N``. The tiled index of the default fully
+connected graph is cached per ``(N, G, device)``; no list of ``Data`` objects is ever built.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from functools import lru_cache
+
+import torch
+from torch import Tensor
+
+from marl_gn.graph.topology import fully_connected
+
+__all__ = ["batch_edge_index", "to_dense", "to_flat"]
+
+
+@lru_cache(maxsize=64)
+def _cached_fully_connected(
+    num_nodes: int, num_graphs: int, device: torch.device
+) -> tuple[Tensor, Tensor]:
+    # Built outside inference mode: an inference tensor cannot be saved for a later backward pass.
+    with torch.inference_mode(False), torch.no_grad():
+        edge_index = _tile(fully_connected(num_nodes, device=device), num_nodes, num_graphs)
+        batch = torch.arange(num_graphs, device=device).repeat_interleave(num_nodes)
+    return edge_index, batch
+
+
+def _tile(edge_index: Tensor, num_nodes: int, num_graphs: int) -> Tensor:
+    offset = torch.arange(num_graphs, device=edge_index.device).mul_(num_nodes).view(-1, 1, 1)
+    return (edge_index.unsqueeze(0) + offset).transpose(0, 1).reshape(2, -1)
+
+
+def batch_edge_index(
+    edge_index: Tensor | None,
+    num_nodes: int,
+    batch_shape: Sequence[int],
+    *,
+    device: torch.device | str | None = None,
+) -> Tensor:
+    r"""Tile a local edge index over ``G = prod(B)`` graphs of ``N`` nodes.
+
+    .. math::
+        \mathrm{edge\_index}_{\mathrm{flat}}[:, gE + k] = \mathrm{edge\_index}_g[:, k] + gN
+
+    Args:
+        edge_index (LongTensor, optional): Local edges shared by every graph (``[2, E]``), or one
+            set per graph (``[*B, 2, E]``). ``None`` means :func:`fully_connected` (cached).
+        num_nodes (int): Nodes per graph ``N``.
+        batch_shape (Sequence[int]): Leading batch shape ``B`` (``()`` for one graph).
+        device (torch.device or str, optional): Device of the cached fully connected index when
+            ``edge_index`` is ``None``. (default: CPU)
+
+    Returns:
+        LongTensor: The flat edge index, graph-major. Do not modify it in place: it may be cached.
+
+    Example:
+        >>> batch_edge_index(torch.tensor([[0], [1]]), num_nodes=2, batch_shape=(3,))
+        tensor([[0, 2, 4],
+                [1, 3, 5]])
+
+    Shapes:
+        - **edge_index:** ``[2, E]`` or ``[*B, 2, E]``
+        - **output:** ``[2, G * E]``
+    """
+    batch_shape = tuple(batch_shape)
+    num_graphs = math.prod(batch_shape)
+    if edge_index is None:
+        return _cached_fully_connected(num_nodes, num_graphs, torch.device(device or "cpu"))[0]
+    _check_edge_index(edge_index, num_nodes, batch_shape)
+    if edge_index.dim() == 2:
+        return _tile(edge_index, num_nodes, num_graphs)
+    offset = torch.arange(num_graphs, device=edge_index.device).mul_(num_nodes).view(-1, 1, 1)
+    per_graph = edge_index.reshape(num_graphs, 2, -1) + offset
+    return per_graph.transpose(0, 1).reshape(2, -1)
+
+
+def _check_edge_index(edge_index: Tensor, num_nodes: int, batch_shape: tuple[int, ...]) -> None:
+    if edge_index.dtype != torch.long:
+        raise ValueError(f"edge_index must be a LongTensor, got {edge_index.dtype}")
+    if edge_index.dim() < 2 or edge_index.size(-2) != 2:
+        raise ValueError(f"edge_index must be [2, E] or [*B, 2, E], got {tuple(edge_index.shape)}")
+    if edge_index.dim() > 2 and tuple(edge_index.shape[:-2]) != batch_shape:
+        raise ValueError(
+            f"edge_index of shape {tuple(edge_index.shape)} must be [2, E] or [*B, 2, E] with "
+            f"B={batch_shape} (the leading shape of x)"
+        )
+    if edge_index.numel() and not torch.compiler.is_compiling():
+        low, high = int(edge_index.min()), int(edge_index.max())
+        if low < 0 or high >= num_nodes:
+            raise ValueError(
+                f"edge_index holds local node ids in [0, {num_nodes}) (N={num_nodes}), got ids "
+                f"in [{low}, {high}]; a flat batch index goes to GNBlock.forward_flat instead"
+            )
+
+
+def to_flat(x: Tensor, edge_index: Tensor | None = None) -> tuple[Tensor, Tensor, Tensor]:
+    r"""Dense node features of ``G = prod(B)`` graphs to one flat PyG batch.
+
+    .. math::
+        x_{\mathrm{flat}}[gN + i] = x[g, i], \qquad \mathrm{batch}[gN + i] = g
+
+    Args:
+        x (Tensor): Dense node features.
+        edge_index (LongTensor, optional): Local edges, see :func:`batch_edge_index`. (default:
+            ``None``, the fully connected graph)
+
+    Returns:
+        (Tensor, LongTensor, LongTensor): ``(x, edge_index, batch)`` of the flat batch. ``x`` is a
+        view of the input where possible.
+
+    Example:
+        >>> x = torch.arange(12.0).view(2, 3, 2)  # 2 graphs, 3 nodes, 2 features
+        >>> flat, edge_index, batch = to_flat(x)
+        >>> flat.shape, edge_index.shape, batch.tolist()
+        (torch.Size([6, 2]), torch.Size([2, 12]), [0, 0, 0, 1, 1, 1])
+        >>> torch.equal(to_dense(flat, batch_shape=(2,), num_nodes=3), x)
+        True
+
+    Shapes:
+        - **x:** ``[*B, N, F]``
+        - **edge_index:** ``[2, E]`` or ``[*B, 2, E]``
+        - **output:** ``([G * N, F], [2, G * E], [G * N])``
+    """
+    if x.dim() < 2:
+        raise ValueError(f"x must be dense node features [*B, N, F], got shape {tuple(x.shape)}")
+    batch_shape, num_nodes = tuple(x.shape[:-2]), x.size(-2)
+    num_graphs = math.prod(batch_shape)
+    if edge_index is None:
+        edge_index, batch = _cached_fully_connected(num_nodes, num_graphs, x.device)
+    else:
+        edge_index = batch_edge_index(edge_index.to(x.device), num_nodes, batch_shape)
+        batch = _cached_fully_connected(num_nodes, num_graphs, x.device)[1]
+    return x.reshape(num_graphs * num_nodes, x.size(-1)), edge_index, batch
+
+
+def to_dense(x: Tensor, batch_shape: Sequence[int], num_nodes: int) -> Tensor:
+    r"""Flat node features back to dense ``[*B, N, F]``; the exact inverse of :func:`to_flat`.
+
+    .. math::
+        x[g, i] = x_{\mathrm{flat}}[gN + i]
+
+    Args:
+        x (Tensor): Flat node features of ``G = prod(B)`` graphs with ``N`` nodes each.
+        batch_shape (Sequence[int]): Leading batch shape ``B``.
+        num_nodes (int): Nodes per graph ``N``.
+
+    Returns:
+        Tensor: Dense node features (a view of the input where possible).
+
+    Example:
+        >>> to_dense(torch.arange(4.0).view(4, 1), batch_shape=(2,), num_nodes=2).squeeze(-1)
+        tensor([[0., 1.],
+                [2., 3.]])
+
+    Shapes:
+        - **x:** ``[G * N, F]``
+        - **output:** ``[*B, N, F]``
+    """
+    batch_shape = tuple(batch_shape)
+    expected = math.prod(batch_shape) * num_nodes
+    if x.dim() != 2 or x.size(0) != expected:
+        raise ValueError(
+            f"to_dense: x must be [prod(batch_shape) * num_nodes, F] = [{expected}, F] for "
+            f"batch_shape={batch_shape}, num_nodes={num_nodes}; got {tuple(x.shape)}"
+        )
+    return x.reshape(*batch_shape, num_nodes, x.size(-1))
