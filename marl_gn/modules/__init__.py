@@ -1,0 +1,34 @@
+"""TensorDict modules for multi-agent DDPG with Graph Networks, importable into any TorchRL code.
+
+* :func:`make_actor`: deterministic per-agent actors (``TanhDelta`` onto the action bounds).
+* :func:`make_exploration`: annealed additive Gaussian or Ornstein-Uhlenbeck noise.
+* :class:`GNEmbedding`: the recurrent GN module over all agents, writing the embedding ``E``;
+  :func:`gn_hidden_primer` carries its hidden graph across steps; :func:`build_gn_model` makes or
+  loads the GN module (``joint``, ``frozen``, ``finetune``).
+* :func:`make_critic`: per-agent Q networks with the three views ``ddpg``, ``maddpg``,
+  ``gn_maddpg`` (:class:`CriticView`).
+
+See ``docs/control.md``.
+"""
+
+from marl_gn.modules.actor import Concat, agent_bounds, agent_mlp, make_actor
+from marl_gn.modules.critic import CRITIC_VIEWS, CriticView, critic_input_size, make_critic
+from marl_gn.modules.embedding import EMBEDDING_MODES, GNEmbedding, build_gn_model, gn_hidden_primer
+from marl_gn.modules.exploration import EXPLORATION_KINDS, make_exploration
+
+__all__ = [
+    "CRITIC_VIEWS",
+    "EMBEDDING_MODES",
+    "EXPLORATION_KINDS",
+    "Concat",
+    "CriticView",
+    "GNEmbedding",
+    "agent_bounds",
+    "agent_mlp",
+    "build_gn_model",
+    "critic_input_size",
+    "gn_hidden_primer",
+    "make_actor",
+    "make_critic",
+    "make_exploration",
+]

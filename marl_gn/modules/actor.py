@@ -1,0 +1,149 @@
+"""Deterministic per-agent actors mapped to the action bounds, and the per-agent MLP they use.
+
+The actor of agent ``i`` is :math:`\\mu_i(o_i)` or, when the policy sees the GN embedding,
+:math:`\\mu_i(o_i, E_i)`; its output goes through TorchRL's ``TanhDelta``, which maps
+:math:`\\tanh` onto the action box ``[low, high]`` (``[0, 1]^5`` for mpe2).
+
+Example:
+    >>> import torch
+    >>> from tensordict import TensorDict
+    >>> from torchrl.data import Bounded
+    >>> spec = Bounded(torch.zeros(5), torch.ones(5), (5,))
+    >>> actor = make_actor("agents", obs_dim=18, action_spec=spec, n_agents=3, share_params=True)
+    >>> td = actor(TensorDict({("agents", "observation"): torch.randn(4, 3, 18)}, [4]))
+    >>> a = td["agents", "action"]
+    >>> a.shape, bool(((a >= 0) & (a <= 1)).all())
+    (torch.Size([4, 3, 5]), True)
+"""
+
+from __future__ import annotations
+
+import torch
+from tensordict.nn import TensorDictModule, TensorDictSequential
+from torch import Tensor, nn
+from torchrl.modules import MLP, MultiAgentMLP, ProbabilisticActor, TanhDelta
+
+from marl_gn import keys
+from marl_gn.modules import keys as mkeys
+
+
+class Concat(nn.Module):
+    """Concatenate its inputs along the last dimension (the feature dimension)."""
+
+    def forward(self, *xs: Tensor) -> Tensor:
+        return torch.cat(xs, dim=-1)
+
+
+def agent_mlp(
+    in_features: int,
+    out_features: int,
+    *,
+    n_agents: int,
+    share_params: bool,
+    centralized: bool = False,
+    num_cells: int = 64,
+    depth: int = 2,
+) -> nn.Module:
+    """One MLP per agent on ``[*B, N, in]`` (vectorized over agents, never a Python loop).
+
+    Shared, decentralized parameters use a plain TorchRL ``MLP`` on the last dimension, which works
+    for any number of agents (a GN policy can then be evaluated at another ``N``); otherwise
+    TorchRL's ``MultiAgentMLP`` (``vmap`` over stacked per-agent parameters).
+
+    Args:
+        in_features (int): Inputs per agent.
+        out_features (int): Outputs per agent.
+        n_agents (int): Number of agents ``N``.
+        share_params (bool): One set of weights for every agent.
+        centralized (bool, default False): Each agent's net sees every agent's input.
+        num_cells (int, default 64): Width of the hidden layers.
+        depth (int, default 2): Number of hidden layers.
+
+    Returns:
+        nn.Module: Maps ``[*B, N, in_features]`` to ``[*B, N, out_features]``.
+    """
+    if share_params and not centralized:
+        return MLP(
+            in_features=in_features,
+            out_features=out_features,
+            num_cells=num_cells,
+            depth=depth,
+            activation_class=nn.ReLU,
+        )
+    return MultiAgentMLP(
+        n_agent_inputs=in_features,
+        n_agent_outputs=out_features,
+        n_agents=n_agents,
+        centralized=centralized,
+        share_params=share_params,
+        num_cells=num_cells,
+        depth=depth,
+        activation_class=nn.ReLU,
+    )
+
+
+def agent_bounds(action_spec) -> tuple[Tensor, Tensor]:
+    """``(low, high)`` of one agent's action, ``[act]``, from a group's action leaf spec."""
+    low, high = action_spec.space.low, action_spec.space.high
+    return low.reshape(-1, low.shape[-1])[0], high.reshape(-1, high.shape[-1])[0]
+
+
+def make_actor(
+    group: str,
+    *,
+    obs_dim: int,
+    action_spec,
+    n_agents: int,
+    share_params: bool,
+    embedding_dim: int = 0,
+    num_cells: int = 64,
+    depth: int = 2,
+) -> TensorDictSequential:
+    """Deterministic actor of one group: per-agent MLP, then ``TanhDelta`` onto the bounds.
+
+    Args:
+        group (str): Group name, e.g. ``"agents"``.
+        obs_dim (int): Observation size per agent.
+        action_spec (Bounded): The group's action leaf spec (``env.action_spec[group, "action"]``).
+        n_agents (int): Agents in the group.
+        share_params (bool): One policy network for every agent of the group.
+        embedding_dim (int, default 0): Size of ``E_i`` read from ``(group, "embedding")``; ``0``
+            for a policy on ``o_i`` alone.
+        num_cells (int, default 64): Hidden width.
+        depth (int, default 2): Hidden layers.
+
+    Returns:
+        TensorDictSequential: Reads ``(group, "observation")`` (and ``(group, "embedding")``),
+        writes ``(group, "actor_param")`` and ``(group, "action")``.
+
+    Shapes:
+        - observation: ``[*B, N, obs_dim]``; embedding: ``[*B, N, embedding_dim]``
+        - action: ``[*B, N, act]`` within ``[low, high]``
+    """
+    obs_key = keys.group_key(group, keys.OBSERVATION)
+    param_key = keys.group_key(group, mkeys.ACTOR_PARAM)
+    low, high = agent_bounds(action_spec)
+    net = agent_mlp(
+        obs_dim + embedding_dim,
+        low.numel(),
+        n_agents=n_agents,
+        share_params=share_params,
+        num_cells=num_cells,
+        depth=depth,
+    )
+    steps: list[TensorDictModule] = []
+    if embedding_dim:
+        input_key = keys.group_key(group, mkeys.ACTOR_INPUT)
+        in_keys = [obs_key, keys.group_key(group, mkeys.EMBEDDING)]
+        steps.append(TensorDictModule(Concat(), in_keys=in_keys, out_keys=[input_key]))
+        obs_key = input_key
+    steps.append(TensorDictModule(net, in_keys=[obs_key], out_keys=[param_key]))
+    head = ProbabilisticActor(
+        TensorDictModule(nn.Identity(), in_keys=[param_key], out_keys=[param_key]),
+        in_keys={"param": param_key},
+        out_keys=[keys.group_key(group, keys.ACTION)],
+        distribution_class=TanhDelta,
+        distribution_kwargs={"low": low, "high": high},
+        return_log_prob=False,
+    )
+    return TensorDictSequential(*steps, head)

@@ -1,0 +1,176 @@
+r"""Critics with three views: one Q network per agent, three choices of what it sees.
+
+==============  ======================================================
+view            critic of agent ``i`` in group ``g`` sees
+==============  ======================================================
+``ddpg``        :math:`[o_i, a_i]`
+``maddpg``      :math:`[o_i, a_i, o_1, \dots, o_M, a_1, \dots, a_M]` (every group)
+``gn_maddpg``   :math:`[o_i, a_i, E_i]`, :math:`E` of fixed size ``H``
+==============  ======================================================
+
+The view only builds ``(g, "critic_input")``; the same per-agent MLP head maps it to
+``(g, "state_action_value")`` in every case. MADDPG's own ``[o_i, a_i]`` in front of the joint
+input makes a critic with shared parameters agent-specific. For ``gn_maddpg`` the critic holds the
+:class:`~marl_gn.modules.GNEmbedding`, so :math:`E` is recomputed from the replayed node states
+and hidden graph and the critic loss reaches the GN module.
+
+Example:
+    >>> import torch
+    >>> from tensordict import TensorDict
+    >>> critic = make_critic("maddpg", "agents", dims={"agents": (3, 18, 5)}, share_params=True)
+    >>> td = TensorDict({("agents", "observation"): torch.randn(7, 3, 18),
+    ...                  ("agents", "action"): torch.rand(7, 3, 5)}, [7])
+    >>> critic(td)["agents", "state_action_value"].shape
+    torch.Size([7, 3, 1])
+    >>> td["agents", "critic_input"].shape[-1]  # own 23 + all 3 * 23
+    92
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModule, TensorDictModuleBase, TensorDictSequential
+
+from marl_gn import keys
+from marl_gn.modules import keys as mkeys
+from marl_gn.modules.actor import agent_mlp
+from marl_gn.modules.embedding import GNEmbedding
+
+CRITIC_VIEWS = ("ddpg", "maddpg", "gn_maddpg")
+
+
+class CriticView(TensorDictModuleBase):
+    """Builds what agent ``i``'s critic sees, ``(group, "critic_input")``, for one view.
+
+    Args:
+        view (str): ``"ddpg"``, ``"maddpg"`` or ``"gn_maddpg"`` (see the module docstring).
+        group (str): The group whose critics these are.
+        groups (Sequence[str]): Every group, in order (the joint input of ``maddpg``).
+
+    Shapes:
+        - reads ``(h, "observation")`` ``[*B, N_h, obs_h]``, ``(h, "action")`` ``[*B, N_h, act_h]``
+          (``h = group`` or every group), ``(group, "embedding")`` ``[*B, N, H]`` (``gn_maddpg``)
+        - writes ``(group, "critic_input")``: ``[*B, N, D]``
+    """
+
+    def __init__(self, view: str, group: str, groups) -> None:
+        super().__init__()
+        if view not in CRITIC_VIEWS:
+            raise ValueError(
+                f"algorithm: unknown critic view {view!r}; choose one of {CRITIC_VIEWS}"
+            )
+        self.view, self.group, self.groups = view, group, list(groups)
+        own = [keys.group_key(group, keys.OBSERVATION), keys.group_key(group, keys.ACTION)]
+        if view == "maddpg":
+            joint = [
+                keys.group_key(h, leaf)
+                for h in self.groups
+                for leaf in (keys.OBSERVATION, keys.ACTION)
+            ]
+            self.in_keys = list(dict.fromkeys(own + joint))
+        elif view == "gn_maddpg":
+            self.in_keys = [*own, keys.group_key(group, mkeys.EMBEDDING)]
+        else:
+            self.in_keys = own
+        self.out_keys = [keys.group_key(group, mkeys.CRITIC_INPUT)]
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        obs = tensordict.get(keys.group_key(self.group, keys.OBSERVATION))
+        parts = [obs, tensordict.get(keys.group_key(self.group, keys.ACTION))]
+        if self.view == "gn_maddpg":
+            parts.append(tensordict.get(keys.group_key(self.group, mkeys.EMBEDDING)))
+        elif self.view == "maddpg":
+            joint = torch.cat(
+                [
+                    torch.cat(
+                        [tensordict.get((h, keys.OBSERVATION)), tensordict.get((h, keys.ACTION))],
+                        dim=-1,
+                    ).flatten(-2)
+                    for h in self.groups
+                ],
+                dim=-1,
+            )
+            parts.append(joint.unsqueeze(-2).expand(*obs.shape[:-1], joint.shape[-1]))
+        tensordict.set(self.out_keys[0], torch.cat(parts, dim=-1))
+        return tensordict
+
+
+def critic_input_size(
+    view: str, group: str, dims: Mapping[str, tuple[int, int, int]], embedding_dim: int = 0
+) -> int:
+    """Size ``D`` of ``(group, "critic_input")`` per agent.
+
+    Args:
+        view (str): The critic view.
+        group (str): The group.
+        dims (Mapping[str, tuple[int, int, int]]): ``(n_agents, obs_dim, act_dim)`` per group.
+        embedding_dim (int, default 0): ``H`` of the GN embedding (``gn_maddpg``).
+
+    Returns:
+        int: The input size per agent.
+    """
+    _, obs, act = dims[group]
+    size = obs + act
+    if view == "maddpg":
+        size += sum(n * (o + a) for n, o, a in dims.values())
+    elif view == "gn_maddpg":
+        size += embedding_dim
+    return size
+
+
+def make_critic(
+    view: str,
+    group: str,
+    *,
+    dims: Mapping[str, tuple[int, int, int]],
+    share_params: bool,
+    embedding: GNEmbedding | None = None,
+    num_cells: int = 64,
+    depth: int = 2,
+) -> TensorDictSequential:
+    """Q network of every agent of ``group`` under one view.
+
+    Args:
+        view (str): ``"ddpg"``, ``"maddpg"`` or ``"gn_maddpg"``.
+        group (str): The group.
+        dims (Mapping[str, tuple[int, int, int]]): ``(n_agents, obs_dim, act_dim)`` per group, in
+            group order.
+        share_params (bool): One Q network for every agent of the group.
+        embedding (GNEmbedding | None): The GN embedding, required for ``gn_maddpg``.
+        num_cells (int, default 64): Hidden width.
+        depth (int, default 2): Hidden layers.
+
+    Returns:
+        TensorDictSequential: Writes ``(group, "state_action_value")`` ``[*B, N, 1]``.
+
+    Raises:
+        ValueError: ``gn_maddpg`` without an embedding, or an unknown view.
+    """
+    view_module = CriticView(view, group, dims)
+    steps: list[TensorDictModuleBase] = []
+    embedding_dim = 0
+    if view == "gn_maddpg":
+        if embedding is None:
+            raise ValueError("algorithm: the gn_maddpg critic needs a GNEmbedding")
+        steps.append(embedding)
+        embedding_dim = embedding.hidden_size
+    head = agent_mlp(
+        critic_input_size(view, group, dims, embedding_dim),
+        1,
+        n_agents=dims[group][0],
+        share_params=share_params,
+        num_cells=num_cells,
+        depth=depth,
+    )
+    steps += [
+        view_module,
+        TensorDictModule(
+            head,
+            in_keys=view_module.out_keys,
+            out_keys=[keys.group_key(group, mkeys.STATE_ACTION_VALUE)],
+        ),
+    ]
+    return TensorDictSequential(*steps)

@@ -1,0 +1,27 @@
+"""TensorDict keys added by the modules layer, declared once (beside :mod:`marl_gn.keys`).
+
+Every entry is a per-agent leaf under its group, ``(group, LEAF)``; build the key with
+:func:`marl_gn.keys.group_key`::
+
+    (group, "embedding")           float32 [*B, N, H]   GN embedding E_i of each agent
+    (group, "gn_hidden")           float32 [*B, N, H]   hidden graph the GN module reads at t
+    ("next", group, "gn_hidden")   float32 [*B, N, H]   hidden graph it wrote at t (read at t+1)
+    (group, "actor_param")         float32 [*B, N, act] pre-tanh actor output
+    (group, "critic_input")        float32 [*B, N, D]   what agent i's critic sees (the view)
+    (group, "state_action_value")  float32 [*B, N, 1]   Q_i
+    (group, "td_error")            float32 [*B, N]      squared TD error of Q_i
+
+Example:
+    >>> from marl_gn import keys
+    >>> from marl_gn.modules.keys import EMBEDDING
+    >>> keys.group_key(keys.AGENTS, EMBEDDING)
+    ('agents', 'embedding')
+"""
+
+EMBEDDING = "embedding"
+GN_HIDDEN = "gn_hidden"
+ACTOR_PARAM = "actor_param"
+ACTOR_INPUT = "actor_input"
+CRITIC_INPUT = "critic_input"
+STATE_ACTION_VALUE = "state_action_value"
+TD_ERROR = "td_error"
