@@ -73,8 +73,8 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--k", type=int, default=8, help="neighbours per node in the k-NN row")
     parser.add_argument("--features", type=int, default=8, help="node in/out features F")
     parser.add_argument("--hidden", type=int, default=32, help="hidden width of phi_e and phi_v")
-    parser.add_argument("--repeats", type=int, default=10)
-    parser.add_argument("--warmup", type=int, default=3)
+    parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--warmup", type=int, default=2)
     parser.add_argument("--threads", type=int, default=0, help="torch threads (0: leave default)")
     parser.add_argument("--device", default="cpu")
     args = parser.parse_args(argv)
@@ -91,7 +91,7 @@ def main(argv: list[str] | None = None) -> None:
         f"device={device}, threads={torch.get_num_threads()}, median of {args.repeats}"
     )
     header = f"{'graph':>9} {'N':>4} {'E/graph':>8} {'pyg ms':>9} {'dense ms':>9} {'pyg/dense':>9}"
-    print(header + f" {'pyg us/kedge':>12} {'max |diff|':>10}")
+    print(header + f" {'pyg ns/edge':>12} {'max |diff|':>10}")
     for kind, n in rows:
         block = GNBlock(args.features, args.features, hidden_features=args.hidden).to(device)
         params = list(block.parameters())

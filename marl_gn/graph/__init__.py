@@ -4,7 +4,7 @@ Tensors in, tensors out: this package imports only torch and torch_geometric. Ev
 dense per-agent features ``x: [*B, N, F]`` with any leading batch shape. See ``docs/graph.md``.
 """
 
-from marl_gn.graph.batching import batch_edge_index, to_dense, to_flat
+from marl_gn.graph.batching import batch_edge_index, flatten_graph, to_dense, to_flat
 from marl_gn.graph.block import AGGREGATIONS, GNBlock, InteractionNetwork
 from marl_gn.graph.mlp import MLP, MLPModel
 from marl_gn.graph.module import GNModule
@@ -19,6 +19,7 @@ __all__ = [
     "MLPModel",
     "batch_edge_index",
     "edge_features",
+    "flatten_graph",
     "fully_connected",
     "knn_graph",
     "radius_graph",

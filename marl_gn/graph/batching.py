@@ -18,18 +18,19 @@ from torch import Tensor
 
 from marl_gn.graph.topology import fully_connected
 
-__all__ = ["batch_edge_index", "to_dense", "to_flat"]
+__all__ = ["batch_edge_index", "flatten_graph", "to_dense", "to_flat"]
 
 
 @lru_cache(maxsize=64)
 def _cached_fully_connected(
     num_nodes: int, num_graphs: int, device: torch.device
-) -> tuple[Tensor, Tensor]:
+) -> tuple[Tensor, Tensor, Tensor]:
     # Built outside inference mode: an inference tensor cannot be saved for a later backward pass.
     with torch.inference_mode(False), torch.no_grad():
         edge_index = _tile(fully_connected(num_nodes, device=device), num_nodes, num_graphs)
         batch = torch.arange(num_graphs, device=device).repeat_interleave(num_nodes)
-    return edge_index, batch
+        ptr = torch.arange(num_graphs * num_nodes + 1, device=device).mul_(num_nodes - 1)
+    return edge_index, batch, ptr
 
 
 def _tile(edge_index: Tensor, num_nodes: int, num_graphs: int) -> Tensor:
@@ -128,16 +129,35 @@ def to_flat(x: Tensor, edge_index: Tensor | None = None) -> tuple[Tensor, Tensor
         - **edge_index:** ``[2, E]`` or ``[*B, 2, E]``
         - **output:** ``([G * N, F], [2, G * E], [G * N])``
     """
+    flat, edge_index, batch, _ = flatten_graph(x, edge_index)
+    return flat, edge_index, batch
+
+
+def flatten_graph(
+    x: Tensor, edge_index: Tensor | None = None
+) -> tuple[Tensor, Tensor, Tensor, Tensor | None]:
+    """:func:`to_flat`, plus the CSR pointer ``ptr`` of the receivers when edges are sorted by
+    receiver in every graph (``None`` otherwise): the incoming edges of flat node ``i`` are
+    ``ptr[i]:ptr[i + 1]``, which lets the aggregation use a segment reduction instead of a scatter.
+    """
     if x.dim() < 2:
         raise ValueError(f"x must be dense node features [*B, N, F], got shape {tuple(x.shape)}")
     batch_shape, num_nodes = tuple(x.shape[:-2]), x.size(-2)
     num_graphs = math.prod(batch_shape)
+    flat = x.reshape(num_graphs * num_nodes, x.size(-1))
+    cached = _cached_fully_connected(num_nodes, num_graphs, x.device)
     if edge_index is None:
-        edge_index, batch = _cached_fully_connected(num_nodes, num_graphs, x.device)
-    else:
-        edge_index = batch_edge_index(edge_index.to(x.device), num_nodes, batch_shape)
-        batch = _cached_fully_connected(num_nodes, num_graphs, x.device)[1]
-    return x.reshape(num_graphs * num_nodes, x.size(-1)), edge_index, batch
+        return flat, *cached
+    edge_index = edge_index.to(x.device)
+    flat_edge_index = batch_edge_index(edge_index, num_nodes, batch_shape)
+    receivers = edge_index[..., 1, :]
+    ptr = None
+    if not torch.compiler.is_compiling() and bool(
+        (receivers[..., 1:] >= receivers[..., :-1]).all()
+    ):
+        counts = torch.bincount(flat_edge_index[1], minlength=flat.size(0))
+        ptr = torch.cat([counts.new_zeros(1), counts.cumsum(0)])
+    return flat, flat_edge_index, cached[1], ptr
 
 
 def to_dense(x: Tensor, batch_shape: Sequence[int], num_nodes: int) -> Tensor:

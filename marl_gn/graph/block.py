@@ -9,7 +9,7 @@ from torch import Tensor
 from torch_geometric.nn import MessagePassing
 from torch_geometric.utils import scatter
 
-from marl_gn.graph.batching import to_dense, to_flat
+from marl_gn.graph.batching import flatten_graph, to_dense
 from marl_gn.graph.mlp import MLP, _check_size
 
 __all__ = ["AGGREGATIONS", "GNBlock", "InteractionNetwork"]
@@ -156,7 +156,7 @@ class GNBlock(MessagePassing):
             )
         batch_shape, num_nodes = tuple(x.shape[:-2]), x.size(-2)
         num_graphs = math.prod(batch_shape)
-        flat_x, flat_edge_index, batch = to_flat(x, edge_index)
+        flat_x, flat_edge_index, batch, ptr = flatten_graph(x, edge_index)
         num_edges = flat_edge_index.size(1) // max(num_graphs, 1)
         if edge_attr is not None:
             if tuple(edge_attr.shape[:-1]) != (*batch_shape, num_edges):
@@ -173,7 +173,9 @@ class GNBlock(MessagePassing):
                     f"B={batch_shape}, got {tuple(u.shape)}"
                 )
             u = u.reshape(num_graphs, u.size(-1))
-        out, _, u_out = self.forward_flat(flat_x, flat_edge_index, edge_attr, u, batch, num_graphs)
+        out, _, u_out = self.forward_flat(
+            flat_x, flat_edge_index, edge_attr, u, batch, num_graphs, ptr=ptr
+        )
         out = to_dense(out, batch_shape, num_nodes)
         if u_out is None:
             return out
@@ -187,6 +189,8 @@ class GNBlock(MessagePassing):
         u: Tensor | None = None,
         batch: Tensor | None = None,
         num_graphs: int | None = None,
+        *,
+        ptr: Tensor | None = None,
     ) -> tuple[Tensor, Tensor, Tensor | None]:
         """Apply the block to a flat PyG batch (graphs may differ in size and edge count).
 
@@ -198,6 +202,9 @@ class GNBlock(MessagePassing):
             batch (LongTensor, optional): Graph of each node ``[num_nodes]``, ``None`` for one
                 graph.
             num_graphs (int, optional): Number of graphs. (default: ``batch.max() + 1``)
+            ptr (LongTensor, optional): Receiver CSR pointer ``[num_nodes + 1]`` when
+                ``edge_index`` is sorted by receiver (see :func:`~marl_gn.graph.flatten_graph`);
+                the aggregation then reduces segments instead of scattering. Same result.
 
         Returns:
             (Tensor, Tensor, Tensor or None): ``v'`` ``[num_nodes, F_out]``, ``e'``
@@ -213,7 +220,9 @@ class GNBlock(MessagePassing):
         u_node = None if u is None else u.index_select(0, batch)
         edge = self.edge_updater(edge_index, x=x, edge_attr=edge_attr, u=u_node)
         num_nodes = x.size(0)
-        out = self.propagate(edge_index, size=(num_nodes, num_nodes), x=x, e=edge, u=u_node)
+        out = self.propagate(
+            edge_index, size=(num_nodes, num_nodes), x=x, e=edge, u=u_node, receiver_ptr=ptr
+        )
         u_out = None
         if self.phi_u is not None:
             edge_batch = batch.index_select(0, edge_index[1])
@@ -236,6 +245,12 @@ class GNBlock(MessagePassing):
     def message(self, e: Tensor) -> Tensor:
         """The message along edge ``k`` is the updated edge :math:`e'_k` itself."""
         return e
+
+    def aggregate(
+        self, inputs: Tensor, index: Tensor, receiver_ptr: Tensor | None, dim_size: int | None
+    ) -> Tensor:
+        """:math:`\\bar{e}'_i = \\rho^{e \\to v}(\\{e'_k : r_k = i\\})`, by segments when sorted."""
+        return self.aggr_module(inputs, index, ptr=receiver_ptr, dim_size=dim_size, dim=0)
 
     def update(self, inputs: Tensor, x: Tensor, u: Tensor | None) -> Tensor:
         """Eq. 2: :math:`v'_i = \\phi^v(\\bar{e}'_i, v_i, u)`; ``inputs`` is :math:`\\bar{e}'_i`."""

@@ -7,7 +7,7 @@ import math
 import torch
 from torch import Tensor, nn
 
-from marl_gn.graph.batching import to_dense, to_flat
+from marl_gn.graph.batching import flatten_graph, to_dense
 from marl_gn.graph.block import GNBlock
 from marl_gn.graph.mlp import MLP, _check_size
 
@@ -137,7 +137,7 @@ class GNModule(nn.Module):
             )
         batch_shape, num_nodes = tuple(x.shape[:-2]), x.size(-2)
         num_graphs = math.prod(batch_shape)
-        z, edge_index, batch = to_flat(self.encoder(x), edge_index)
+        z, edge_index, batch, ptr = flatten_graph(self.encoder(x), edge_index)
         if edge_attr is not None:
             edge_attr = edge_attr.reshape(-1, edge_attr.size(-1))
             if edge_attr.size(0) != edge_index.size(1):
@@ -148,7 +148,7 @@ class GNModule(nn.Module):
         h = hidden.reshape(-1, self.hidden_size)
         for _ in range(self.num_steps):
             h, _, _ = self.core.forward_flat(
-                torch.cat([z, h], dim=-1), edge_index, edge_attr, None, batch, num_graphs
+                torch.cat([z, h], dim=-1), edge_index, edge_attr, None, batch, num_graphs, ptr=ptr
             )
         hidden = to_dense(h, batch_shape, num_nodes)
         return self.decoder(hidden), hidden

@@ -7,7 +7,15 @@ import math
 import pytest
 import torch
 
-from marl_gn.graph import GNBlock, batch_edge_index, fully_connected, knn_graph, to_dense, to_flat
+from marl_gn.graph import (
+    GNBlock,
+    batch_edge_index,
+    flatten_graph,
+    fully_connected,
+    knn_graph,
+    to_dense,
+    to_flat,
+)
 
 
 def test_round_trip_is_exact(num_nodes: int, batch_shape: tuple[int, ...]) -> None:
@@ -71,3 +79,12 @@ def test_cache_built_in_inference_mode_still_supports_backward() -> None:
         block(x)
     block(x.requires_grad_()).sum().backward()
     assert x.grad is not None
+
+
+def test_receiver_pointer_only_for_receiver_sorted_edges() -> None:
+    x = torch.zeros(2, 3, 1)
+    ptr = flatten_graph(x)[3]
+    assert ptr.tolist() == [0, 2, 4, 6, 8, 10, 12]
+    ptr = flatten_graph(x, torch.tensor([[1, 2, 0], [0, 0, 2]]))[3]
+    assert ptr.tolist() == [0, 2, 2, 3, 5, 5, 6]
+    assert flatten_graph(x, torch.tensor([[1, 0], [2, 1]]))[3] is None

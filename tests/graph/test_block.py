@@ -9,6 +9,7 @@ from marl_gn.graph import (
     GNBlock,
     InteractionNetwork,
     edge_features,
+    flatten_graph,
     fully_connected,
     knn_graph,
     radius_graph,
@@ -206,3 +207,14 @@ def test_repr_shows_structure() -> None:
     net = InteractionNetwork(4, 4)
     assert repr(net).startswith("InteractionNetwork(") and "phi_u" not in repr(net)
     assert isinstance(net, GNBlock) and net.aggr == "sum"
+
+
+@pytest.mark.parametrize("aggr", ["sum", "mean", "max"])
+def test_segment_aggregation_equals_scatter(aggr: str) -> None:
+    block = GNBlock(4, 5, hidden_features=16, aggr=aggr).double()
+    x = torch.randn(6, 5, 4, dtype=torch.float64)
+    flat, edge_index, batch, ptr = flatten_graph(x, knn_graph(torch.rand(6, 5, 2), k=3))
+    assert ptr is not None
+    with_ptr = block.forward_flat(flat, edge_index, batch=batch, num_graphs=6, ptr=ptr)[0]
+    without = block.forward_flat(flat, edge_index, batch=batch, num_graphs=6)[0]
+    assert torch.allclose(with_ptr, without, atol=1e-12)
