@@ -101,7 +101,10 @@ class MPEEnvBase(EnvBase):
             act[g] = Composite(
                 {
                     keys.ACTION: Bounded(
-                        low.expand(b, n, -1), high.expand(b, n, -1), (b, n, low.numel()), dev
+                        low=low.expand(b, n, -1),
+                        high=high.expand(b, n, -1),
+                        shape=(b, n, low.numel()),
+                        device=dev,
                     )
                 },
                 shape=(b, n),
@@ -127,12 +130,17 @@ class MPEEnvBase(EnvBase):
 
     # ----------------------------------------------------------------------------- hooks
     def _sim_reset(self, mask: Tensor) -> None:
+        """Reset the environments where ``mask`` (bool ``[B]``) is true."""
         raise NotImplementedError
 
     def _sim_step(self, actions: dict[str, Tensor]) -> tuple[Tensor, Tensor, Tensor]:
+        """Step with group actions ``[B, N, act]``; return rewards ``[B, A]``, terminated and
+        truncated ``[B]`` (``A``: all agents, simulator order)."""
         raise NotImplementedError
 
     def _sim_read(self) -> tuple[dict, Tensor, Tensor, Tensor, Tensor]:
+        """Current observations per group ``[B, N, obs]``, velocities and positions ``[B, A, 2]``,
+        landmark positions ``[B, L, 2]`` and goal landmark index ``[B]`` (-1: none)."""
         raise NotImplementedError
 
     # ----------------------------------------------------------------------------- TorchRL

@@ -1,6 +1,6 @@
 """make_env: the layout of specs and rollouts for every task and backend, and argument errors."""
 
-import builtins
+import sys
 
 import pytest
 import torch
@@ -127,13 +127,6 @@ def test_bad_arguments(kwargs, error, match):
 
 
 def test_missing_vmas_names_the_package(monkeypatch):
-    real_import = builtins.__import__
-
-    def fake_import(name, *args, **kwargs):
-        if name == "vmas" or name.startswith("vmas."):
-            raise ImportError("No module named 'vmas'")
-        return real_import(name, *args, **kwargs)
-
-    monkeypatch.setattr(builtins, "__import__", fake_import)
-    with pytest.raises(ImportError, match="vmas"):
+    monkeypatch.setitem(sys.modules, "vmas", None)  # what `import vmas` sees when it is absent
+    with pytest.raises(ImportError, match="'vmas'"):
         make_env("simple_spread", backend="vmas")
