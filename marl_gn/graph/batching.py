@@ -139,6 +139,19 @@ def flatten_graph(
     """:func:`to_flat`, plus the CSR pointer ``ptr`` of the receivers when edges are sorted by
     receiver in every graph (``None`` otherwise): the incoming edges of flat node ``i`` are
     ``ptr[i]:ptr[i + 1]``, which lets the aggregation use a segment reduction instead of a scatter.
+
+    The cached fully connected graph costs nothing here; a given ``edge_index`` is checked for
+    sortedness (one pass over its receivers).
+
+    Example:
+        >>> flat, edge_index, batch, ptr = flatten_graph(torch.zeros(2, 3, 1))
+        >>> ptr.tolist()  # every node receives N - 1 = 2 edges
+        [0, 2, 4, 6, 8, 10, 12]
+
+    Shapes:
+        - **x:** ``[*B, N, F]``
+        - **edge_index:** ``[2, E]`` or ``[*B, 2, E]``
+        - **output:** ``([G * N, F], [2, G * E], [G * N], [G * N + 1] or None)``
     """
     if x.dim() < 2:
         raise ValueError(f"x must be dense node features [*B, N, F], got shape {tuple(x.shape)}")

@@ -212,6 +212,11 @@ class GNBlock(MessagePassing):
             without a global update).
         """
         self._check_inputs(x, edge_attr, u)
+        if edge_attr is not None and edge_attr.size(0) != edge_index.size(1):
+            raise ValueError(
+                f"{self.__class__.__name__}: edge_attr has {edge_attr.size(0)} rows but "
+                f"edge_index has {edge_index.size(1)} edges"
+            )
         if batch is None:
             batch = x.new_zeros(x.size(0), dtype=torch.long)
             num_graphs = 1

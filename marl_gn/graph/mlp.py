@@ -44,7 +44,7 @@ class MLP(nn.Sequential):
     def __init__(
         self, in_features: int, out_features: int, *, hidden_features: int = 64, num_layers: int = 2
     ) -> None:
-        _check_size("in_features", in_features, minimum=0, owner="MLP")
+        _check_size("in_features", in_features, owner="MLP")
         _check_size("out_features", out_features, owner="MLP")
         _check_size("hidden_features", hidden_features, owner="MLP")
         _check_size("num_layers", num_layers, owner="MLP")

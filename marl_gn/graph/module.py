@@ -49,7 +49,7 @@ class GNModule(nn.Module):
     Example:
         >>> import torch
         >>> model = GNModule(in_features=4, out_features=4)
-        >>> x = torch.randn(25, 3, 4)  # 25 time steps would loop; here a batch of 25 graphs
+        >>> x = torch.randn(25, 3, 4)  # a batch of 25 graphs of 3 agents
         >>> out, hidden = model(x)  # hidden=None: start of an episode
         >>> out, hidden = model(x, hidden)
         >>> out.shape, hidden.shape  # hidden is the embedding E, one 8-vector per agent
