@@ -12,7 +12,9 @@ import re
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
+from marl_gn.config.control import ControlConfig
 from marl_gn.config.fields import setting
+from marl_gn.config.predict import PredictConfig
 
 TASKS = (
     "simple_spread",
@@ -107,9 +109,16 @@ class RecipeConfig:
     """Use deterministic algorithms in torch (slower; errors on ops that have none)."""
     device: str = setting("cpu", check=_check_device)
     """Torch device for models and, with VMAS, the simulator."""
+    threads: int | None = setting(1, ge=1)
+    """Torch intra-op CPU threads; null keeps torch's default (one per core). The models are
+    small, so one thread is usually fastest and leaves the other cores to the simulators."""
     env: EnvConfig = field(default_factory=EnvConfig)
     """The environment."""
     logger: LoggerConfig = field(default_factory=LoggerConfig)
     """Metric logging."""
     run: RunConfig = field(default_factory=RunConfig)
     """The run folder."""
+    control: ControlConfig = field(default_factory=ControlConfig)
+    """Training of the control algorithms (``marl-gn train``, ``marl-gn evaluate``)."""
+    predict: PredictConfig = field(default_factory=PredictConfig)
+    """Prediction tasks (``marl-gn predict``)."""

@@ -1,0 +1,147 @@
+"""Recipe settings of ``marl-gn train`` and ``evaluate``: the DDPG family (``marl_gn.control``).
+
+Defaults follow openai/maddpg for MPE: Adam lr 1e-2, gamma 0.95, batch 1024, tau 0.01, two hidden
+layers of 64, one update every 100 environment steps after 1024 * 25 warm-up steps, a replay
+buffer of 1e6 transitions and gradient clipping at 0.5. A *frame* is one step of one environment
+(all agents); ``updates_per_batch / frames_per_batch`` is the number of gradient updates per
+frame, which the run logs as ``train/updates_per_frame``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+from marl_gn.config.fields import setting
+
+
+@dataclass
+class NetworkConfig:
+    """Sizes of the actor and critic MLPs (every agent, every group)."""
+
+    num_cells: int = setting(64, ge=1)
+    """Width of each hidden layer."""
+    depth: int = setting(2, ge=1)
+    """Number of hidden layers."""
+
+
+@dataclass
+class EmbeddingConfig:
+    """The GN embedding E of ``algorithm: gn_maddpg`` (paper section 4.1)."""
+
+    mode: Literal["joint", "frozen", "finetune"] = "joint"
+    """``joint``: a new GN module trained through the critic loss (plus ``aux_weight``);
+    ``frozen``: loaded from ``checkpoint`` and kept fixed (the paper); ``finetune``: loaded, then
+    trained through the critic loss."""
+    checkpoint: str | None = None
+    """Predictor checkpoint (written by ``marl-gn predict``) holding a ``gn`` model on node states,
+    for ``frozen`` and ``finetune``."""
+    hidden_size: int = setting(8, ge=1)
+    """Size H of E_i, the GN module's hidden node state, for a new model (paper: 8)."""
+    hidden_features: int = setting(8, ge=1)
+    """Width of the GN module's MLPs for a new model (paper: 8)."""
+    num_steps: int = setting(1, ge=1)
+    """Message-passing steps per time step, for a new model."""
+    aux_weight: float = setting(0.0, ge=0)
+    """Weight of an auxiliary one-step state-prediction loss on replay data (the GN decoder
+    predicts the change of every node state), added to the critic loss; 0 turns it off."""
+
+
+@dataclass
+class ExplorationConfig:
+    """Noise added to the deterministic actions while collecting."""
+
+    kind: Literal["gaussian", "ou", "none"] = "gaussian"
+    """``gaussian``: additive Gaussian, sigma annealed linearly; ``ou``: Ornstein-Uhlenbeck."""
+    sigma_init: float = setting(0.3, gt=0)
+    """Initial noise scale, in action units (mpe2 actions lie in [0, 1])."""
+    sigma_end: float = setting(0.05, gt=0)
+    """Final noise scale; must not exceed ``sigma_init``."""
+    annealing_frames: int = setting(1_000_000, ge=1)
+    """Frames over which the scale goes from ``sigma_init`` to ``sigma_end``."""
+
+
+@dataclass
+class ReplayConfig:
+    """The replay buffer (TorchRL ``TensorDictReplayBuffer`` on a ``LazyTensorStorage``)."""
+
+    size: int = setting(1_000_000, ge=1)
+    """Capacity in transitions (frames); memory is taken at the first write."""
+    prioritized: bool = False
+    """Sample by TD error (``PrioritizedSampler``) instead of uniformly."""
+    alpha: float = setting(0.6, ge=0)
+    """Prioritized replay: priority exponent."""
+    beta: float = setting(0.4, ge=0)
+    """Prioritized replay: importance-weight exponent."""
+
+
+@dataclass
+class EvalConfig:
+    """Evaluation: the deterministic policy on fixed seeds, K episodes."""
+
+    every_frames: int = setting(50_000, ge=1)
+    """Evaluate after every this many frames (and at the end)."""
+    episodes: int = setting(20, ge=1)
+    """Episodes per evaluation (K), run as that many environments side by side."""
+    seed: int = setting(1_000_000, ge=0)
+    """Seed of the evaluation episodes: every evaluation sees the same starts."""
+
+
+@dataclass
+class CheckpointConfig:
+    """Training checkpoints (``checkpoint.pt`` in the run folder, written atomically)."""
+
+    every_frames: int = setting(100_000, ge=1)
+    """Write a checkpoint after every this many frames (and at the end, and on Ctrl-C)."""
+    save_buffer: bool = True
+    """Include the replay buffer, so that a resumed run continues exactly (larger files)."""
+
+
+@dataclass
+class ControlConfig:
+    """Multi-agent DDPG with one of three critic views (``marl-gn train``)."""
+
+    algorithm: Literal["ddpg", "maddpg", "gn_maddpg"] = "maddpg"
+    """What agent i's critic sees: ``ddpg`` (o_i, a_i), ``maddpg`` (every o and a), ``gn_maddpg``
+    (o_i, a_i, E_i)."""
+    policy_sees_embedding: bool = True
+    """``gn_maddpg``: the policy reads (o_i, E_i) as in the paper; false for o_i alone
+    (decentralized execution)."""
+    share_params: bool = False
+    """One actor and one critic network shared by the agents of a group (needed to evaluate a
+    policy at another number of agents)."""
+    network: NetworkConfig = field(default_factory=NetworkConfig)
+    """Actor and critic sizes."""
+    embedding: EmbeddingConfig = field(default_factory=EmbeddingConfig)
+    """The GN embedding (``gn_maddpg`` only)."""
+    exploration: ExplorationConfig = field(default_factory=ExplorationConfig)
+    """Exploration noise."""
+    replay: ReplayConfig = field(default_factory=ReplayConfig)
+    """Replay buffer."""
+    total_frames: int = setting(1_500_000, ge=1)
+    """Frames to collect in all (openai/maddpg: 60,000 episodes of 25 steps)."""
+    frames_per_batch: int = setting(100, ge=1)
+    """Frames collected between two rounds of updates; a multiple of ``env.num_envs *
+    env.max_steps`` (every batch holds whole episodes)."""
+    updates_per_batch: int = setting(1, ge=1)
+    """Gradient updates (of every group) after each batch once warm-up is over."""
+    batch_size: int = setting(1024, ge=1)
+    """Transitions per gradient update."""
+    warmup_frames: int = setting(25_600, ge=0)
+    """Frames collected before the first update."""
+    actor_lr: float = setting(1e-2, gt=0)
+    """Adam learning rate of the actors."""
+    critic_lr: float = setting(1e-2, gt=0)
+    """Adam learning rate of the critics (and of the GN module when it is trained)."""
+    gamma: float = setting(0.95, ge=0, le=1)
+    """Discount of the TD(0) target."""
+    tau: float = setting(0.01, gt=0, le=1)
+    """Soft target update: target <- (1 - tau) target + tau online, after every update."""
+    max_grad_norm: float = setting(0.5, gt=0)
+    """Gradient norm clip of actor and critic, separately."""
+    num_threads: int = setting(1, ge=1)
+    """CPU threads of torch (``torch.set_num_threads``); 1 is fastest for these small networks."""
+    eval: EvalConfig = field(default_factory=EvalConfig)
+    """Evaluation."""
+    checkpoint: CheckpointConfig = field(default_factory=CheckpointConfig)
+    """Checkpoints."""

@@ -1,0 +1,34 @@
+"""The DDPG family (DDPG, MADDPG, GN-MADDPG) as one TorchRL algorithm with three critic views.
+
+* :func:`build_algorithm` / :class:`MultiAgentDDPG`: actors, critics, targets and losses of every
+  group, from the recipe's ``control`` section.
+* :func:`train`: the training loop (``marl-gn train``); :func:`update_step`: one update.
+* :class:`Evaluator`: deterministic evaluation with the normalized score (``marl-gn evaluate``).
+* :func:`load_checkpoint` / :func:`save_checkpoint`: atomic, ``weights_only`` training checkpoints.
+
+See ``docs/control.md``.
+"""
+
+from marl_gn.control.algorithm import MultiAgentDDPG, build_algorithm, group_dims
+from marl_gn.control.builders import build_env, build_optimizers, build_replay_buffer, check_control
+from marl_gn.control.checkpoint import CHECKPOINT_FILE, load_checkpoint, save_checkpoint
+from marl_gn.control.evaluation import Evaluator
+from marl_gn.control.trainer import NonFiniteLossError, TrainResult, train, update_step
+
+__all__ = [
+    "CHECKPOINT_FILE",
+    "Evaluator",
+    "MultiAgentDDPG",
+    "NonFiniteLossError",
+    "TrainResult",
+    "build_algorithm",
+    "build_env",
+    "build_optimizers",
+    "build_replay_buffer",
+    "check_control",
+    "group_dims",
+    "load_checkpoint",
+    "save_checkpoint",
+    "train",
+    "update_step",
+]

@@ -1,0 +1,202 @@
+"""One multi-agent DDPG algorithm with three critic views: the learner object and its builder.
+
+:func:`build_algorithm` turns the ``control`` section of a recipe and an environment into a
+:class:`MultiAgentDDPG`: for every group an actor, a critic (view ``ddpg``, ``maddpg`` or
+``gn_maddpg``), a TorchRL ``DDPGLoss`` with target actor and critic, a ``SoftUpdate`` and an
+exploration module, plus the shared GN embedding for ``gn_maddpg``. Nothing else differs between
+the three algorithms.
+
+Example:
+    >>> from marl_gn.config import load_recipe
+    >>> from marl_gn.envs import make_env
+    >>> cfg = load_recipe({}, ["control.algorithm=gn_maddpg"]).control
+    >>> algo = build_algorithm(cfg, make_env("simple_spread", num_agents=3, num_envs=2, seed=0))
+    >>> algo.groups, algo.embedding.hidden_size
+    ({'agents': 3}, 8)
+"""
+
+from __future__ import annotations
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModule, TensorDictSequential
+from torch import Tensor, nn
+from torchrl.objectives import DDPGLoss, SoftUpdate, ValueEstimators
+
+from marl_gn import keys
+from marl_gn.config.control import ControlConfig
+from marl_gn.modules import GNEmbedding, build_gn_model, make_actor, make_critic, make_exploration
+from marl_gn.modules import keys as mkeys
+
+
+class Detach(nn.Module):
+    """``x.detach()``: the policy reads E without training the GN module."""
+
+    def forward(self, x: Tensor) -> Tensor:
+        return x.detach()
+
+
+class MultiAgentDDPG(nn.Module):
+    """Actors, critics, target networks, losses and noise of every group; one ``state_dict``.
+
+    Args:
+        groups (dict[str, int]): Group name to number of agents.
+        actors (dict[str, TensorDictSequential]): Per group, the actor on ``o_i`` (and ``E_i``).
+        losses (dict[str, DDPGLoss]): Per group, the loss holding actor, critic and targets.
+        explorations (dict[str, nn.Module]): Per group, the exploration noise.
+        embedding (GNEmbedding | None): The GN embedding of ``gn_maddpg``.
+        tau (float): Soft-update rate of the targets.
+
+    Attributes:
+        policy (TensorDictSequential): Deterministic policy of every group (embedding first).
+        collector_policy (TensorDictSequential): ``policy`` followed by the noise.
+    """
+
+    def __init__(
+        self,
+        groups: dict[str, int],
+        actors: dict[str, TensorDictSequential],
+        losses: dict[str, DDPGLoss],
+        explorations: dict[str, nn.Module],
+        embedding: GNEmbedding | None,
+        tau: float,
+    ) -> None:
+        super().__init__()
+        self.groups = dict(groups)
+        self.actors = nn.ModuleDict(actors)
+        self.losses = nn.ModuleDict(losses)
+        self.explorations = nn.ModuleDict(explorations)
+        self.embedding = embedding
+        self.updaters = {g: SoftUpdate(loss, tau=tau) for g, loss in losses.items()}
+        first = [embedding] if embedding is not None else []
+        self.policy = TensorDictSequential(*first, *actors.values())
+        self.collector_policy = TensorDictSequential(self.policy, *explorations.values())
+
+    def embedding_parameters(self) -> list[nn.Parameter]:
+        """Trainable parameters of the GN embedding (empty without one, or when frozen)."""
+        if self.embedding is None:
+            return []
+        return [p for p in self.embedding.parameters() if p.requires_grad]
+
+    def actor_parameters(self, group: str) -> list[nn.Parameter]:
+        """Trainable actor parameters of ``group`` (the GN embedding excluded)."""
+        return [p for p in self.actors[group].parameters() if p.requires_grad]
+
+    def critic_parameters(self, group: str) -> list[nn.Parameter]:
+        """Trainable critic parameters of ``group`` (the GN embedding excluded)."""
+        shared = {id(p) for p in self.embedding_parameters()}
+        params = self.losses[group].value_network_params.values(True, True)
+        return [p for p in params if p.requires_grad and id(p) not in shared]
+
+    def write_next_target_actions(self, batch: TensorDictBase) -> None:
+        """Target actions of every group at ``t + 1``, for critics that see other groups.
+
+        With one group the value estimator's target actor writes them; with several, a MADDPG
+        critic of group ``g`` also needs the target actions of the other groups.
+        """
+        nxt = batch.get(keys.NEXT)
+        with torch.no_grad():
+            for loss in self.losses.values():
+                with loss.target_actor_network_params.to_module(loss.actor_network):
+                    loss.actor_network(nxt)
+
+    def soft_update(self) -> None:
+        """Move every target network by ``tau`` towards its online network."""
+        for updater in self.updaters.values():
+            updater.step()
+
+    def step_exploration(self, steps: int = 1) -> None:
+        """Anneal every exploration module by ``steps``."""
+        for module in self.explorations.values():
+            module.step(steps)
+
+
+def group_dims(env) -> dict[str, tuple[int, int, int]]:
+    """``(n_agents, obs_dim, act_dim)`` of every group of ``env``, in group order."""
+    dims = {}
+    for g, idx in env.group_map.items():
+        obs = env.observation_spec[g, keys.OBSERVATION].shape[-1]
+        act = env.action_spec[g, keys.ACTION].shape[-1]
+        dims[g] = (len(idx), obs, act)
+    return dims
+
+
+def build_algorithm(cfg: ControlConfig, env) -> MultiAgentDDPG:
+    """Build the learner for ``cfg.algorithm`` on ``env``'s groups and specs.
+
+    Args:
+        cfg (ControlConfig): The recipe's ``control`` section.
+        env (EnvBase): An environment from :func:`marl_gn.envs.make_env` (only specs are read).
+
+    Returns:
+        MultiAgentDDPG: Untrained networks with targets equal to them.
+    """
+    dims = group_dims(env)
+    groups = {g: n for g, (n, _, _) in dims.items()}
+    gn = cfg.algorithm == "gn_maddpg"
+    embedding = None
+    if gn:
+        e = cfg.embedding
+        model = build_gn_model(
+            e.mode,
+            checkpoint=e.checkpoint,
+            hidden_size=e.hidden_size,
+            hidden_features=e.hidden_features,
+            num_steps=e.num_steps,
+        )
+        embedding = GNEmbedding(model, groups)
+    sees_e = gn and cfg.policy_sees_embedding
+    net = {"num_cells": cfg.network.num_cells, "depth": cfg.network.depth}
+    actors, losses, noise = {}, {}, {}
+    for g, (n, obs_dim, _) in dims.items():
+        leaf = env.action_spec[g, keys.ACTION]
+        actors[g] = make_actor(
+            g,
+            obs_dim=obs_dim,
+            action_spec=leaf,
+            n_agents=n,
+            share_params=cfg.share_params,
+            embedding_dim=embedding.hidden_size if sees_e else 0,
+            **net,
+        )
+        actor_net = actors[g]
+        if sees_e:
+            emb = keys.group_key(g, mkeys.EMBEDDING)
+            detach = TensorDictModule(Detach(), in_keys=[emb], out_keys=[emb])
+            actor_net = TensorDictSequential(embedding, detach, actors[g])
+        critic = make_critic(
+            cfg.algorithm,
+            g,
+            dims=dims,
+            share_params=cfg.share_params,
+            embedding=embedding,
+            **net,
+        )
+        # reduction="none": the loop reduces, with importance weights under prioritized replay
+        loss = DDPGLoss(
+            actor_net,
+            critic,
+            delay_actor=True,
+            delay_value=True,
+            reduction="none",
+            use_prioritized_weights=False,
+        )
+        loss.set_keys(
+            state_action_value=keys.group_key(g, mkeys.STATE_ACTION_VALUE),
+            reward=keys.group_key(g, keys.REWARD),
+            done=keys.group_key(g, keys.DONE),
+            terminated=keys.group_key(g, keys.TERMINATED),
+            priority=keys.group_key(g, mkeys.TD_ERROR),
+        )
+        loss.make_value_estimator(ValueEstimators.TD0, gamma=cfg.gamma)
+        losses[g] = loss
+        x = cfg.exploration
+        noise[g] = make_exploration(
+            x.kind,
+            env.action_spec,
+            g,
+            sigma_init=x.sigma_init,
+            sigma_end=x.sigma_end,
+            annealing_frames=max(1, x.annealing_frames // cfg.frames_per_batch),
+        )
+    return MultiAgentDDPG(groups, actors, losses, noise, embedding, cfg.tau)

@@ -1,0 +1,61 @@
+"""Tiny recipes and batches for the control tests (CPU, seconds each)."""
+
+import pytest
+import torch
+from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+from marl_gn.config import load_recipe
+from marl_gn.control.algorithm import build_algorithm
+from marl_gn.control.builders import build_env
+from marl_gn.envs import RandomPolicy
+from marl_gn.modules import gn_hidden_primer
+
+TINY = [
+    "env.num_envs=2",
+    "control.total_frames=300",
+    "control.frames_per_batch=50",
+    "control.warmup_frames=100",
+    "control.batch_size=32",
+    "control.replay.size=1000",
+    "control.network.num_cells=16",
+    "control.eval.every_frames=100",
+    "control.eval.episodes=2",
+    "control.checkpoint.every_frames=100",
+    "logger.console=false",
+]
+
+
+def tiny_recipe(*overrides):
+    """The quickstart recipe shrunk to a few seconds of training."""
+    return load_recipe("quickstart", [*TINY, *overrides])
+
+
+@pytest.fixture
+def tiny():
+    return tiny_recipe
+
+
+def random_batch(cfg, algo, frames=100):
+    """Transitions from the random policy, with the GN hidden graph when the algorithm has one."""
+    env = build_env(cfg)
+    if algo.embedding is not None:
+        env.append_transform(gn_hidden_primer(algo.groups, algo.embedding.hidden_size, 2))
+    policy = RandomPolicy(env.action_spec)
+    if algo.embedding is not None:
+        from tensordict.nn import TensorDictSequential
+
+        policy = TensorDictSequential(algo.embedding, policy)
+    with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):
+        td = env.rollout(frames // 2, policy, break_when_any_done=False)
+    return td.reshape(-1)
+
+
+@pytest.fixture
+def built():
+    def make(algorithm, *overrides):
+        torch.manual_seed(0)
+        cfg = tiny_recipe(f"control.algorithm={algorithm}", *overrides)
+        algo = build_algorithm(cfg.control, build_env(cfg))
+        return cfg, algo, random_batch(cfg, algo)
+
+    return make

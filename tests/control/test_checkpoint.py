@@ -1,0 +1,71 @@
+"""Checkpoints survive a kill during writing; random states and buffers round-trip."""
+
+import random
+import subprocess
+import sys
+import time
+
+import numpy as np
+import torch
+from tensordict import TensorDict
+
+from marl_gn.control.builders import build_replay_buffer
+from marl_gn.control.checkpoint import (
+    buffer_state,
+    load_buffer_state,
+    load_checkpoint,
+    rng_state,
+    save_checkpoint,
+    set_rng_state,
+)
+
+WRITER = """
+import sys, torch
+from marl_gn.control.checkpoint import save_checkpoint
+path, i = sys.argv[1], 0
+print("ready", flush=True)
+while True:
+    i += 1
+    save_checkpoint(path, {"counters": {"frames": i}, "w": torch.full((4_000_000,), float(i))})
+"""
+
+
+def test_a_kill_during_writing_leaves_a_whole_checkpoint(tmp_path):
+    path = tmp_path / "checkpoint.pt"
+    save_checkpoint(path, {"counters": {"frames": 0}, "w": torch.zeros(4_000_000)})
+    proc = subprocess.Popen(
+        [sys.executable, "-c", WRITER, str(path)], stdout=subprocess.PIPE, text=True
+    )
+    assert proc.stdout.readline().strip() == "ready"
+    time.sleep(1.5)  # several 16 MB writes in flight
+    proc.kill()
+    proc.wait()
+    state = load_checkpoint(path)  # the last complete one, never a torn file
+    assert torch.all(state["w"] == state["counters"]["frames"])
+
+
+def test_random_states_round_trip():
+    saved = rng_state()
+    a = (torch.rand(3), np.random.rand(3), random.random())
+    set_rng_state(saved)
+    b = (torch.rand(3), np.random.rand(3), random.random())
+    assert torch.equal(a[0], b[0]) and np.array_equal(a[1], b[1]) and a[2] == b[2]
+
+
+def test_prioritized_buffer_round_trips_with_its_priorities(tmp_path):
+    from marl_gn.config import load_recipe
+
+    cfg = load_recipe({}, ["control.replay.prioritized=true", "control.replay.size=2000"])
+    buffer = build_replay_buffer(cfg)
+    buffer.extend(TensorDict({"x": torch.arange(50.0)}, [50]))
+    buffer.update_priority(torch.arange(50), torch.linspace(0.1, 5.0, 50))
+    path = save_checkpoint(tmp_path / "c.pt", {"buffer": buffer_state(buffer)})
+    again = build_replay_buffer(cfg)
+    load_buffer_state(again, load_checkpoint(path)["buffer"])
+    np.random.seed(0)  # TorchRL's prioritized sampler draws from NumPy's global RNG
+    a = buffer.sample()
+    np.random.seed(0)
+    b = again.sample()
+    assert torch.equal(a["x"], b["x"]) and torch.allclose(
+        a["priority_weight"], b["priority_weight"]
+    )

@@ -1,0 +1,100 @@
+"""The training loop: exact resume, Ctrl-C, NaN stop, checkpoints that load with weights_only."""
+
+import os
+import signal
+
+import pytest
+import torch
+
+from marl_gn.config import RecipeError
+from marl_gn.control import trainer
+from marl_gn.control.checkpoint import CHECKPOINT_FILE, load_checkpoint
+from marl_gn.control.trainer import NonFiniteLossError, train
+from marl_gn.tools import read_metrics
+
+
+def _learning_curves(run_dir):
+    """Every logged metric except wall-clock ones."""
+    return {k: v for k, v in read_metrics(run_dir).items() if not k.startswith("time/")}
+
+
+class _Crash(Exception):
+    pass
+
+
+@pytest.mark.parametrize("algorithm", ["maddpg", "gn_maddpg"])
+def test_killed_and_resumed_run_gives_the_same_metrics(tiny, tmp_path, algorithm):
+    cfg = tiny(f"control.algorithm={algorithm}", "deterministic=true")
+    whole = train(cfg, tmp_path / "whole")
+
+    def crash(frames):
+        if frames == 250:  # after the checkpoint at 200 and a logged batch it does not cover
+            raise _Crash
+
+    with pytest.raises(_Crash):
+        train(cfg, tmp_path / "resumed", on_batch=crash)
+    assert load_checkpoint(tmp_path / "resumed" / CHECKPOINT_FILE)["counters"]["frames"] == 200
+    resumed = train(cfg, tmp_path / "resumed", resume=True)
+    assert (resumed.frames, resumed.updates) == (whole.frames, whole.updates) == (300, 5)
+    assert _learning_curves(tmp_path / "resumed") == _learning_curves(tmp_path / "whole")
+    assert resumed.final_eval == whole.final_eval
+
+
+def test_sigint_writes_a_checkpoint_and_stops_cleanly(tiny, tmp_path):
+    cfg = tiny()
+
+    def interrupt(frames):
+        if frames == 150:
+            os.kill(os.getpid(), signal.SIGINT)
+
+    result = train(cfg, tmp_path, on_batch=interrupt)
+    assert result.interrupted and result.frames == 150
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    assert load_checkpoint(tmp_path / CHECKPOINT_FILE)["counters"]["frames"] == 150
+    assert train(cfg, tmp_path, resume=True).frames == 300
+
+
+def test_nan_loss_stops_the_run_and_keeps_the_last_good_checkpoint(tiny, tmp_path, monkeypatch):
+    real = trainer.update_step
+    calls = []
+
+    def poisoned(algo, optimizers, batch, **kwargs):
+        calls.append(1)
+        if len(calls) > 2:  # updates at 100 and 150 frames are fine, the one at 200 is not
+            batch.get(("next", "agents", "reward"))[:] = float("inf")
+        return real(algo, optimizers, batch, **kwargs)
+
+    monkeypatch.setattr(trainer, "update_step", poisoned)
+    with pytest.raises(NonFiniteLossError, match="non-finite loss"):
+        train(tiny(), tmp_path)
+    assert load_checkpoint(tmp_path / CHECKPOINT_FILE)["counters"]["frames"] == 100
+
+
+@pytest.mark.parametrize("prioritized", [False, True])
+def test_checkpoint_loads_with_weights_only_and_holds_everything(tiny, tmp_path, prioritized):
+    cfg = tiny(f"control.replay.prioritized={str(prioritized).lower()}", "control.total_frames=150")
+    train(cfg, tmp_path)
+    state = torch.load(tmp_path / CHECKPOINT_FILE, weights_only=True)
+    assert set(state) >= {"algo", "optimizers", "counters", "rng", "wandb_id", "buffer"}
+    assert state["counters"]["frames"] == 150 and state["counters"]["updates"] == 2
+    assert any("target_value_network_params" in k for k in state["algo"])
+    assert any(k.endswith("sigma") for k in state["algo"])  # exploration annealing
+
+
+@pytest.mark.parametrize(
+    ("override", "key"),
+    [
+        ("control.frames_per_batch=60", "control.frames_per_batch"),
+        ("control.replay.size=10", "control.replay.size"),
+        ("control.exploration.sigma_end=0.9", "control.exploration.sigma_end"),
+    ],
+)
+def test_settings_that_do_not_fit_together_name_the_key(tiny, tmp_path, override, key):
+    with pytest.raises(RecipeError, match=key.replace(".", r"\.")):
+        train(tiny(override), tmp_path)
+
+
+def test_frozen_embedding_without_checkpoint_names_the_key(tiny, tmp_path):
+    cfg = tiny("control.algorithm=gn_maddpg", "control.embedding.mode=frozen")
+    with pytest.raises(RecipeError, match=r"control\.embedding\.checkpoint"):
+        train(cfg, tmp_path)

@@ -1,0 +1,76 @@
+"""One gradient update: the critic loss falls, targets move by tau, bad losses stop it."""
+
+import pytest
+import torch
+
+from marl_gn import keys
+from marl_gn.control.builders import build_optimizers
+from marl_gn.control.trainer import NonFiniteLossError, update_step
+
+ALGORITHMS = ["ddpg", "maddpg", "gn_maddpg"]
+
+
+def _critic_loss(algo, batch):
+    return sum(loss(batch.clone())["loss_value"].mean() for loss in algo.losses.values()).item()
+
+
+@pytest.mark.parametrize("algorithm", ALGORITHMS)
+def test_one_update_decreases_the_critic_loss_on_a_fixed_batch(built, algorithm):
+    cfg, algo, batch = built(algorithm, "control.critic_lr=0.001", "control.actor_lr=0.001")
+    optimizers = build_optimizers(cfg, algo)
+    before = _critic_loss(algo, batch)
+    update_step(algo, optimizers, batch.clone(), max_grad_norm=10.0)
+    assert _critic_loss(algo, batch) < before
+
+
+@pytest.mark.parametrize("algorithm", ALGORITHMS)
+def test_targets_move_by_tau_towards_the_online_networks(built, algorithm):
+    cfg, algo, batch = built(algorithm, "control.tau=0.1")
+    optimizers = build_optimizers(cfg, algo)
+    loss = algo.losses[keys.AGENTS]
+    pairs = [
+        (loss.value_network_params, loss.target_value_network_params),
+        (loss.actor_network_params, loss.target_actor_network_params),
+    ]
+    old_targets = [t.clone() for _, t in pairs]
+    update_step(algo, optimizers, batch.clone(), max_grad_norm=10.0)
+    for (online, target), old in zip(pairs, old_targets, strict=True):
+        online, target, old = (x.data.flatten_keys() for x in (online, target, old))
+        for name in target.keys(True, True):
+            assert torch.allclose(target[name], 0.9 * old[name] + 0.1 * online[name], atol=1e-6)
+        assert any(
+            not torch.equal(target[k], old[k]) for k in target.keys(True, True)
+        )  # they did move
+
+
+def test_actor_critic_and_gn_parameters_have_separate_optimizers(built):
+    cfg, algo, batch = built("gn_maddpg")
+    gn_before = [p.clone() for p in algo.embedding.parameters()]
+    actor = algo.actor_parameters(keys.AGENTS)
+    optimizers = build_optimizers(cfg, algo)
+    in_critic = {id(p) for g in optimizers["critic"].param_groups for p in g["params"]}
+    in_actor = {id(p) for g in optimizers["actor"].param_groups for p in g["params"]}
+    assert not in_actor & in_critic
+    assert {id(p) for p in actor} == in_actor
+    assert {id(p) for p in algo.embedding.parameters()} <= in_critic  # joint: trained by critic
+    update_step(algo, optimizers, batch.clone(), max_grad_norm=10.0)
+    assert any(
+        not torch.equal(a, b) for a, b in zip(gn_before, algo.embedding.parameters(), strict=True)
+    )
+
+
+def test_auxiliary_state_prediction_loss_is_reported(built):
+    cfg, algo, batch = built("gn_maddpg")
+    out = update_step(
+        algo, build_optimizers(cfg, algo), batch.clone(), max_grad_norm=1.0, aux_weight=1.0
+    )
+    assert out["train/loss_aux"] > 0
+
+
+def test_a_nan_loss_stops_before_any_parameter_changes(built):
+    cfg, algo, batch = built("maddpg")
+    batch[keys.NEXT, keys.AGENTS, keys.REWARD][0] = float("nan")
+    before = {k: v.clone() for k, v in algo.state_dict().items()}
+    with pytest.raises(NonFiniteLossError, match="train/loss_value=nan"):
+        update_step(algo, build_optimizers(cfg, algo), batch, max_grad_norm=1.0)
+    assert all(torch.equal(before[k], v) for k, v in algo.state_dict().items())
