@@ -8,3 +8,9 @@ os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
 os.environ.setdefault("MPLBACKEND", "Agg")
 os.environ.setdefault("WANDB_SILENT", "true")
 os.environ.pop("WANDB_API_KEY", None)
+
+import torch
+
+# The models under test are tiny: one intra-op thread is faster than two, and keeps a loaded
+# 2-core machine from thrashing (OpenMP threads spin while they wait for each other).
+torch.set_num_threads(1)

@@ -21,8 +21,9 @@ def marl_gn(*args, cwd=ROOT):
 def test_help_lists_only_working_subcommands():
     out = marl_gn("--help")
     assert out.returncode == 0
-    assert "show" in out.stdout and "recipes" in out.stdout
-    for missing in ("train", "predict", "evaluate", "plot"):
+    for present in ("show", "recipes", "predict"):
+        assert f"    {present} " in out.stdout
+    for missing in ("evaluate", "plot"):
         assert f"    {missing} " not in out.stdout
 
 

@@ -2,7 +2,7 @@
 
 from marl_gn.tools.metrics import MetricLogger, check_metric_name, read_metrics
 from marl_gn.tools.run_dir import create_run_dir, run_dir_for, setup_logging
-from marl_gn.tools.seeding import seed_everything
+from marl_gn.tools.seeding import seed_everything, setup_runtime
 from marl_gn.tools.wandb_mode import resolve_wandb_mode
 
 __all__ = [
@@ -14,4 +14,5 @@ __all__ = [
     "run_dir_for",
     "seed_everything",
     "setup_logging",
+    "setup_runtime",
 ]

@@ -39,3 +39,17 @@ def seed_everything(seed: int, *, deterministic: bool = False) -> torch.Generato
     torch.backends.cudnn.deterministic = deterministic
     torch.backends.cudnn.benchmark = False
     return torch.Generator().manual_seed(seed)
+
+
+def setup_runtime(config) -> torch.Generator:
+    """Apply a recipe's process-wide settings: ``seed``, ``deterministic`` and ``threads``.
+
+    Args:
+        config (RecipeConfig): the resolved recipe.
+
+    Returns:
+        The generator of :func:`seed_everything`.
+    """
+    if config.threads is not None:
+        torch.set_num_threads(config.threads)
+    return seed_everything(config.seed, deterministic=config.deterministic)

@@ -32,3 +32,18 @@ def test_deterministic_switch():
 def test_negative_seed():
     with pytest.raises(ValueError, match="seed must be >= 0"):
         seed_everything(-1)
+
+
+def test_setup_runtime_applies_threads_and_seed():
+    from marl_gn.config import load_recipe
+    from marl_gn.tools import setup_runtime
+
+    before = torch.get_num_threads()
+    try:
+        setup_runtime(load_recipe({"seed": 5, "threads": 1}))
+        assert torch.get_num_threads() == 1
+        a = torch.rand(())
+        setup_runtime(load_recipe({"seed": 5, "threads": 1}))
+        assert torch.equal(a, torch.rand(()))
+    finally:
+        torch.set_num_threads(before)

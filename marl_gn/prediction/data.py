@@ -1,0 +1,123 @@
+"""Trajectories for prediction: node states, actions and next node states, generated locally.
+
+Data come from :func:`marl_gn.envs.make_env` rollouts of Cooperative Navigation with a random
+policy, the scripted greedy expert, or any TensorDict policy, as a :class:`Trajectories` of
+dense tensors ``[E, T, N, F]`` (``E`` episodes of ``T`` steps, ``N`` agents). Training samples
+windows of ``W`` consecutive steps from them with one gather, never a Python loop over samples.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import torch
+from torch import Tensor
+
+from marl_gn import keys
+
+POLICIES = ("random", "greedy")
+
+
+@dataclass
+class Trajectories:
+    """Episodes of one task, as dense tensors.
+
+    Attributes:
+        state (Tensor): node states ``[vx, vy, x, y]`` at ``t``, ``[E, T, N, 4]``.
+        action (Tensor): actions taken at ``t``, ``[E, T, N, A]``.
+        next_state (Tensor): node states at ``t + 1``, ``[E, T, N, 4]``.
+        observation (Tensor): each agent's observation at ``t``, ``[E, T, N, O]``.
+    """
+
+    state: Tensor
+    action: Tensor
+    next_state: Tensor
+    observation: Tensor
+
+    @property
+    def num_episodes(self) -> int:
+        return self.state.shape[0]
+
+    @property
+    def num_steps(self) -> int:
+        return self.state.shape[1]
+
+    @property
+    def num_agents(self) -> int:
+        return self.state.shape[2]
+
+    def states_through_time(self) -> Tensor:
+        """``s_0 .. s_T`` of each episode, ``[E, T + 1, N, 4]``."""
+        return torch.cat([self.state[:, :1], self.next_state], dim=1)
+
+    def sample_windows(
+        self, batch_size: int, window: int, generator: torch.Generator | None = None
+    ):
+        """``batch_size`` random windows of ``window`` consecutive steps.
+
+        Returns:
+            A :class:`Trajectories` with ``E = batch_size`` and ``T = window``.
+        """
+        if not 1 <= window <= self.num_steps:
+            raise ValueError(f"window must be in [1, {self.num_steps}], got {window}")
+        episode = torch.randint(self.num_episodes, (batch_size, 1), generator=generator)
+        start = torch.randint(self.num_steps - window + 1, (batch_size, 1), generator=generator)
+        steps = start + torch.arange(window)
+        return Trajectories(
+            *(
+                t[episode, steps]
+                for t in (self.state, self.action, self.next_state, self.observation)
+            )
+        )
+
+    def permute_agents(self, perm: Tensor) -> Trajectories:
+        """The same episodes with the agents in order ``perm``."""
+        return Trajectories(
+            *(t[:, :, perm] for t in (self.state, self.action, self.next_state, self.observation))
+        )
+
+
+def make_data_policy(name: str, env) -> Callable:
+    """The TensorDict policy named ``name`` (``random`` or ``greedy``) for ``env``."""
+    from marl_gn.envs import GreedySpreadPolicy, RandomPolicy
+
+    if name == "random":
+        return RandomPolicy(env.action_spec)
+    if name == "greedy":
+        return GreedySpreadPolicy.for_env(env)
+    raise ValueError(f"policy: unknown data policy {name!r} (allowed: {', '.join(POLICIES)})")
+
+
+def collect_trajectories(env, policy: Callable, *, num_steps: int | None = None) -> Trajectories:
+    """Roll ``policy`` out in every sub-environment of ``env`` from a reset, for ``num_steps``.
+
+    Args:
+        env: a simple_spread environment from :func:`marl_gn.envs.make_env`, ``num_envs = E``.
+        policy (callable): a TensorDict policy writing ``("agents", "action")``.
+        num_steps (int, optional): steps per episode, at most ``env.max_steps`` (default).
+
+    Returns:
+        :class:`Trajectories` with ``E = env.num_envs`` episodes of ``num_steps`` steps.
+
+    Example:
+        >>> from marl_gn.envs import make_env
+        >>> env = make_env("simple_spread", num_agents=3, num_envs=2, max_steps=10, seed=0)
+        >>> data = collect_trajectories(env, make_data_policy("random", env))
+        >>> data.state.shape, data.action.shape
+        (torch.Size([2, 10, 3, 4]), torch.Size([2, 10, 3, 5]))
+        >>> bool((data.state[:, 1:] == data.next_state[:, :-1]).all())
+        True
+    """
+    num_steps = env.max_steps if num_steps is None else num_steps
+    if num_steps > env.max_steps:
+        raise ValueError(f"num_steps ({num_steps}) exceeds the episode length ({env.max_steps})")
+    with torch.no_grad():
+        td = env.rollout(num_steps, policy, break_when_any_done=False)
+    group = keys.AGENTS
+    return Trajectories(
+        state=td.get((group, keys.NODE_STATE)).float(),
+        action=td.get((group, keys.ACTION)).float(),
+        next_state=td.get((keys.NEXT, group, keys.NODE_STATE)).float(),
+        observation=td.get((group, keys.OBSERVATION)).float(),
+    )

@@ -1,0 +1,131 @@
+"""The prediction models, chosen by name: ``gn`` (GN module of Fig. 2), ``in``, ``mlp``.
+
+:class:`Predictor` gives the three one interface, ``out, hidden = predictor(x, hidden)``: the
+recurrent GN module carries its hidden graph, the Interaction Network and the MLP return
+``hidden=None``. Each is a :mod:`marl_gn.graph` model over dense ``[*B, N, F]`` node features.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from typing import Any
+
+import torch
+from torch import Tensor, nn
+
+from marl_gn.config.registry import Registry
+from marl_gn.prediction.rollout import StepFn
+
+MODEL_NAMES = ("gn", "in", "mlp")
+
+PREDICTOR_MODELS: Registry[Callable[..., nn.Module]] = Registry("model")
+
+
+def _graph_class(name: str) -> Callable[..., nn.Module]:
+    def build(**kwargs: Any) -> nn.Module:
+        import marl_gn.graph
+
+        return getattr(marl_gn.graph, name)(**kwargs)
+
+    build.__qualname__ = build.__name__ = name
+    return build
+
+
+PREDICTOR_MODELS.register("gn", _graph_class("GNModule"))
+PREDICTOR_MODELS.register("in", _graph_class("InteractionNetwork"))
+PREDICTOR_MODELS.register("mlp", _graph_class("MLPModel"))
+
+
+def model_kwargs(
+    name: str,
+    *,
+    num_agents: int,
+    in_features: int,
+    out_features: int,
+    hidden_size: int = 8,
+    num_layers: int = 2,
+    message_passing_steps: int = 1,
+    aggregation: str = "sum",
+) -> dict[str, Any]:
+    """Constructor arguments of model ``name`` for a prediction task (plain values, storable).
+
+    Example:
+        >>> model_kwargs("mlp", num_agents=3, in_features=9, out_features=4)["num_nodes"]
+        3
+    """
+    mlp = {"hidden_features": hidden_size, "num_layers": num_layers}
+    if name == "gn":
+        return {
+            "in_features": in_features,
+            "out_features": out_features,
+            "hidden_size": hidden_size,
+            "hidden_features": hidden_size,
+            "num_layers": num_layers,
+            "num_steps": message_passing_steps,
+            "aggr": aggregation,
+        }
+    if name == "in":
+        return {"in_features": in_features, "out_features": out_features, **mlp}
+    if name == "mlp":
+        return {
+            "num_nodes": num_agents,
+            "in_features": in_features,
+            "out_features": out_features,
+            **mlp,
+        }
+    raise ValueError(f"unknown model {name!r} (allowed: {', '.join(MODEL_NAMES)})")
+
+
+def build_model(name: str, kwargs: Mapping[str, Any]) -> nn.Module:
+    """Instantiate the model registered as ``name``."""
+    try:
+        factory = PREDICTOR_MODELS.get_or_raise(name)
+    except KeyError as err:
+        raise ValueError(err.args[0]) from None
+    return factory(**kwargs)
+
+
+class Predictor(nn.Module):
+    """A graph model behind the recurrent interface ``out, hidden = predictor(x, hidden)``.
+
+    Args:
+        name (str): ``gn``, ``in`` or ``mlp``.
+        kwargs (mapping): constructor arguments (:func:`model_kwargs`).
+
+    Example:
+        >>> p = Predictor("in", model_kwargs("in", num_agents=3, in_features=9, out_features=4))
+        >>> out, hidden = p(torch.zeros(5, 3, 9))
+        >>> out.shape, hidden
+        (torch.Size([5, 3, 4]), None)
+
+    Shapes:
+        - x: ``[*B, N, in_features]``; out: ``[*B, N, out_features]``
+    """
+
+    def __init__(self, name: str, kwargs: Mapping[str, Any]):
+        super().__init__()
+        self.name = name
+        self.kwargs = dict(kwargs)
+        self.net = build_model(name, self.kwargs)
+        self.recurrent = name == "gn"
+
+    def forward(self, x: Tensor, hidden: Any = None) -> tuple[Tensor, Any]:
+        if self.recurrent:
+            return self.net(x, hidden)
+        return self.net(x), None
+
+    def extra_repr(self) -> str:
+        return f"name={self.name!r}, recurrent={self.recurrent}"
+
+
+def state_step(predictor: Predictor, scale: Tensor) -> StepFn:
+    """Step function of a state predictor trained on ``(s_{t+1} - s_t) / scale``.
+
+    The model reads ``[s_t, a_t]`` per agent and predicts the scaled change of state.
+    """
+
+    def step(state: Tensor, action: Tensor, hidden: Any) -> tuple[Tensor, Any]:
+        out, hidden = predictor(torch.cat([state, action], dim=-1), hidden)
+        return state + out * scale, hidden
+
+    return step

@@ -1,0 +1,244 @@
+"""Training a predictor from a recipe: data, model, loop, evaluation, outputs (``marl-gn predict``).
+
+The loop follows the paper (section 5.2): Adam, batches of windows sampled from trajectories that
+are replaced by fresh ones every ``refresh_every`` iterations; a held-out set from its own seed
+measures one-step and rollout errors.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import torch
+from torch import Tensor
+from tqdm.auto import tqdm
+
+from marl_gn.config import RecipeConfig, RecipeError
+from marl_gn.prediction.checkpoint import save_predictor
+from marl_gn.prediction.data import Trajectories, collect_trajectories, make_data_policy
+from marl_gn.prediction.evaluate import (
+    action_metrics,
+    reference_models,
+    rollout_all,
+    state_metrics,
+)
+from marl_gn.prediction.models import Predictor, model_kwargs, state_step
+from marl_gn.prediction.report import write_outputs
+from marl_gn.prediction.rollout import HORIZONS
+from marl_gn.tools import MetricLogger
+
+log = logging.getLogger("marl_gn")
+
+PREDICTOR_FILE = "predictor.pt"
+
+
+@dataclass
+class PredictionSetup:
+    """What the recipe's prediction task reads and predicts (derived, never written back)."""
+
+    target: str
+    inputs: str
+    num_agents: int
+    in_features: int
+    out_features: int
+
+
+def check_recipe(cfg: RecipeConfig) -> None:
+    """Raise :class:`RecipeError` for settings that cannot go together."""
+    p = cfg.predict
+    if cfg.env.task != "simple_spread":
+        raise RecipeError("prediction runs on simple_spread only", key="env.task")
+    if p.horizon > cfg.env.max_steps:
+        raise RecipeError(
+            f"episodes of env.max_steps={cfg.env.max_steps} steps are shorter than the horizon "
+            f"{p.horizon}; set env.max_steps >= predict.horizon",
+            key="predict.horizon",
+        )
+    if p.window > cfg.env.max_steps:
+        raise RecipeError(f"must be <= env.max_steps={cfg.env.max_steps}", key="predict.window")
+    if p.target == "action" and p.policy == "random":
+        raise RecipeError(
+            "action prediction needs an expert policy (allowed: greedy)", key="predict.policy"
+        )
+
+
+def features(
+    setup: PredictionSetup, data: Trajectories, scale: Tensor | None
+) -> tuple[Tensor, Tensor]:
+    """Model inputs and targets of every step, ``[E, T, N, F]`` and ``[E, T, N, F_out]``."""
+    if setup.target == "state":
+        x = torch.cat([data.state, data.action], dim=-1)
+        return x, (data.next_state - data.state) / scale
+    x = data.state if setup.inputs == "node_state" else data.observation
+    return x, data.action
+
+
+def window_loss(predictor: Predictor, x: Tensor, y: Tensor) -> Tensor:
+    """Mean squared error over a batch of windows ``[B, W, N, F]``, hidden carried through."""
+    hidden, loss = None, x.new_zeros(())
+    for w in range(x.shape[1]):
+        out, hidden = predictor(x[:, w], hidden)
+        loss = loss + (out - y[:, w]).pow(2).mean()
+    return loss / x.shape[1]
+
+
+def _make_envs(cfg: RecipeConfig):
+    from marl_gn.envs import make_env
+
+    env = cfg.env
+    common = dict(
+        num_agents=env.num_agents,
+        backend=env.backend,
+        max_steps=env.max_steps,
+        device="cpu",
+        **env.task_kwargs,
+    )
+    train_env = make_env(
+        env.task, num_envs=cfg.predict.episodes_per_refresh, seed=cfg.seed, **common
+    )
+    eval_env = make_env(
+        env.task, num_envs=cfg.predict.eval_episodes, seed=cfg.predict.eval_seed, **common
+    )
+    return train_env, eval_env
+
+
+def train_predictor(cfg: RecipeConfig, run_dir: str | Path, logger: MetricLogger) -> dict[str, Any]:
+    """Train and evaluate the recipe's predictor; write its outputs to ``run_dir``.
+
+    Returns:
+        A summary: final metrics (plain floats) and the paths written.
+    """
+    check_recipe(cfg)
+    p, run_dir = cfg.predict, Path(run_dir)
+    start = time.perf_counter()
+    train_env, eval_env = _make_envs(cfg)
+    policy = make_data_policy(p.policy, train_env)
+    eval_policy = make_data_policy(p.policy, eval_env)
+    data = collect_trajectories(train_env, policy)
+    eval_data = collect_trajectories(eval_env, eval_policy, num_steps=p.horizon)
+    n, obs_dim, act_dim = data.num_agents, data.observation.shape[-1], data.action.shape[-1]
+    if p.target == "state":
+        in_features, out_features = 4 + act_dim, 4
+    else:
+        in_features, out_features = (4 if p.inputs == "node_state" else obs_dim), act_dim
+    setup = PredictionSetup(p.target, p.inputs, n, in_features, out_features)
+    scale = (data.next_state - data.state).std(dim=(0, 1, 2)).clamp_min(1e-6)
+    kwargs = model_kwargs(
+        p.model.name,
+        num_agents=n,
+        in_features=in_features,
+        out_features=out_features,
+        hidden_size=p.model.hidden_size,
+        num_layers=p.model.num_layers,
+        message_passing_steps=p.model.message_passing_steps,
+        aggregation=p.model.aggregation,
+    )
+    predictor = Predictor(p.model.name, kwargs)
+    optimizer = torch.optim.Adam(predictor.parameters(), lr=p.lr)
+    meta = {
+        "task": cfg.env.task,
+        "backend": cfg.env.backend,
+        "num_agents": n,
+        "target": p.target,
+        "inputs": p.inputs,
+        "scale": scale.tolist(),
+    }
+    log.info(
+        "predictor %s: %d parameters",
+        predictor.name,
+        sum(x.numel() for x in predictor.parameters()),
+    )
+    logger.log({"time/setup_s": time.perf_counter() - start}, step=0)
+
+    def evaluate(full: bool) -> dict[str, Any]:
+        predictor.eval()
+        if p.target == "state":
+            horizon = p.horizon if full else min(20, p.horizon)
+            out = state_metrics(
+                rollout_all(state_step(predictor, scale), eval_data, horizon), eval_data, horizon
+            )
+        else:
+            x, y = features(setup, eval_data, scale)
+            out = action_metrics(predictor, x, y)
+        predictor.train()
+        return out
+
+    generator = torch.Generator().manual_seed(cfg.seed)
+    bar = tqdm(range(1, p.iterations + 1), disable=not p.progress, desc="predict", unit="it")
+    running, last_log = 0.0, time.perf_counter()
+    for it in bar:
+        if it > 1 and (it - 1) % p.refresh_every == 0:
+            data = collect_trajectories(train_env, policy)
+        batch = data.sample_windows(p.batch_size, p.window, generator)
+        x, y = features(setup, batch, scale)
+        loss = window_loss(predictor, x, y)
+        if not torch.isfinite(loss):
+            raise FloatingPointError(f"prediction loss is {loss.item()} at iteration {it}")
+        optimizer.zero_grad()
+        loss.backward()
+        if p.grad_clip is not None:
+            torch.nn.utils.clip_grad_norm_(predictor.parameters(), p.grad_clip)
+        optimizer.step()
+        running += loss.item()
+        if it % p.log_every == 0 or it == p.iterations:
+            now = time.perf_counter()
+            count = p.log_every if it % p.log_every == 0 else it % p.log_every
+            metrics = {
+                "predict/train_loss": running / count,
+                "time/iterations_per_s": count / (now - last_log),
+            }
+            running, last_log = 0.0, now
+            logger.log(metrics, step=it)
+            bar.set_postfix(loss=f"{metrics['predict/train_loss']:.4g}")
+        if it % p.eval_every == 0 and it != p.iterations:
+            logger.log(_scalars(evaluate(full=False)), step=it)
+        if it % p.checkpoint_every == 0:
+            save_predictor(
+                run_dir / PREDICTOR_FILE,
+                predictor.net,
+                model_name=predictor.name,
+                model_kwargs=kwargs,
+                meta={**meta, "iterations": it},
+            )
+    bar.close()
+
+    final = evaluate(full=True)
+    logger.log(_scalars(final), step=p.iterations)
+    path = save_predictor(
+        run_dir / PREDICTOR_FILE,
+        predictor.net,
+        model_name=predictor.name,
+        model_kwargs=kwargs,
+        meta={**meta, "iterations": p.iterations},
+    )
+    summary: dict[str, Any] = {"predictor": str(path), "metrics": _scalars(final)}
+    if p.target == "state":
+        predictor.eval()
+        models = {predictor.name: state_step(predictor, scale), **reference_models(cfg.env.backend)}
+        rollouts = {name: rollout_all(fn, eval_data, p.horizon) for name, fn in models.items()}
+        errors = {name: state_metrics(r, eval_data, p.horizon) for name, r in rollouts.items()}
+        summary["outputs"] = write_outputs(run_dir, eval_data, rollouts, errors, p.horizon)
+        for name in reference_models(cfg.env.backend):
+            logger.log(
+                _scalars(errors[name], prefix=f"predict/baseline/{name}/"), step=p.iterations
+            )
+    logger.log({"time/total_s": time.perf_counter() - start}, step=p.iterations)
+    logger.set_summary(summary["metrics"])
+    return summary
+
+
+def _scalars(metrics: dict[str, Any], prefix: str = "predict/") -> dict[str, float]:
+    """Flatten evaluation results to metric names: per-horizon tensors at the report horizons."""
+    out = {}
+    for name, value in metrics.items():
+        if isinstance(value, Tensor) and value.dim() == 1:
+            for h in HORIZONS:
+                if h <= value.numel():
+                    out[f"{prefix}{name}_h{h}"] = float(value[h - 1])
+        else:
+            out[f"{prefix}{name}"] = float(value)
+    return out

@@ -1,0 +1,6 @@
+# Next-state prediction with an Interaction Network (paper section 5.3, Fig. 7, right column).
+extends: predict_state_gn
+predict:
+  model:
+    name: in
+  window: 1               # not recurrent: single steps

@@ -1,0 +1,6 @@
+# Next-state prediction with the MLP baseline over all agents (paper Fig. 7, left column).
+extends: predict_state_gn
+predict:
+  model:
+    name: mlp
+  window: 1

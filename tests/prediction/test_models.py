@@ -1,0 +1,56 @@
+import pytest
+import torch
+
+from marl_gn.prediction.models import (
+    MODEL_NAMES,
+    PREDICTOR_MODELS,
+    Predictor,
+    model_kwargs,
+    state_step,
+)
+from marl_gn.prediction.rollout import rollout
+
+
+def make(name, n, in_features=9, out_features=4):
+    torch.manual_seed(0)
+    kwargs = model_kwargs(name, num_agents=n, in_features=in_features, out_features=out_features)
+    return Predictor(name, kwargs).double()
+
+
+def test_registry_and_recipe_choices_agree():
+    from typing import get_args, get_type_hints
+
+    from marl_gn.config.predict import PredictModelConfig
+
+    assert set(get_args(get_type_hints(PredictModelConfig)["name"])) == set(PREDICTOR_MODELS)
+    assert set(MODEL_NAMES) == set(PREDICTOR_MODELS)
+
+
+@pytest.mark.parametrize("name", MODEL_NAMES)
+def test_interface_and_recurrence(name):
+    p = make(name, 3)
+    out, hidden = p(torch.zeros(2, 5, 3, 9, dtype=torch.float64))
+    assert out.shape == (2, 5, 3, 4)
+    assert (hidden is not None) == (name == "gn") == p.recurrent
+
+
+@pytest.mark.parametrize("n", [3, 10])
+@pytest.mark.parametrize("name", MODEL_NAMES)
+def test_permuting_agents_permutes_graph_predictions_but_not_the_mlps(spread_data, name, n):
+    data = spread_data[n]
+    states = data.states_through_time()[:, :11].double()
+    actions = data.action[:, :10].double()
+    perm = torch.roll(torch.arange(n), 1)
+    step = state_step(make(name, n), torch.full((4,), 0.1, dtype=torch.float64))
+    with torch.no_grad():
+        base = rollout(step, states, actions, protocol="recursive")
+        permuted = rollout(step, states[:, :, perm], actions[:, :, perm], protocol="recursive")
+    same = torch.allclose(permuted, base[:, :, perm], atol=1e-10)
+    assert same == (name != "mlp")
+
+
+def test_unknown_model():
+    with pytest.raises(ValueError, match="unknown model 'cnn'"):
+        model_kwargs("cnn", num_agents=3, in_features=9, out_features=4)
+    with pytest.raises(ValueError, match=r"unknown model 'cnn' \(allowed: gn, in, mlp\)"):
+        Predictor("cnn", {})

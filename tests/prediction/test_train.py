@@ -1,0 +1,97 @@
+import pytest
+import torch
+
+from marl_gn.config import LoggerConfig, RecipeError, load_recipe
+from marl_gn.prediction.checkpoint import load_predictor
+from marl_gn.prediction.train import PREDICTOR_FILE, train_predictor
+from marl_gn.tools import MetricLogger, read_metrics
+
+TINY = [
+    "env.max_steps=25",
+    "predict.horizon=20",
+    "predict.episodes_per_refresh=8",
+    "predict.refresh_every=200",
+    "predict.eval_episodes=8",
+    "predict.eval_every=200",
+    "predict.progress=false",
+]
+
+
+def run(tmp_path, recipe, *overrides):
+    cfg = load_recipe(recipe, [*TINY, *overrides])
+    torch.manual_seed(cfg.seed)
+    with MetricLogger(tmp_path, LoggerConfig(console=False), name="t") as logger:
+        summary = train_predictor(cfg, tmp_path, logger)
+    return summary, read_metrics(tmp_path)
+
+
+@pytest.mark.parametrize(("name", "iterations", "window"), [("in", 400, 1), ("gn", 300, 8)])
+def test_brief_training_beats_constant_baselines_on_held_out_one_step_error(
+    tmp_path, name, iterations, window
+):
+    summary, metrics = run(
+        tmp_path,
+        "predict_state_gn",
+        f"predict.model.name={name}",
+        f"predict.iterations={iterations}",
+        f"predict.window={window}",
+    )
+    learnt = summary["metrics"]["predict/one_step_mse"]
+    for baseline in ("constant_state", "constant_velocity"):
+        assert learnt < metrics[f"predict/baseline/{baseline}/one_step_mse"][0][1]
+    assert metrics["predict/baseline/exact_physics/one_step_mse"][0][1] < 1e-10
+    loss = [v for _, v in metrics["predict/train_loss"]]
+    assert loss[-1] < loss[0]
+    for file in ("errors.md", "errors.csv", "rollouts.pt", "rollout_x.png", "horizon_errors.png"):
+        assert (tmp_path / file).stat().st_size > 0
+    table = (tmp_path / "errors.md").read_text()
+    assert "| model | protocol | h1 | h5 | h20 |" in table
+    for row in (f"| {name} | recursive |", "| constant_velocity | given_velocity |"):
+        assert row in table
+
+
+def test_saved_predictor_rebuilds_with_its_metadata(tmp_path):
+    run(tmp_path, "predict_state_gn", "predict.iterations=20")
+    model, info = load_predictor(tmp_path / PREDICTOR_FILE)
+    assert info["model_name"] == "gn" and info["meta"]["num_agents"] == 3
+    assert info["meta"]["target"] == "state" and len(info["meta"]["scale"]) == 4
+    out, hidden = model(torch.zeros(5, 3, 9))
+    assert out.shape == (5, 3, 4) and hidden.shape == (5, 3, 8)
+
+
+@pytest.mark.parametrize("inputs", ["node_state", "observation"])
+def test_action_prediction_learns_the_expert(tmp_path, inputs):
+    summary, metrics = run(
+        tmp_path,
+        "predict_action_gn",
+        f"predict.inputs={inputs}",
+        "predict.iterations=400",
+        "predict.window=2",
+        "predict.model.name=in",
+        "predict.model.hidden_size=32",
+        "predict.refresh_every=50",
+    )
+    final = summary["metrics"]
+    assert 0.0 <= final["predict/direction_agreement"] <= 1.0
+    loss = [v for _, v in metrics["predict/train_loss"]]
+    assert loss[-1] < loss[0]
+    if inputs == "observation":  # with the landmarks in view the expert is learnable
+        assert final["predict/action_mse"] < 0.9 * final["predict/mean_action_mse"]
+
+
+@pytest.mark.parametrize(
+    ("overrides", "key"),
+    [
+        (["env.task=simple_tag"], "env.task"),
+        (["predict.horizon=100", "env.max_steps=50"], "predict.horizon"),
+        (["predict.window=30", "env.max_steps=25", "predict.horizon=20"], "predict.window"),
+        (["predict.target=action", "predict.policy=random"], "predict.policy"),
+    ],
+)
+def test_settings_that_cannot_go_together(tmp_path, overrides, key):
+    from marl_gn.prediction.train import check_recipe
+
+    cfg = load_recipe("predict_state_gn", overrides)
+    with pytest.raises(RecipeError) as info:
+        check_recipe(cfg)
+    assert info.value.key == key
