@@ -91,7 +91,7 @@ def main(argv: list[str] | None = None) -> None:
         f"device={device}, threads={torch.get_num_threads()}, median of {args.repeats}"
     )
     header = f"{'graph':>9} {'N':>4} {'E/graph':>8} {'pyg ms':>9} {'dense ms':>9} {'pyg/dense':>9}"
-    print(header + f" {'pyg ns/edge':>12} {'max |diff|':>10}")
+    print(header + f" {'pyg ns/edge':>11} {'dense ns/pair':>13} {'max |diff|':>10}")
     for kind, n in rows:
         block = GNBlock(args.features, args.features, hidden_features=args.hidden).to(device)
         params = list(block.parameters())
@@ -113,7 +113,8 @@ def main(argv: list[str] | None = None) -> None:
         label = "full" if kind == "full" else f"knn k={args.k}"
         print(
             f"{label:>9} {n:>4} {edges:>8} {t_pyg * 1e3:>9.2f} {t_dense * 1e3:>9.2f} "
-            f"{t_pyg / t_dense:>9.2f} {t_pyg * 1e9 / (args.batch * edges):>12.2f} {diff:>10.1e}"
+            f"{t_pyg / t_dense:>9.2f} {t_pyg * 1e9 / (args.batch * edges):>11.0f} "
+            f"{t_dense * 1e9 / (args.batch * n * n):>13.0f} {diff:>10.1e}"
         )
 
 

@@ -52,7 +52,7 @@ class MLP(nn.Sequential):
         layers: list[nn.Module] = []
         for i, (fan_in, fan_out) in enumerate(itertools.pairwise(sizes)):
             if i > 0:
-                layers.append(nn.ReLU())
+                layers.append(nn.ReLU(inplace=True))  # on a fresh Linear output: safe, less memory
             layers.append(nn.Linear(fan_in, fan_out))
         super().__init__(*layers)
         self.sizes = sizes
