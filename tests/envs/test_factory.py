@@ -130,3 +130,26 @@ def test_missing_vmas_names_the_package(monkeypatch):
     monkeypatch.setitem(sys.modules, "vmas", None)  # what `import vmas` sees when it is absent
     with pytest.raises(ImportError, match="'vmas'"):
         make_env("simple_spread", backend="vmas")
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_collector_runs_with_auto_resets(backend):
+    from torchrl.collectors import Collector
+
+    from marl_gn.envs import RandomPolicy
+
+    env = make_env("simple_spread", backend=backend, num_envs=2, max_steps=5, seed=0)
+    collector = Collector(
+        env,
+        RandomPolicy(env.action_spec),
+        frames_per_batch=24,
+        total_frames=24,
+        auto_register_policy_transforms=False,
+    )
+    batch = next(iter(collector))
+    collector.shutdown()
+    assert batch.batch_size == (2, 12)
+    done = batch["next", "done"].squeeze(-1)
+    assert done.sum() == 4  # two episodes of 5 steps per env
+    # episode_reward restarts after every reset
+    assert (batch["agents", "episode_reward"][:, 5] == 0).all()
