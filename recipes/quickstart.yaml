@@ -1,4 +1,25 @@
-# Quickstart: Cooperative Navigation (simple_spread) with 3 agents, a few minutes on a laptop CPU.
+# Quickstart: GN-MADDPG on Cooperative Navigation (simple_spread) with 3 agents, about 10 minutes
+# on 2 CPU cores (`make train`). Each critic sees its own observation and action and the GN
+# embedding E_i of all agents' node states; the GN module is trained with the critics.
+# Compared with the openai/maddpg settings (recipes/gn_maddpg_spread.yaml) it collects from 8
+# environments at once and makes 4x more updates per frame, so it learns in fewer frames.
 extends: base
 env:
   num_agents: 3
+  num_envs: 8
+control:
+  algorithm: gn_maddpg
+  share_params: true
+  policy_sees_embedding: true
+  embedding: {mode: joint, hidden_size: 8}
+  total_frames: 200000
+  frames_per_batch: 200
+  updates_per_batch: 8
+  batch_size: 512
+  warmup_frames: 5000
+  actor_lr: 0.01
+  critic_lr: 0.01
+  replay: {size: 200000}
+  exploration: {kind: gaussian, sigma_init: 0.3, sigma_end: 0.05, annealing_frames: 150000}
+  eval: {every_frames: 20000, episodes: 20}
+  checkpoint: {every_frames: 50000}

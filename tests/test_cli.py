@@ -21,9 +21,9 @@ def marl_gn(*args, cwd=ROOT):
 def test_help_lists_only_working_subcommands():
     out = marl_gn("--help")
     assert out.returncode == 0
-    for present in ("show", "recipes", "predict"):
+    for present in ("show", "recipes", "predict", "train", "evaluate"):
         assert f"    {present} " in out.stdout
-    for missing in ("evaluate", "plot"):
+    for missing in ("plot",):
         assert f"    {missing} " not in out.stdout
 
 
@@ -102,7 +102,12 @@ def test_recipe_found_from_another_working_directory(tmp_path):
     assert yaml.safe_load(out.stdout)["name"] == "quickstart"
 
 
-def test_make_train_says_training_is_not_available_yet():
-    out = subprocess.run(["make", "-s", "train"], capture_output=True, text=True, cwd=ROOT)
-    assert out.returncode != 0
-    assert "not available yet" in out.stdout
+def test_make_train_runs_the_train_command_on_the_recipe():
+    out = subprocess.run(
+        ["make", "-n", "train", "RECIPE=recipes/ddpg_spread.yaml"],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+    )
+    assert out.returncode == 0, out.stderr
+    assert "marl-gn train recipes/ddpg_spread.yaml" in out.stdout

@@ -10,4 +10,6 @@ COMMAND_MODULES = (
     "marl_gn.commands.show",
     "marl_gn.commands.recipes",
     "marl_gn.commands.predict",
+    "marl_gn.commands.train",
+    "marl_gn.commands.evaluate",
 )

@@ -139,8 +139,8 @@ class ControlConfig:
     """Soft target update: target <- (1 - tau) target + tau online, after every update."""
     max_grad_norm: float = setting(0.5, gt=0)
     """Gradient norm clip of actor and critic, separately."""
-    num_threads: int = setting(1, ge=1)
-    """CPU threads of torch (``torch.set_num_threads``); 1 is fastest for these small networks."""
+    log_every_frames: int = setting(5_000, ge=1)
+    """Log the training metrics (losses, episode return, speed) after every this many frames."""
     eval: EvalConfig = field(default_factory=EvalConfig)
     """Evaluation."""
     checkpoint: CheckpointConfig = field(default_factory=CheckpointConfig)

@@ -45,7 +45,7 @@ from marl_gn.control.checkpoint import (
 )
 from marl_gn.control.evaluation import Evaluator
 from marl_gn.modules import gn_hidden_primer
-from marl_gn.tools import MetricLogger, seed_everything
+from marl_gn.tools import MetricLogger, setup_runtime
 
 log = logging.getLogger("marl_gn")
 PRIORITY_WEIGHT = "priority_weight"  # written by TorchRL's prioritized replay buffer
@@ -205,8 +205,7 @@ def train(
     """
     check_control(cfg)
     c, run_dir = cfg.control, Path(run_dir)
-    seed_everything(cfg.seed, deterministic=cfg.deterministic)
-    torch.set_num_threads(c.num_threads)
+    setup_runtime(cfg)  # seed, deterministic, threads
     env = build_env(cfg, init_tracker=c.exploration.kind == "ou")
     algo = build_algorithm(c, env)
     hidden = algo.embedding.hidden_size if algo.embedding is not None else None
@@ -303,10 +302,12 @@ def train(
                 }
             )
             done = frames >= c.total_frames
-            if _crossed(frames, batch.numel(), c.eval.every_frames) or done:
+            evaluate = _crossed(frames, batch.numel(), c.eval.every_frames) or done
+            if evaluate:
                 result.final_eval = evaluator.evaluate(algo.policy)
                 metrics.update(result.final_eval)
-            logger.log(metrics, step=frames)
+            if evaluate or _crossed(frames, batch.numel(), c.log_every_frames):
+                logger.log(metrics, step=frames)
             if on_batch is not None:
                 on_batch(frames)
             if reseed:

@@ -21,6 +21,7 @@ TINY = [
     "control.eval.every_frames=100",
     "control.eval.episodes=2",
     "control.checkpoint.every_frames=100",
+    "control.log_every_frames=50",
     "logger.console=false",
 ]
 

@@ -1,0 +1,105 @@
+"""``marl-gn evaluate RUN_DIR [--episodes K] [--num-agents N]``: evaluate a trained policy.
+
+Loads the run's recipe and checkpoint, runs the deterministic policy for K episodes on the fixed
+evaluation seeds and prints the mean per-agent return, the task metrics and (simple_spread) the
+normalized score. ``--num-agents`` evaluates at another N a policy whose parameters and inputs do
+not depend on N (``control.share_params: true`` and an observation of fixed size); in the MPE
+tasks o_i grows with N, so this is refused there with a message that says why.
+"""
+
+from __future__ import annotations
+
+import argparse
+import warnings
+from pathlib import Path
+
+from marl_gn.config import RecipeError
+
+NAME = "evaluate"
+HELP = "evaluate the policy of a training run (K episodes, optionally at another N)"
+
+POLICY_PREFIXES = ("actors.", "embedding.")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("run_dir", metavar="RUN_DIR", help="folder of a `marl-gn train` run")
+    parser.add_argument("--episodes", type=int, default=None, help="episodes K (default: recipe)")
+    parser.add_argument(
+        "--num-agents", type=int, default=None, help="number of agents N (default: as trained)"
+    )
+
+
+def load_policy(cfg, state: dict, num_agents: int | None = None):
+    """The trained learner with its policy weights from a checkpoint, possibly at another N.
+
+    Args:
+        cfg (RecipeConfig): The run's recipe.
+        state (dict): The training checkpoint (:func:`marl_gn.control.load_checkpoint`).
+        num_agents (int | None): Build for this many agents instead of ``env.num_agents``.
+
+    Returns:
+        MultiAgentDDPG: With the actors' (and GN embedding's) trained weights.
+
+    Raises:
+        RecipeError: The policy's inputs or parameters depend on the number of agents it was
+            trained for.
+    """
+    from marl_gn.control import build_algorithm, build_env, group_dims
+
+    env = build_env(cfg, num_envs=1, num_agents=num_agents)
+    if num_agents is not None and num_agents != cfg.env.num_agents:
+        if not cfg.control.share_params:
+            raise RecipeError(
+                f"the policy has parameters per agent (control.share_params: false) and cannot "
+                f"run at {num_agents} agents",
+                source="--num-agents",
+            )
+        trained = group_dims(build_env(cfg, num_envs=1))
+        for g, (_, obs, _) in group_dims(env).items():
+            if obs != trained[g][1]:
+                raise RecipeError(
+                    f"the policy reads o_i, which has {trained[g][1]} numbers per agent in "
+                    f"{cfg.env.task} with {cfg.env.num_agents} agents but {obs} with {num_agents}",
+                    source="--num-agents",
+                )
+    algo = build_algorithm(cfg.control, env)
+    own = algo.state_dict()
+    policy = {k: v for k, v in state["algo"].items() if k.startswith(POLICY_PREFIXES)}
+    wrong = [k for k, v in policy.items() if k not in own or own[k].shape != v.shape]
+    if wrong:
+        raise RecipeError(
+            f"the checkpoint's policy does not fit this recipe (e.g. {wrong[0]})",
+            source="marl-gn evaluate",
+        )
+    algo.load_state_dict(policy, strict=False)
+    return algo
+
+
+def run(args: argparse.Namespace) -> int:
+    warnings.filterwarnings(
+        "ignore", message=".*torch.jit.script.* is deprecated"
+    )  # torchrl import
+    from marl_gn.config import load_recipe
+    from marl_gn.control import CHECKPOINT_FILE, Evaluator, load_checkpoint
+    from marl_gn.tools.run_dir import RECIPE_FILE
+
+    run_dir = Path(args.run_dir)
+    if not (run_dir / CHECKPOINT_FILE).is_file():
+        raise RecipeError(f"no checkpoint in {run_dir}", source="marl-gn evaluate")
+    for name, value in (("--episodes", args.episodes), ("--num-agents", args.num_agents)):
+        if value is not None and value < 1:
+            raise RecipeError(f"must be at least 1, got {value}", source=name)
+    cfg = load_recipe(run_dir / RECIPE_FILE)
+    state = load_checkpoint(run_dir / CHECKPOINT_FILE)
+    algo = load_policy(cfg, state, args.num_agents)
+    hidden = algo.embedding.hidden_size if algo.embedding is not None else None
+    evaluator = Evaluator(
+        cfg, hidden_size=hidden, num_agents=args.num_agents, episodes=args.episodes
+    )
+    results = evaluator.evaluate(algo.policy)
+    n = args.num_agents or cfg.env.num_agents
+    print(f"run: {run_dir}  frames: {state['counters']['frames']}  agents: {n}")
+    print(f"episodes: {evaluator.env.batch_size[0]}  seed: {evaluator.seed}")
+    for name, value in results.items():
+        print(f"{name}: {value:.4f}")
+    return 0

@@ -1,0 +1,116 @@
+"""``marl-gn train RECIPE [KEY=VALUE ...]`` or ``marl-gn train --resume RUN_DIR``.
+
+Trains the recipe's control algorithm (``control.algorithm``: ddpg, maddpg or gn_maddpg) with a
+progress bar (frames, frames per second, episode return), writes the run folder (recipe, metrics,
+checkpoint, learning-curve plot) and ends by printing where they are. Ctrl-C writes a checkpoint
+and exits with code 130; ``--resume RUN_DIR`` continues the run and its metrics file.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import warnings
+from dataclasses import replace
+from pathlib import Path
+
+from marl_gn.config import RecipeError, load_recipe
+
+NAME = "train"
+HELP = "train a control recipe (DDPG, MADDPG, GN-MADDPG); --resume RUN_DIR continues a run"
+
+EXIT_FAILED = 1
+EXIT_INTERRUPTED = 130
+PLOT_FILE = "learning_curve.png"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "recipe", nargs="?", help="recipe file, or a name from recipes/ (see `marl-gn recipes`)"
+    )
+    parser.add_argument(
+        "overrides", nargs="*", metavar="KEY=VALUE", help="dotted overrides, e.g. env.num_agents=10"
+    )
+    parser.add_argument(
+        "--resume", metavar="RUN_DIR", help="continue the run in RUN_DIR from its checkpoint"
+    )
+    parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+
+
+def plot_learning_curve(run_dir: Path) -> Path | None:
+    """Plot ``eval/return`` (and the normalized score) against frames into the run folder.
+
+    Returns:
+        Path | None: The PNG, or ``None`` when nothing was evaluated yet.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from marl_gn.tools import read_metrics
+
+    metrics = read_metrics(run_dir)
+    curves = [m for m in ("eval/return", "eval/normalized_score") if m in metrics]
+    if not curves:
+        return None
+    fig, axes = plt.subplots(1, len(curves), figsize=(5 * len(curves), 3.5), squeeze=False)
+    for ax, name in zip(axes[0], curves, strict=True):
+        steps, values = zip(*metrics[name], strict=True)
+        ax.plot(steps, values, marker=".")
+        ax.set_xlabel("frames")
+        ax.set_title(name)
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    path = run_dir / PLOT_FILE
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path
+
+
+def run(args: argparse.Namespace) -> int:
+    warnings.filterwarnings(
+        "ignore", message=".*torch.jit.script.* is deprecated"
+    )  # torchrl import
+    from marl_gn.control import CHECKPOINT_FILE, NonFiniteLossError, check_control, train
+    from marl_gn.tools import create_run_dir
+    from marl_gn.tools.run_dir import METRICS_FILE, RECIPE_FILE
+
+    if args.resume:
+        run_dir = Path(args.resume)
+        extra = [args.recipe] if args.recipe else []
+        if not (run_dir / CHECKPOINT_FILE).is_file():
+            raise RecipeError(f"no checkpoint to resume in {run_dir}", source="--resume")
+        cfg = load_recipe(run_dir / RECIPE_FILE, [*extra, *args.overrides])
+        cfg = replace(cfg, run=replace(cfg.run, dir=str(run_dir)))
+        create_run_dir(cfg, resume=True)
+    else:
+        if not args.recipe:
+            raise RecipeError("give a RECIPE, or --resume RUN_DIR", source="marl-gn train")
+        cfg = load_recipe(args.recipe, args.overrides)
+        check_control(cfg)  # before the run folder exists
+        run_dir = create_run_dir(cfg)
+    try:
+        result = train(cfg, run_dir, resume=bool(args.resume), progress=not args.no_progress)
+    except NonFiniteLossError as err:
+        print(
+            f"marl-gn: error: {err}; the last good checkpoint is {run_dir / CHECKPOINT_FILE}",
+            file=sys.stderr,
+        )
+        return EXIT_FAILED
+    plot = plot_learning_curve(run_dir)
+    score = result.final_eval.get("eval/normalized_score")
+    summary = f"frames {result.frames}, updates {result.updates}"
+    if "eval/return" in result.final_eval:
+        summary += f", eval return {result.final_eval['eval/return']:.2f}"
+    if score is not None:
+        summary += f", normalized score {score:.2f}"
+    print(summary)
+    print(f"metrics: {run_dir / METRICS_FILE}")
+    if plot is not None:
+        print(f"plot:    {plot}")
+    print(f"checkpoint: {run_dir / CHECKPOINT_FILE}")
+    if result.interrupted:
+        print(f"interrupted; continue with: marl-gn train --resume {run_dir}", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    return 0

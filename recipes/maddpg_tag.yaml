@@ -1,0 +1,6 @@
+# MADDPG on simple_tag (MADDPG paper, and this paper's Fig. 4): one set of actors and critics per
+# group, every critic sees the observations and actions of all groups. openai/maddpg settings.
+extends: maddpg_spread
+env:
+  task: simple_tag
+  num_agents: 3

@@ -1,0 +1,97 @@
+"""``marl-gn train`` and ``marl-gn evaluate`` as a user runs them."""
+
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from marl_gn.commands.evaluate import load_policy
+from marl_gn.config import RecipeError, load_recipe
+from marl_gn.control import CHECKPOINT_FILE, load_checkpoint, train
+from marl_gn.tools import read_metrics
+
+ROOT = Path(__file__).resolve().parents[2]
+SCRIPT = Path(sys.executable).with_name("marl-gn")
+COMMAND = [str(SCRIPT)] if SCRIPT.exists() else [sys.executable, "-m", "marl_gn.cli"]
+
+
+def test_train_then_evaluate_with_k_episodes(marl_gn, tiny_overrides, tmp_path):
+    run_dir = tmp_path / "run"
+    out = marl_gn("train", "quickstart", *tiny_overrides, f"run.dir={run_dir}", "--no-progress")
+    assert out.returncode == 0, out.stderr
+    assert f"metrics: {run_dir / 'metrics.csv'}" in out.stdout
+    assert f"plot:    {run_dir / 'learning_curve.png'}" in out.stdout
+    assert "normalized score" in out.stdout
+    assert (run_dir / "learning_curve.png").stat().st_size > 0
+    assert [s for s, _ in read_metrics(run_dir)["eval/return"]] == [100, 200]
+    out = marl_gn("evaluate", str(run_dir), "--episodes", "3", "--num-agents", "3")
+    assert out.returncode == 0, out.stderr
+    assert "agents: 3" in out.stdout and "episodes: 3" in out.stdout
+    assert "eval/normalized_score:" in out.stdout
+
+
+@pytest.mark.parametrize(
+    ("recipe", "message"),
+    [("maddpg_spread", "has parameters per agent"), ("quickstart", "the policy reads o_i")],
+)
+def test_evaluate_at_another_n_says_why_it_cannot(tiny_overrides, tmp_path, recipe, message):
+    cfg = load_recipe(recipe, [*tiny_overrides, "control.total_frames=100"])
+    train(cfg, tmp_path)
+    state = load_checkpoint(tmp_path / CHECKPOINT_FILE)
+    assert load_policy(cfg, state, num_agents=3) is not None
+    with pytest.raises(RecipeError, match=message):
+        load_policy(cfg, state, num_agents=4)
+
+
+def test_ctrl_c_checkpoints_exits_130_and_resume_finishes_the_run(tiny_overrides, tmp_path):
+    run_dir = tmp_path / "run"
+    args = [
+        "train",
+        "maddpg_spread",
+        *tiny_overrides,
+        "control.total_frames=100000",
+        "control.checkpoint.every_frames=100000",
+        f"run.dir={run_dir}",
+        "--no-progress",
+    ]
+    proc = subprocess.Popen(
+        [*COMMAND, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
+    metrics = run_dir / "metrics.csv"
+    deadline = time.time() + 120
+    while time.time() < deadline and not (
+        metrics.exists() and "train/loss_value" in metrics.read_text()
+    ):
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert f"marl-gn train --resume {run_dir}" in err
+    frames = load_checkpoint(run_dir / CHECKPOINT_FILE)["counters"]["frames"]
+    assert 100 <= frames < 100000
+    resume = [
+        *COMMAND,
+        "train",
+        "--resume",
+        str(run_dir),
+        f"control.total_frames={frames + 100}",
+        "--no-progress",
+    ]
+    out = subprocess.run(resume, capture_output=True, text=True, timeout=180)
+    assert out.returncode == 0, out.stderr
+    steps = [s for s, _ in read_metrics(run_dir)["train/loss_value"]]
+    assert steps == sorted(set(steps)) and steps[-1] == frames + 100  # no gaps, no duplicates
+
+
+def test_bad_settings_are_one_line_errors_naming_the_key(marl_gn, tmp_path):
+    out = marl_gn("train", "quickstart", "control.algorithm=iddpg")
+    assert out.returncode == 2
+    assert "control.algorithm: invalid value 'iddpg'" in out.stderr
+    out = marl_gn("train", "quickstart", "control.frames_per_batch=30", f"run.dir={tmp_path / 'r'}")
+    assert out.returncode == 2 and len(out.stderr.strip().splitlines()) == 1
+    assert "control.frames_per_batch: must be a multiple of" in out.stderr
+    out = marl_gn("train", "--resume", str(tmp_path / "nothing"))
+    assert out.returncode == 2 and "no checkpoint to resume" in out.stderr
