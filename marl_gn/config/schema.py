@@ -9,6 +9,7 @@ builders and logged; they are never written back here.
 from __future__ import annotations
 
 import re
+import typing
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
@@ -16,17 +17,10 @@ from marl_gn.config.control import ControlConfig
 from marl_gn.config.fields import setting
 from marl_gn.config.predict import PredictConfig
 
-TASKS = (
-    "simple_spread",
-    "simple_speaker_listener",
-    "simple_tag",
-    "simple_adversary",
-    "simple_push",
-)
-
 Task = Literal[
     "simple_spread", "simple_speaker_listener", "simple_tag", "simple_adversary", "simple_push"
 ]
+TASKS = typing.get_args(Task)
 
 
 def _check_device(value: str) -> str | None:
