@@ -44,6 +44,10 @@ class PredictConfig:
     """Windows per gradient step (paper: 200)."""
     window: int = setting(1, ge=1)
     """Consecutive steps per window; the GN module's hidden graph is carried through them."""
+    train_protocol: Literal["one_step", "given_velocity", "recursive"] = "one_step"
+    """Rollout protocol of the state-prediction loss over each window: ``one_step`` (teacher
+    forcing, the paper), ``given_velocity``, or ``recursive`` (the model's own predictions are fed
+    back and the loss is backpropagated through them)."""
     lr: float = setting(1e-3, gt=0)
     """Adam learning rate (paper: 0.001)."""
     grad_clip: float | None = setting(None, gt=0)

@@ -28,7 +28,7 @@ from marl_gn.prediction.evaluate import (
 )
 from marl_gn.prediction.models import Predictor, model_kwargs, state_step
 from marl_gn.prediction.report import write_outputs
-from marl_gn.prediction.rollout import HORIZONS
+from marl_gn.prediction.rollout import HORIZONS, rollout
 from marl_gn.tools import MetricLogger
 
 log = logging.getLogger("marl_gn")
@@ -66,13 +66,8 @@ def check_recipe(cfg: RecipeConfig) -> None:
         )
 
 
-def features(
-    setup: PredictionSetup, data: Trajectories, scale: Tensor | None
-) -> tuple[Tensor, Tensor]:
-    """Model inputs and targets of every step, ``[E, T, N, F]`` and ``[E, T, N, F_out]``."""
-    if setup.target == "state":
-        x = torch.cat([data.state, data.action], dim=-1)
-        return x, (data.next_state - data.state) / scale
+def action_features(setup: PredictionSetup, data: Trajectories) -> tuple[Tensor, Tensor]:
+    """Inputs and expert actions of every step for action prediction, ``[E, T, N, F]``."""
     x = data.state if setup.inputs == "node_state" else data.observation
     return x, data.action
 
@@ -84,6 +79,17 @@ def window_loss(predictor: Predictor, x: Tensor, y: Tensor) -> Tensor:
         out, hidden = predictor(x[:, w], hidden)
         loss = loss + (out - y[:, w]).pow(2).mean()
     return loss / x.shape[1]
+
+
+def rollout_loss(predictor: Predictor, scale: Tensor, batch: Trajectories, protocol: str) -> Tensor:
+    """Mean squared error of a window's predicted states under ``protocol``, in units of ``scale``.
+
+    With ``one_step`` this is the error of the predicted change ``(s_{t+1} - s_t) / scale``;
+    ``recursive`` backpropagates through the model's own predictions over the window.
+    """
+    states = batch.states_through_time()
+    predicted = rollout(state_step(predictor, scale), states, batch.action, protocol=protocol)
+    return ((predicted[:, 1:] - states[:, 1:]) / scale).pow(2).mean()
 
 
 def _make_envs(cfg: RecipeConfig):
@@ -162,8 +168,7 @@ def train_predictor(cfg: RecipeConfig, run_dir: str | Path, logger: MetricLogger
                 rollout_all(state_step(predictor, scale), eval_data, horizon), eval_data, horizon
             )
         else:
-            x, y = features(setup, eval_data, scale)
-            out = action_metrics(predictor, x, y)
+            out = action_metrics(predictor, *action_features(setup, eval_data))
         predictor.train()
         return out
 
@@ -174,8 +179,10 @@ def train_predictor(cfg: RecipeConfig, run_dir: str | Path, logger: MetricLogger
         if it > 1 and (it - 1) % p.refresh_every == 0:
             data = collect_trajectories(train_env, policy)
         batch = data.sample_windows(p.batch_size, p.window, generator)
-        x, y = features(setup, batch, scale)
-        loss = window_loss(predictor, x, y)
+        if p.target == "state":
+            loss = rollout_loss(predictor, scale, batch, p.train_protocol)
+        else:
+            loss = window_loss(predictor, *action_features(setup, batch))
         if not torch.isfinite(loss):
             raise FloatingPointError(f"prediction loss is {loss.item()} at iteration {it}")
         optimizer.zero_grad()

@@ -95,3 +95,19 @@ def test_settings_that_cannot_go_together(tmp_path, overrides, key):
     with pytest.raises(RecipeError) as info:
         check_recipe(cfg)
     assert info.value.key == key
+
+
+def test_one_step_rollout_loss_is_the_error_of_the_predicted_change(spread_data):
+    from marl_gn.prediction.models import Predictor, model_kwargs
+    from marl_gn.prediction.train import rollout_loss, window_loss
+
+    torch.manual_seed(0)
+    predictor = Predictor("in", model_kwargs("in", num_agents=3, in_features=9, out_features=4))
+    batch = spread_data[3].sample_windows(16, 6, torch.Generator().manual_seed(1))
+    scale = torch.tensor([0.5, 0.5, 0.1, 0.1])
+    x = torch.cat([batch.state, batch.action], dim=-1)
+    y = (batch.next_state - batch.state) / scale
+    one_step = rollout_loss(predictor, scale, batch, "one_step")
+    torch.testing.assert_close(one_step, window_loss(predictor, x, y))
+    recursive = rollout_loss(predictor, scale, batch, "recursive")
+    assert recursive > one_step  # errors compound when predictions are fed back
