@@ -1,0 +1,218 @@
+"""Training throughput: marl_gn's DDPG family against the plain TorchRL wiring of MADDPG.
+
+For each N, rows for the plain wiring (TorchRL's documentation: ``PettingZooWrapper`` over mpe2
+simple_spread, ``Collector``, ``MultiAgentMLP`` actors ending in ``TanhDelta``, a centralized
+``MultiAgentMLP`` critic, ``DDPGLoss`` with ``set_keys``) and for marl_gn's ``ddpg``, ``maddpg``
+and ``gn_maddpg`` on the PettingZoo backend (``num_envs`` environments in one TensorDict) and on
+VMAS. Columns:
+
+* ``collect_fps``: frames per second of a ``Collector`` with the exploration policy;
+* ``updates_s``: gradient updates per second (every group's actor and critic, soft update) on
+  batches of ``--batch-size`` from a replay buffer;
+* ``e2e_fps``: end-to-end frames per second of training at ``--updates-per-frame`` (openai/maddpg:
+  0.01), ``1 / (1 / collect_fps + updates_per_frame / updates_s)``;
+* ratios of each to the plain wiring at the same N.
+
+Each number is the best of ``--repeats`` timings (other jobs share the CPU). Torch uses one thread.
+
+Usage:
+    python benchmarks/train_throughput.py --ns 3 10 30 --frames 2000
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+import warnings
+
+import torch
+
+warnings.filterwarnings("ignore")
+
+
+def _best(fn, repeats: int) -> float:
+    return max(fn() for _ in range(repeats))
+
+
+def _collect_fps(collector, batches: int) -> float:
+    it = iter(collector)
+    next(it)  # warm-up batch
+    start, frames = time.perf_counter(), 0
+    for _ in range(batches):
+        frames += next(it).numel()
+    return frames / (time.perf_counter() - start)
+
+
+def _updates_s(step, iters: int) -> float:
+    step()
+    start = time.perf_counter()
+    for _ in range(iters):
+        step()
+    return iters / (time.perf_counter() - start)
+
+
+def plain_torchrl(n: int, args) -> tuple[float, float]:
+    """The MADDPG wiring of TorchRL's multi-agent DDPG tutorial on PettingZooWrapper."""
+    from mpe2 import simple_spread_v3
+    from tensordict.nn import TensorDictModule, TensorDictSequential
+    from torchrl.collectors import Collector
+    from torchrl.data import LazyTensorStorage, TensorDictReplayBuffer
+    from torchrl.envs import PettingZooWrapper
+    from torchrl.modules import (
+        AdditiveGaussianModule,
+        MultiAgentMLP,
+        ProbabilisticActor,
+        TanhDelta,
+    )
+    from torchrl.objectives import DDPGLoss, SoftUpdate, ValueEstimators
+
+    env = PettingZooWrapper(
+        simple_spread_v3.parallel_env(N=n, continuous_actions=True, max_cycles=25), use_mask=False
+    )
+    g = "agent"
+    obs = env.observation_spec[g, "observation"].shape[-1]
+    spec = env.full_action_spec_unbatched[g, "action"]
+    net = MultiAgentMLP(obs, 5, n, centralized=False, share_params=False, depth=2, num_cells=64)
+    actor = ProbabilisticActor(
+        TensorDictModule(net, in_keys=[(g, "observation")], out_keys=[(g, "param")]),
+        spec=spec,
+        in_keys=[(g, "param")],
+        out_keys=[(g, "action")],
+        distribution_class=TanhDelta,
+        distribution_kwargs={"low": spec.space.low, "high": spec.space.high},
+        return_log_prob=False,
+    )
+    noise = AdditiveGaussianModule(spec=spec, annealing_num_steps=10**6, action_key=(g, "action"))
+    cat = TensorDictModule(
+        lambda o, a: torch.cat([o, a], -1),
+        in_keys=[(g, "observation"), (g, "action")],
+        out_keys=[(g, "obs_action")],
+    )
+    qnet = MultiAgentMLP(obs + 5, 1, n, centralized=True, share_params=False, depth=2, num_cells=64)
+    critic = TensorDictSequential(
+        cat, TensorDictModule(qnet, in_keys=[(g, "obs_action")], out_keys=[(g, "q")])
+    )
+    loss = DDPGLoss(actor, critic, delay_actor=True, delay_value=True)
+    loss.set_keys(
+        state_action_value=(g, "q"),
+        reward=(g, "reward"),
+        done=(g, "done"),
+        terminated=(g, "terminated"),
+    )
+    loss.make_value_estimator(ValueEstimators.TD0, gamma=0.95)
+    updater = SoftUpdate(loss, tau=0.01)
+    opt_a = torch.optim.Adam(loss.actor_network_params.values(True, True), lr=1e-2)
+    opt_c = torch.optim.Adam(loss.value_network_params.values(True, True), lr=1e-2)
+    collector = Collector(
+        env, TensorDictSequential(actor, noise), frames_per_batch=100, total_frames=-1
+    )
+    fps = _best(lambda: _collect_fps(collector, args.frames // 100), args.repeats)
+    buffer = TensorDictReplayBuffer(storage=LazyTensorStorage(10_000), batch_size=args.batch_size)
+    it = iter(collector)
+    while len(buffer) < args.batch_size:
+        buffer.extend(next(it).reshape(-1))
+    collector.shutdown()
+
+    def step():
+        out = loss(buffer.sample())
+        total = out["loss_actor"] + out["loss_value"]
+        opt_a.zero_grad()
+        opt_c.zero_grad()
+        total.backward()
+        opt_a.step()
+        opt_c.step()
+        updater.step()
+
+    return fps, _best(lambda: _updates_s(step, args.updates), args.repeats)
+
+
+def marl_gn(algorithm: str, n: int, backend: str, num_envs: int, args) -> tuple[float, float]:
+    """marl_gn's learner on its own environment layer (recipe defaults, openai/maddpg sizes)."""
+    from torchrl.collectors import Collector
+
+    from marl_gn.config import load_recipe
+    from marl_gn.control import build_algorithm, build_env, build_optimizers, build_replay_buffer
+    from marl_gn.control.trainer import update_step
+    from marl_gn.modules import gn_hidden_primer
+
+    cfg = load_recipe(
+        {},
+        [
+            f"control.algorithm={algorithm}",
+            f"env.num_agents={n}",
+            f"env.backend={backend}",
+            f"env.num_envs={num_envs}",
+            f"control.batch_size={args.batch_size}",
+            "control.replay.size=20000",
+        ],
+    )
+    env = build_env(cfg)
+    algo = build_algorithm(cfg.control, env)
+    if algo.embedding is not None:
+        env.append_transform(gn_hidden_primer(algo.groups, algo.embedding.hidden_size, num_envs))
+    per_batch = 25 * num_envs * max(1, 400 // (25 * num_envs))
+    collector = Collector(
+        env,
+        algo.collector_policy,
+        frames_per_batch=per_batch,
+        total_frames=-1,
+        reset_at_each_iter=True,
+        auto_register_policy_transforms=False,
+    )
+    batches = max(1, args.frames // per_batch)
+    fps = _best(lambda: _collect_fps(collector, batches), args.repeats)
+    buffer = build_replay_buffer(cfg)
+    it = iter(collector)
+    while len(buffer) < args.batch_size:
+        buffer.extend(next(it).reshape(-1).exclude("collector"))
+    collector.shutdown()
+    optimizers = build_optimizers(cfg, algo)
+
+    def step():
+        update_step(algo, optimizers, buffer.sample(), max_grad_norm=0.5)
+
+    return fps, _best(lambda: _updates_s(step, args.updates), args.repeats)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--ns", type=int, nargs="+", default=[3, 10, 30])
+    parser.add_argument("--frames", type=int, default=2000, help="frames per collection timing")
+    parser.add_argument("--updates", type=int, default=20, help="updates per update timing")
+    parser.add_argument("--batch-size", type=int, default=1024)
+    parser.add_argument("--updates-per-frame", type=float, default=0.01)
+    parser.add_argument("--num-envs", type=int, default=16, help="PettingZoo backend batch")
+    parser.add_argument("--vmas-envs", type=int, default=1024, help="VMAS batch")
+    parser.add_argument("--repeats", type=int, default=2)
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    upf = args.updates_per_frame
+
+    def e2e(fps: float, ups: float) -> float:
+        return 1.0 / (1.0 / fps + upf / ups)
+
+    header = (
+        f"{'N':>3} {'wiring':<28} {'collect_fps':>11} {'updates_s':>9} {'e2e_fps':>9} "
+        f"{'x_fps':>6} {'x_upd':>6} {'x_e2e':>6}"
+    )
+    print(f"batch {args.batch_size}, {upf} updates per frame, torch threads 1")
+    print(header)
+    for n in args.ns:
+        base_fps, base_ups = plain_torchrl(n, args)
+        base = e2e(base_fps, base_ups)
+        rows = [("plain TorchRL maddpg", base_fps, base_ups)]
+        for backend, envs in (("pettingzoo", args.num_envs), ("vmas", args.vmas_envs)):
+            for algorithm in ("ddpg", "maddpg", "gn_maddpg"):
+                fps, ups = marl_gn(algorithm, n, backend, envs, args)
+                rows.append((f"{algorithm} {backend}[{envs}]", fps, ups))
+        for name, fps, ups in rows:
+            end = e2e(fps, ups)
+            print(
+                f"{n:>3} {name:<28} {fps:>11.0f} {ups:>9.1f} {end:>9.0f} "
+                f"{fps / base_fps:>6.2f} {ups / base_ups:>6.2f} {end / base:>6.2f}",
+                flush=True,
+            )
+
+
+if __name__ == "__main__":
+    main()
