@@ -22,6 +22,9 @@ class PredictModelConfig:
     """Message-passing steps of the GN module per time step."""
     aggregation: Literal["sum", "mean", "max"] = "sum"
     """Aggregation of incoming edges of the GN module (rho e->v)."""
+    edge_features: bool = False
+    """Give the graph models edge attributes from the agents' positions: sender relative to
+    receiver and distance (not for ``mlp``; the paper's models have no edge attributes)."""
 
 
 @dataclass

@@ -13,10 +13,13 @@ from typing import Any
 import torch
 from torch import Tensor, nn
 
+from marl_gn import keys
 from marl_gn.config.registry import Registry
+from marl_gn.graph import edge_features, fully_connected
 from marl_gn.prediction.rollout import StepFn
 
 MODEL_NAMES = ("gn", "in", "mlp")
+EDGE_FEATURES = 3  # relative position (2) and distance of sender to receiver
 
 PREDICTOR_MODELS: Registry[Callable[..., nn.Module]] = Registry("model")
 
@@ -46,13 +49,20 @@ def model_kwargs(
     num_layers: int = 2,
     message_passing_steps: int = 1,
     aggregation: str = "sum",
+    edge_features: bool = False,
 ) -> dict[str, Any]:
     """Constructor arguments of model ``name`` for a prediction task (plain values, storable).
+
+    ``edge_features`` gives the graph models edge attributes ``(p_s - p_r, |p_s - p_r|)`` of size
+    3, computed by :class:`Predictor` from the positions ``x[..., 2:4]`` of its input.
 
     Example:
         >>> model_kwargs("mlp", num_agents=3, in_features=9, out_features=4)["num_nodes"]
         3
     """
+    if edge_features and name == "mlp":
+        raise ValueError("edge_features: the MLP baseline has no edges")
+    edges = {"edge_in_features": EDGE_FEATURES} if edge_features else {}
     mlp = {"hidden_features": hidden_size, "num_layers": num_layers}
     if name == "gn":
         return {
@@ -63,9 +73,10 @@ def model_kwargs(
             "num_layers": num_layers,
             "num_steps": message_passing_steps,
             "aggr": aggregation,
+            **edges,
         }
     if name == "in":
-        return {"in_features": in_features, "out_features": out_features, **mlp}
+        return {"in_features": in_features, "out_features": out_features, **mlp, **edges}
     if name == "mlp":
         return {
             "num_nodes": num_agents,
@@ -88,6 +99,9 @@ def build_model(name: str, kwargs: Mapping[str, Any]) -> nn.Module:
 class Predictor(nn.Module):
     """A graph model behind the recurrent interface ``out, hidden = predictor(x, hidden)``.
 
+    Agents are fully connected. A model built with ``edge_in_features`` gets edge attributes
+    ``(p_s - p_r, |p_s - p_r|)`` from the positions ``x[..., 2:4]`` (``[vx, vy, x, y, ...]``).
+
     Args:
         name (str): ``gn``, ``in`` or ``mlp``.
         kwargs (mapping): constructor arguments (:func:`model_kwargs`).
@@ -108,11 +122,16 @@ class Predictor(nn.Module):
         self.kwargs = dict(kwargs)
         self.net = build_model(name, self.kwargs)
         self.recurrent = name == "gn"
+        self.edge_features = bool(self.kwargs.get("edge_in_features", 0))
 
     def forward(self, x: Tensor, hidden: Any = None) -> tuple[Tensor, Any]:
+        edges = {}
+        if self.edge_features:
+            edge_index = fully_connected(x.shape[-2], device=x.device)
+            edges["edge_attr"] = edge_features(x[..., keys.POS_SLICE], edge_index)
         if self.recurrent:
-            return self.net(x, hidden)
-        return self.net(x), None
+            return self.net(x, hidden, **edges)
+        return self.net(x, **edges), None
 
     def extra_repr(self) -> str:
         return f"name={self.name!r}, recurrent={self.recurrent}"

@@ -60,6 +60,8 @@ def check_recipe(cfg: RecipeConfig) -> None:
         )
     if p.window > cfg.env.max_steps:
         raise RecipeError(f"must be <= env.max_steps={cfg.env.max_steps}", key="predict.window")
+    if p.model.edge_features and p.model.name == "mlp":
+        raise RecipeError("the MLP baseline has no edges", key="predict.model.edge_features")
     if p.target == "action" and p.policy == "random":
         raise RecipeError(
             "action prediction needs an expert policy (allowed: greedy)", key="predict.policy"
@@ -142,6 +144,7 @@ def train_predictor(cfg: RecipeConfig, run_dir: str | Path, logger: MetricLogger
         num_layers=p.model.num_layers,
         message_passing_steps=p.model.message_passing_steps,
         aggregation=p.model.aggregation,
+        edge_features=p.model.edge_features,
     )
     predictor = Predictor(p.model.name, kwargs)
     optimizer = torch.optim.Adam(predictor.parameters(), lr=p.lr)

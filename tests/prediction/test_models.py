@@ -11,9 +11,15 @@ from marl_gn.prediction.models import (
 from marl_gn.prediction.rollout import rollout
 
 
-def make(name, n, in_features=9, out_features=4):
+def make(name, n, in_features=9, out_features=4, edge_features=False):
     torch.manual_seed(0)
-    kwargs = model_kwargs(name, num_agents=n, in_features=in_features, out_features=out_features)
+    kwargs = model_kwargs(
+        name,
+        num_agents=n,
+        in_features=in_features,
+        out_features=out_features,
+        edge_features=edge_features,
+    )
     return Predictor(name, kwargs).double()
 
 
@@ -49,7 +55,30 @@ def test_permuting_agents_permutes_graph_predictions_but_not_the_mlps(spread_dat
     assert same == (name != "mlp")
 
 
+@pytest.mark.parametrize("name", ["gn", "in"])
+def test_edge_features_keep_equivariance_and_change_the_output(spread_data, name):
+    data = spread_data[3]
+    x = torch.cat([data.state, data.action], dim=-1)[:, :5].double()
+    perm = torch.tensor([2, 0, 1])
+    with_edges = make(name, 3, edge_features=True)
+    assert with_edges.edge_features
+    with torch.no_grad():
+        out, _ = with_edges(x)
+        permuted, _ = with_edges(x[:, :, perm])
+        zeros = torch.zeros(*x.shape[:-2], 6, 3, dtype=x.dtype)  # 6 edges, no geometry
+        blind = (
+            with_edges.net(x, edge_attr=zeros)
+            if name == "in"
+            else with_edges.net(x, None, edge_attr=zeros)
+        )
+    torch.testing.assert_close(permuted, out[:, :, perm])
+    blind_out = blind if name == "in" else blind[0]
+    assert not torch.allclose(blind_out, out)  # the geometry of the edges reaches the output
+
+
 def test_unknown_model():
+    with pytest.raises(ValueError, match="the MLP baseline has no edges"):
+        model_kwargs("mlp", num_agents=3, in_features=9, out_features=4, edge_features=True)
     with pytest.raises(ValueError, match="unknown model 'cnn'"):
         model_kwargs("cnn", num_agents=3, in_features=9, out_features=4)
     with pytest.raises(ValueError, match=r"unknown model 'cnn' \(allowed: gn, in, mlp\)"):
