@@ -63,8 +63,11 @@ class Evaluator:
         self.reference: dict[str, float] = {}
         if cfg.env.task == "simple_spread":
             base = self.env.base_env
+            with torch.random.fork_rng(devices=[]):  # the same random actions in every run
+                torch.manual_seed(self.seed)
+                random_return = self._return(self._rollout(RandomPolicy(base.action_spec)))
             self.reference = {
-                "random": self._return(self._rollout(RandomPolicy(base.action_spec))),
+                "random": random_return,
                 "greedy": self._return(self._rollout(GreedySpreadPolicy.for_env(base))),
             }
 

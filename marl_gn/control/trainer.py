@@ -16,6 +16,7 @@ import logging
 import math
 import signal
 import sys
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -88,6 +89,8 @@ class _StopOnSignal:
         log.warning("signal %d: writing a checkpoint, then stopping", signum)
 
     def __enter__(self) -> _StopOnSignal:
+        if threading.current_thread() is not threading.main_thread():
+            return self  # signal handlers can only be set in the main thread
         for sig in (signal.SIGINT, signal.SIGTERM):
             self._old[sig] = signal.signal(sig, self._handle)
         return self
@@ -105,7 +108,7 @@ def update_step(
     max_grad_norm: float,
     aux_weight: float = 0.0,
     cross_group_targets: bool = False,
-) -> dict[str, float]:
+) -> tuple[dict[str, float], torch.Tensor]:
     """One gradient update of every group's actor and critic on ``batch``, then the soft update.
 
     Args:
@@ -119,8 +122,10 @@ def update_step(
             first (MADDPG critics that see several groups).
 
     Returns:
-        dict[str, float]: ``train/loss_actor``, ``train/loss_value`` (summed over groups),
-        ``train/loss_aux`` when used, and ``train/td_error``.
+        (dict[str, float], Tensor): The metrics ``train/loss_actor``, ``train/loss_value``
+        (summed over groups), ``train/loss_aux`` when used and ``train/td_error``; and the squared
+        TD error of every transition ``[batch_size]`` (mean over agents and groups), the priority
+        of prioritized replay.
 
     Raises:
         NonFiniteLossError: A loss is NaN or Inf (nothing is updated).
@@ -158,8 +163,7 @@ def update_step(
     td_error = torch.stack([out["td_error"].mean(-1) for out in outs.values()]).mean(0)
     metrics = {k: v.item() for k, v in metrics.items()}
     metrics["train/td_error"] = td_error.mean().item()
-    metrics["_priority"] = td_error  # type: ignore[assignment]
-    return metrics
+    return metrics, td_error
 
 
 def _batch_seed(seed: int, batch_index: int, num_envs: int) -> int:
@@ -275,10 +279,10 @@ def train(
             buffer.extend(batch.reshape(-1).exclude("collector"))
             algo.step_exploration()
             metrics: dict[str, float] = {}
-            if frames >= c.warmup_frames:
+            if frames >= c.warmup_frames and len(buffer) >= c.batch_size:
                 for _ in range(c.updates_per_batch):
                     sample = buffer.sample()
-                    metrics = update_step(
+                    metrics, priority = update_step(
                         algo,
                         optimizers,
                         sample,
@@ -286,7 +290,6 @@ def train(
                         aux_weight=c.embedding.aux_weight,
                         cross_group_targets=cross,
                     )
-                    priority = metrics.pop("_priority")
                     if c.replay.prioritized:
                         buffer.update_priority(sample.get("index"), priority)
                     counters["updates"] += 1

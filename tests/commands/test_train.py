@@ -90,8 +90,15 @@ def test_bad_settings_are_one_line_errors_naming_the_key(marl_gn, tmp_path):
     out = marl_gn("train", "quickstart", "control.algorithm=iddpg")
     assert out.returncode == 2
     assert "control.algorithm: invalid value 'iddpg'" in out.stderr
-    out = marl_gn("train", "quickstart", "control.frames_per_batch=30", f"run.dir={tmp_path / 'r'}")
-    assert out.returncode == 2 and len(out.stderr.strip().splitlines()) == 1
-    assert "control.frames_per_batch: must be a multiple of" in out.stderr
     out = marl_gn("train", "--resume", str(tmp_path / "nothing"))
     assert out.returncode == 2 and "no checkpoint to resume" in out.stderr
+
+
+def test_settings_that_do_not_fit_stop_before_the_run_folder_exists(tmp_path, capsys):
+    from marl_gn.cli import main
+
+    run_dir = tmp_path / "run"
+    assert main(["train", "quickstart", "control.frames_per_batch=30", f"run.dir={run_dir}"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "control.frames_per_batch: must be a multiple of" in err[0]
+    assert not run_dir.exists()

@@ -15,6 +15,7 @@ TINY = [
     "control.total_frames=300",
     "control.frames_per_batch=50",
     "control.warmup_frames=100",
+    "control.updates_per_batch=1",
     "control.batch_size=32",
     "control.replay.size=1000",
     "control.network.num_cells=16",

@@ -20,3 +20,12 @@ def test_evaluates_at_another_number_of_agents(tiny):
     ev = Evaluator(tiny(), num_agents=5, episodes=3)
     assert ev.env.base_env.group_map["agents"] == list(range(5))
     assert ev.env.batch_size == (3,)
+
+
+def test_reference_returns_do_not_depend_on_the_random_state(tiny):
+    import torch
+
+    torch.manual_seed(1)
+    first = Evaluator(tiny()).reference
+    torch.manual_seed(2)
+    assert Evaluator(tiny()).reference == first

@@ -61,10 +61,11 @@ def test_actor_critic_and_gn_parameters_have_separate_optimizers(built):
 
 def test_auxiliary_state_prediction_loss_is_reported(built):
     cfg, algo, batch = built("gn_maddpg")
-    out = update_step(
+    out, priority = update_step(
         algo, build_optimizers(cfg, algo), batch.clone(), max_grad_norm=1.0, aux_weight=1.0
     )
     assert out["train/loss_aux"] > 0
+    assert priority.shape == (batch.numel(),) and (priority >= 0).all()
 
 
 def test_a_nan_loss_stops_before_any_parameter_changes(built):
