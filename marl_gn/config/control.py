@@ -137,6 +137,9 @@ class ControlConfig:
     """Discount of the TD(0) target."""
     tau: float = setting(0.01, gt=0, le=1)
     """Soft target update: target <- (1 - tau) target + tau online, after every update."""
+    actor_reg: float = setting(0.0, ge=0)
+    """Weight of ``mean(p^2)`` of the actors' pre-tanh outputs added to the actor loss; keeps
+    the tanh out of saturation (openai/maddpg uses 1e-3 on its logits)."""
     max_grad_norm: float = setting(0.5, gt=0)
     """Gradient norm clip of actor and critic, separately."""
     log_every_frames: int = setting(5_000, ge=1)

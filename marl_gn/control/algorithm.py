@@ -88,6 +88,11 @@ class MultiAgentDDPG(nn.Module):
         params = self.losses[group].value_network_params.values(True, True)
         return [p for p in params if p.requires_grad and id(p) not in shared]
 
+    def actor_param(self, group: str, batch: TensorDictBase) -> Tensor:
+        """Pre-tanh actor output of ``group`` on ``batch`` (E detached), ``[*B, N, act]``."""
+        td = batch.select(*self.losses[group].actor_network.in_keys, strict=False).detach()
+        return self.losses[group].actor_network(td).get(keys.group_key(group, mkeys.ACTOR_PARAM))
+
     def write_next_target_actions(self, batch: TensorDictBase) -> None:
         """Target actions of every group at ``t + 1``, for critics that see other groups.
 

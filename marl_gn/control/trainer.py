@@ -107,6 +107,7 @@ def update_step(
     *,
     max_grad_norm: float,
     aux_weight: float = 0.0,
+    actor_reg: float = 0.0,
     cross_group_targets: bool = False,
 ) -> tuple[dict[str, float], torch.Tensor]:
     """One gradient update of every group's actor and critic on ``batch``, then the soft update.
@@ -118,6 +119,7 @@ def update_step(
         batch (TensorDictBase): Transitions ``[batch_size]`` from the replay buffer.
         max_grad_norm (float): Clip of each parameter group's gradient norm.
         aux_weight (float, default 0.0): Weight of the GN one-step state-prediction loss.
+        actor_reg (float, default 0.0): Weight of ``mean(p^2)`` of the actors' pre-tanh outputs.
         cross_group_targets (bool, default False): Write every group's target action at ``t + 1``
             first (MADDPG critics that see several groups).
 
@@ -142,6 +144,10 @@ def update_step(
     loss_value = sum(reduce(out["loss_value"]) for out in outs.values())
     metrics = {"train/loss_actor": loss_actor, "train/loss_value": loss_value}
     total = loss_actor + loss_value
+    if actor_reg > 0:
+        params = [algo.actor_param(g, batch).square().mean() for g in algo.groups]
+        metrics["train/actor_reg"] = sum(params)
+        total = total + actor_reg * metrics["train/actor_reg"]
     if aux_weight > 0 and algo.embedding is not None:
         pred, _ = algo.embedding.step(batch)
         now = torch.cat([batch.get((g, keys.NODE_STATE)) for g in algo.groups], dim=-2)
@@ -288,6 +294,7 @@ def train(
                         sample,
                         max_grad_norm=c.max_grad_norm,
                         aux_weight=c.embedding.aux_weight,
+                        actor_reg=c.actor_reg,
                         cross_group_targets=cross,
                     )
                     if c.replay.prioritized:

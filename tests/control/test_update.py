@@ -75,3 +75,12 @@ def test_a_nan_loss_stops_before_any_parameter_changes(built):
     with pytest.raises(NonFiniteLossError, match="train/loss_value=nan"):
         update_step(algo, build_optimizers(cfg, algo), batch, max_grad_norm=1.0)
     assert all(torch.equal(before[k], v) for k, v in algo.state_dict().items())
+
+
+def test_actor_regularization_pulls_the_pre_tanh_outputs_towards_zero(built):
+    cfg, algo, batch = built("gn_maddpg", "control.actor_lr=0.01")
+    optimizers = build_optimizers(cfg, algo)
+    before = algo.actor_param("agents", batch).square().mean()
+    out, _ = update_step(algo, optimizers, batch.clone(), max_grad_norm=10.0, actor_reg=100.0)
+    assert out["train/actor_reg"] == pytest.approx(before.item(), rel=1e-5)
+    assert algo.actor_param("agents", batch).square().mean() < before
