@@ -14,3 +14,18 @@ import torch
 # The models under test are tiny: one intra-op thread is faster than two, and keeps a loaded
 # 2-core machine from thrashing (OpenMP threads spin while they wait for each other).
 torch.set_num_threads(1)
+
+
+import logging  # noqa: E402
+
+import pytest  # noqa: E402
+
+
+@pytest.fixture(autouse=True)
+def _reset_marl_gn_log():
+    """Each test starts with the ``marl_gn`` logger as a fresh process has it."""
+    yield
+    log = logging.getLogger("marl_gn")
+    for handler in list(log.handlers):
+        log.removeHandler(handler)
+        handler.close()

@@ -57,6 +57,25 @@ def create_run_dir(config: RecipeConfig, *, resume: bool = False) -> Path:
     return path
 
 
+class _StderrHandler(logging.StreamHandler):
+    """A stream handler that writes to ``sys.stderr`` as it is at each record.
+
+    Progress bars, W&B's console capture and test runners replace ``sys.stderr``; a handler that
+    kept the object of the moment it was made would write to a closed stream later.
+    """
+
+    def __init__(self) -> None:
+        super().__init__()
+
+    @property
+    def stream(self):  # type: ignore[override]
+        return sys.stderr
+
+    @stream.setter
+    def stream(self, value) -> None:
+        del value
+
+
 def setup_logging(log_file: Path | None = None, *, level: int = logging.INFO) -> None:
     """Log ``marl_gn`` messages to stderr and, when given, to ``log_file`` (appending)."""
     log.setLevel(level)
@@ -65,7 +84,7 @@ def setup_logging(log_file: Path | None = None, *, level: int = logging.INFO) ->
     for handler in list(log.handlers):
         log.removeHandler(handler)
         handler.close()
-    handlers: list[logging.Handler] = [logging.StreamHandler(sys.stderr)]
+    handlers: list[logging.Handler] = [_StderrHandler()]
     if log_file is not None:
         handlers.append(logging.FileHandler(log_file, mode="a"))
     for handler in handlers:

@@ -28,3 +28,21 @@ def test_create_writes_recipe_and_log_and_reloads_equal(tmp_path):
     with pytest.raises(FileExistsError, match="already holds a run"):
         create_run_dir(cfg)
     assert create_run_dir(cfg, resume=True) == path
+
+
+def test_the_log_follows_sys_stderr_when_it_is_replaced(tmp_path, monkeypatch):
+    import io
+    import logging
+    import sys
+
+    from marl_gn.tools import setup_logging
+
+    setup_logging(tmp_path / "log.txt")
+    first, second = io.StringIO(), io.StringIO()
+    monkeypatch.setattr(sys, "stderr", first)
+    logging.getLogger("marl_gn").info("one")
+    first.close()  # what a test runner or a progress bar does to the stream it lent
+    monkeypatch.setattr(sys, "stderr", second)
+    logging.getLogger("marl_gn").info("two")
+    assert "two" in second.getvalue()
+    assert "one" in (tmp_path / "log.txt").read_text()
