@@ -82,3 +82,19 @@ def test_incompatible_settings_exit_2_before_any_work(tmp_path):
     code = main(["predict", "predict_state_gn", "env.max_steps=10", f"run.dir={run_dir}"])
     assert code == 2
     assert not run_dir.exists()
+
+
+def test_an_action_predictor_loads_as_the_control_embedding(tmp_path):
+    import torch
+
+    from marl_gn.modules.embedding import build_gn_model
+
+    action_dir, state_dir = tmp_path / "action", tmp_path / "state"
+    assert main(["predict", "predict_action_gn", *TINY, f"run.dir={action_dir}"]) == 0
+    model = build_gn_model("frozen", checkpoint=action_dir / "predictor.pt")
+    out, hidden = model(torch.zeros(5, 3, 4))
+    assert out.shape == (5, 3, 5)  # the expert action it was trained to predict
+    assert hidden.shape == (5, 3, 8) and not any(p.requires_grad for p in model.parameters())
+    assert main(["predict", "predict_state_gn", *TINY, f"run.dir={state_dir}"]) == 0
+    with pytest.raises(ValueError, match="the embedding needs a 'gn' model on node states"):
+        build_gn_model("frozen", checkpoint=state_dir / "predictor.pt")
