@@ -17,6 +17,7 @@ control:
   critic_lr: 0.01
   gamma: 0.95
   tau: 0.01
+  actor_reg: 0.001
   max_grad_norm: 0.5
   replay: {size: 1000000}
   exploration: {kind: gaussian, sigma_init: 0.3, sigma_end: 0.05, annealing_frames: 1000000}

@@ -1,4 +1,4 @@
-# Quickstart: GN-MADDPG on Cooperative Navigation (simple_spread) with 3 agents, about 10 minutes
+# Quickstart: GN-MADDPG on Cooperative Navigation (simple_spread) with 3 agents, about 8-12 minutes
 # on 2 CPU cores (`make train`). Each critic sees its own observation and action and the GN
 # embedding E_i of all agents' node states; the GN module is trained with the critics.
 # Compared with the openai/maddpg settings (recipes/gn_maddpg_spread.yaml) it collects from 8
@@ -12,13 +12,14 @@ control:
   share_params: true
   policy_sees_embedding: true
   embedding: {mode: joint, hidden_size: 8}
-  total_frames: 200000
+  total_frames: 260000
   frames_per_batch: 200
   updates_per_batch: 8
   batch_size: 512
   warmup_frames: 5000
   actor_lr: 0.01
   critic_lr: 0.01
+  actor_reg: 0.001
   replay: {size: 200000}
   exploration: {kind: gaussian, sigma_init: 0.3, sigma_end: 0.05, annealing_frames: 150000}
   eval: {every_frames: 20000, episodes: 20}

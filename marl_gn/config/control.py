@@ -1,8 +1,9 @@
 """Recipe settings of ``marl-gn train`` and ``evaluate``: the DDPG family (``marl_gn.control``).
 
 Defaults follow openai/maddpg for MPE: Adam lr 1e-2, gamma 0.95, batch 1024, tau 0.01, two hidden
-layers of 64, one update every 100 environment steps after 1024 * 25 warm-up steps, a replay
-buffer of 1e6 transitions and gradient clipping at 0.5. A *frame* is one step of one environment
+layers of 64, 1e-3 times the actors' squared pre-activation added to their loss, one update every
+100 environment steps after 1024 * 25 warm-up steps, a replay buffer of 1e6 transitions and
+gradient clipping at 0.5. A *frame* is one step of one environment
 (all agents); ``updates_per_batch / frames_per_batch`` is the number of gradient updates per
 frame, which the run logs as ``train/updates_per_frame``.
 """
@@ -137,9 +138,10 @@ class ControlConfig:
     """Discount of the TD(0) target."""
     tau: float = setting(0.01, gt=0, le=1)
     """Soft target update: target <- (1 - tau) target + tau online, after every update."""
-    actor_reg: float = setting(0.0, ge=0)
+    actor_reg: float = setting(1e-3, ge=0)
     """Weight of ``mean(p^2)`` of the actors' pre-tanh outputs added to the actor loss; keeps
-    the tanh out of saturation (openai/maddpg uses 1e-3 on its logits)."""
+    the tanh out of saturation (openai/maddpg: 1e-3 on its logits). Without it the actors tend to
+    saturate into equal opposite pushes, a policy that stands still."""
     max_grad_norm: float = setting(0.5, gt=0)
     """Gradient norm clip of actor and critic, separately."""
     log_every_frames: int = setting(5_000, ge=1)
