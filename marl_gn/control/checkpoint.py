@@ -6,7 +6,7 @@
      "optimizers": {...}, "counters": {"frames", "updates", "batches", "elapsed_s"},
      "rng": {"torch", "numpy", "python"}, "wandb_id": str | None, "buffer": {...} | None}
 
-It is written with :func:`marl_gn.prediction.checkpoint.atomic_save` (temporary file, fsync,
+It is written with :func:`marl_gn.io.atomic_save` (temporary file, fsync,
 rename), so a kill at any moment leaves the previous checkpoint or the new one, never a torn file.
 
 Example:
@@ -28,7 +28,7 @@ import numpy as np
 import torch
 from torchrl.data import PrioritizedSampler, TensorDictReplayBuffer
 
-from marl_gn.prediction.checkpoint import atomic_save
+from marl_gn.io import atomic_save
 
 FORMAT = "marl_gn.train/1"
 CHECKPOINT_FILE = "checkpoint.pt"

@@ -1,17 +1,20 @@
 """Graph Networks over agents: topology, dense <-> flat batching, GN block, GN module, baselines.
 
-Tensors in, tensors out: this package imports only torch and torch_geometric. Every model takes
+Tensors in, tensors out: this package imports only torch and torch_geometric (and
+:mod:`marl_gn.io` for atomic checkpoint files). Every model takes
 dense per-agent features ``x: [*B, N, F]`` with any leading batch shape. See ``docs/graph.md``.
 """
 
 from marl_gn.graph.batching import batch_edge_index, flatten_graph, to_dense, to_flat
 from marl_gn.graph.block import AGGREGATIONS, GNBlock, InteractionNetwork
+from marl_gn.graph.checkpoint import GRAPH_MODELS, load_predictor, save_predictor
 from marl_gn.graph.mlp import MLP, MLPModel
 from marl_gn.graph.module import GNModule
 from marl_gn.graph.topology import edge_features, fully_connected, knn_graph, radius_graph
 
 __all__ = [
     "AGGREGATIONS",
+    "GRAPH_MODELS",
     "MLP",
     "GNBlock",
     "GNModule",
@@ -22,7 +25,9 @@ __all__ = [
     "flatten_graph",
     "fully_connected",
     "knn_graph",
+    "load_predictor",
     "radius_graph",
+    "save_predictor",
     "to_dense",
     "to_flat",
 ]

@@ -40,8 +40,8 @@ from torchrl.envs import TensorDictPrimer
 
 from marl_gn import keys
 from marl_gn.graph import GNModule
+from marl_gn.graph.checkpoint import load_predictor
 from marl_gn.modules import keys as mkeys
-from marl_gn.prediction.checkpoint import load_predictor
 
 EMBEDDING_MODES = ("joint", "frozen", "finetune")
 
@@ -135,7 +135,7 @@ def build_gn_model(
     Args:
         mode (str): ``"joint"`` (new model, trained through the critic loss), ``"frozen"`` (loaded,
             parameters fixed) or ``"finetune"`` (loaded, trained through the critic loss).
-        checkpoint (str | Path | None): Predictor checkpoint (``marl_gn.prediction.checkpoint``)
+        checkpoint (str | Path | None): Predictor checkpoint (``marl_gn.graph.checkpoint``)
             for ``frozen`` and ``finetune``; must hold a ``gn`` model on 4-number node states.
         hidden_size (int, default 8): ``H`` for a new model (the paper's 8).
         hidden_features (int, default 8): MLP width for a new model.
@@ -161,11 +161,15 @@ def build_gn_model(
     if checkpoint is None:
         raise ValueError(f"embedding.checkpoint: mode {mode!r} needs a predictor checkpoint")
     model, info = load_predictor(checkpoint)
-    if not isinstance(model, GNModule) or model.in_features != keys.NODE_STATE_DIM:
+    if (
+        not isinstance(model, GNModule)
+        or model.in_features != keys.NODE_STATE_DIM
+        or model.core.edge_in_features
+    ):
         raise ValueError(
             f"embedding.checkpoint: {checkpoint} holds a {info['model_name']!r} model with "
             f"kwargs {info['model_kwargs']}; the embedding needs a 'gn' model on node states "
-            f"of {keys.NODE_STATE_DIM} numbers"
+            f"of {keys.NODE_STATE_DIM} numbers, without edge features"
         )
     model.train()
     model.requires_grad_(mode == "finetune")

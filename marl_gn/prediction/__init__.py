@@ -6,7 +6,8 @@ Data are generated locally (:mod:`~marl_gn.prediction.data`), models are the gra
 recipe's ``predict`` section end to end (``marl-gn predict``). See ``docs/prediction.md``.
 """
 
-from marl_gn.prediction.checkpoint import atomic_save, load_predictor, save_predictor
+from marl_gn.graph.checkpoint import load_predictor, save_predictor
+from marl_gn.io import atomic_save
 from marl_gn.prediction.data import Trajectories, collect_trajectories, make_data_policy
 from marl_gn.prediction.models import PREDICTOR_MODELS, Predictor, model_kwargs, state_step
 from marl_gn.prediction.physics import SpreadPhysics, mpe_spread_step

@@ -7,7 +7,7 @@ recurrent GN module carries its hidden graph, the Interaction Network and the ML
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from typing import Any
 
 import torch
@@ -16,27 +16,15 @@ from torch import Tensor, nn
 from marl_gn import keys
 from marl_gn.config.registry import Registry
 from marl_gn.graph import edge_features, fully_connected
+from marl_gn.graph.checkpoint import GRAPH_MODELS
 from marl_gn.prediction.rollout import StepFn
 
 MODEL_NAMES = ("gn", "in", "mlp")
 EDGE_FEATURES = 3  # relative position (2) and distance of sender to receiver
 
-PREDICTOR_MODELS: Registry[Callable[..., nn.Module]] = Registry("model")
-
-
-def _graph_class(name: str) -> Callable[..., nn.Module]:
-    def build(**kwargs: Any) -> nn.Module:
-        import marl_gn.graph
-
-        return getattr(marl_gn.graph, name)(**kwargs)
-
-    build.__qualname__ = build.__name__ = name
-    return build
-
-
-PREDICTOR_MODELS.register("gn", _graph_class("GNModule"))
-PREDICTOR_MODELS.register("in", _graph_class("InteractionNetwork"))
-PREDICTOR_MODELS.register("mlp", _graph_class("MLPModel"))
+PREDICTOR_MODELS: Registry[type[nn.Module]] = Registry("model")
+for _name, _cls in GRAPH_MODELS.items():
+    PREDICTOR_MODELS.register(_name, _cls)
 
 
 def model_kwargs(

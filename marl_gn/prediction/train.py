@@ -18,7 +18,7 @@ from torch import Tensor
 from tqdm.auto import tqdm
 
 from marl_gn.config import RecipeConfig, RecipeError
-from marl_gn.prediction.checkpoint import save_predictor
+from marl_gn.graph.checkpoint import save_predictor
 from marl_gn.prediction.data import Trajectories, collect_trajectories, make_data_policy
 from marl_gn.prediction.evaluate import (
     action_metrics,

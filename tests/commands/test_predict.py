@@ -9,7 +9,7 @@ import pytest
 
 from marl_gn.cli import main
 from marl_gn.config import load_recipe
-from marl_gn.prediction.checkpoint import load_predictor
+from marl_gn.graph.checkpoint import load_predictor
 
 ROOT = Path(__file__).resolve().parents[2]
 RECIPES = sorted(p.stem for p in (ROOT / "recipes").glob("predict_*.yaml"))

@@ -11,9 +11,9 @@ from torchrl.envs import TransformedEnv
 from marl_gn import keys
 from marl_gn.envs import RandomPolicy, make_env
 from marl_gn.graph import GNModule
+from marl_gn.graph.checkpoint import save_predictor
 from marl_gn.modules import GNEmbedding, build_gn_model, gn_hidden_primer
 from marl_gn.modules import keys as mkeys
-from marl_gn.prediction.checkpoint import save_predictor
 
 G = keys.AGENTS
 HID, NEXT_HID = (G, mkeys.GN_HIDDEN), (keys.NEXT, G, mkeys.GN_HIDDEN)

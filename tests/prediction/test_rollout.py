@@ -20,8 +20,10 @@ def trajectory(data, horizon):
 def test_the_simulator_itself_rolls_out_with_no_error(spread_data, protocol, n):
     states, actions = trajectory(spread_data[n], 30)
     predicted = rollout(exact_physics, states.double(), actions.double(), protocol=protocol)
-    assert position_errors(predicted, states.double()).max() < 1e-9
-    assert state_errors(predicted, states.double()).max() < 1e-9
+    # mpe2 computes in float64 and the recorded states are float32: what remains is rounding,
+    # amplified by the stiff contacts; a learnt model's error is 1e-4 to 1 at these horizons
+    assert position_errors(predicted, states.double()).max() < 1e-7
+    assert state_errors(predicted, states.double()).max() < 1e-7
 
 
 def test_constant_velocity_is_exact_for_positions_given_true_velocities(spread_data):

@@ -2,7 +2,7 @@ import pytest
 import torch
 
 from marl_gn.config import LoggerConfig, RecipeError, load_recipe
-from marl_gn.prediction.checkpoint import load_predictor
+from marl_gn.graph.checkpoint import load_predictor
 from marl_gn.prediction.train import PREDICTOR_FILE, train_predictor
 from marl_gn.tools import MetricLogger, read_metrics
 

@@ -1,20 +1,18 @@
-"""Predictor checkpoints: a trained graph model with what is needed to rebuild it.
+"""Checkpoints of trained graph models (predictors): the weights and what rebuilds the model.
 
 A checkpoint is a plain ``torch.save`` file that loads with ``torch.load(weights_only=True)``::
 
     {"format": "marl_gn.predictor/1", "model_name": "gn", "model_kwargs": {...},
      "state_dict": {...}, "meta": {...}}
 
-``model_name`` picks the class from :data:`~marl_gn.prediction.models.PREDICTOR_MODELS`,
-``model_kwargs`` are its constructor arguments, ``meta`` holds what the model was trained for
-(task, number of agents, target, the scale of its outputs). The control layer's GN embedding loads
-these in ``frozen`` or ``finetune`` mode.
+``model_name`` picks the class from :data:`GRAPH_MODELS`, ``model_kwargs`` are its constructor
+arguments, ``meta`` holds plain values describing the training (task, number of agents, target).
+``marl-gn predict`` writes them; the GN embedding of the control layer loads them in ``frozen`` or
+``finetune`` mode.
 """
 
 from __future__ import annotations
 
-import os
-import tempfile
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -22,26 +20,25 @@ from typing import Any
 import torch
 from torch import nn
 
-from marl_gn.prediction.models import build_model
+from marl_gn.graph.block import InteractionNetwork
+from marl_gn.graph.mlp import MLPModel
+from marl_gn.graph.module import GNModule
+from marl_gn.io import atomic_save
 
 FORMAT = "marl_gn.predictor/1"
 
+GRAPH_MODELS: dict[str, type[nn.Module]] = {
+    "gn": GNModule,
+    "in": InteractionNetwork,
+    "mlp": MLPModel,
+}
 
-def atomic_save(obj: Any, path: str | Path) -> Path:
-    """``torch.save`` to a temporary file in the same folder, then rename: never a torn file."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            torch.save(obj, f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+
+def build_model(model_name: str, model_kwargs: Mapping[str, Any]) -> nn.Module:
+    """Instantiate the model class named ``model_name`` in :data:`GRAPH_MODELS`."""
+    if model_name not in GRAPH_MODELS:
+        raise ValueError(f"unknown model {model_name!r} (allowed: {', '.join(GRAPH_MODELS)})")
+    return GRAPH_MODELS[model_name](**model_kwargs)
 
 
 def save_predictor(
@@ -52,14 +49,14 @@ def save_predictor(
     model_kwargs: Mapping[str, Any],
     meta: Mapping[str, Any] | None = None,
 ) -> Path:
-    """Write a predictor checkpoint atomically.
+    """Write a checkpoint of a trained graph model atomically.
 
     Args:
         path (str or Path): the file to write.
-        model (nn.Module): the trained graph model; its ``state_dict`` is stored.
-        model_name (str): its registry name (``gn``, ``in``, ``mlp``).
+        model (nn.Module): the trained model; its ``state_dict`` is stored.
+        model_name (str): its name in :data:`GRAPH_MODELS` (``gn``, ``in``, ``mlp``).
         model_kwargs (mapping): the constructor arguments that rebuild it (plain Python values).
-        meta (mapping, optional): plain values describing the training (task, num_agents, ...).
+        meta (mapping, optional): plain values describing the training.
     """
     state = {k: v.detach().cpu() for k, v in model.state_dict().items()}
     payload = {
@@ -75,10 +72,10 @@ def save_predictor(
 def load_predictor(
     path: str | Path, map_location: str | torch.device = "cpu"
 ) -> tuple[nn.Module, dict[str, Any]]:
-    """Load a predictor checkpoint with ``weights_only=True``.
+    """Load a checkpoint written by :func:`save_predictor`, with ``weights_only=True``.
 
     Returns:
-        ``(model, info)``: the rebuilt graph model in eval mode, and a dict with ``model_name``,
+        ``(model, info)``: the rebuilt model in eval mode, and a dict with ``model_name``,
         ``model_kwargs`` and ``meta``.
 
     Raises:

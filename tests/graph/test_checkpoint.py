@@ -2,12 +2,11 @@ import pytest
 import torch
 
 from marl_gn.graph import GNModule
-from marl_gn.prediction.checkpoint import atomic_save, load_predictor, save_predictor
-from marl_gn.prediction.models import model_kwargs
+from marl_gn.graph.checkpoint import GRAPH_MODELS, build_model, load_predictor, save_predictor
 
 
 def test_round_trip_rebuilds_the_same_model(tmp_path):
-    kwargs = model_kwargs("gn", num_agents=3, in_features=4, out_features=5, hidden_size=6)
+    kwargs = {"in_features": 4, "out_features": 5, "hidden_size": 6, "hidden_features": 6}
     torch.manual_seed(0)
     model = GNModule(**kwargs)
     path = save_predictor(
@@ -29,14 +28,13 @@ def test_not_a_predictor(tmp_path):
         load_predictor(tmp_path / "x.pt")
 
 
-def test_atomic_save_leaves_the_old_file_when_writing_fails(tmp_path):
-    path = atomic_save({"v": torch.ones(1)}, tmp_path / "c.pt")
-
-    class Boom:
-        def __reduce__(self):
-            raise RuntimeError("killed while writing")
-
-    with pytest.raises(RuntimeError, match="killed while writing"):
-        atomic_save({"v": Boom()}, path)
-    assert torch.equal(torch.load(path, weights_only=True)["v"], torch.ones(1))
-    assert [p.name for p in tmp_path.iterdir()] == ["c.pt"]
+def test_every_model_class_rebuilds_by_name():
+    kwargs = {
+        "gn": {"in_features": 4, "out_features": 2},
+        "in": {"in_features": 4, "out_features": 2},
+        "mlp": {"num_nodes": 3, "in_features": 4, "out_features": 2},
+    }
+    for name, cls in GRAPH_MODELS.items():
+        assert isinstance(build_model(name, kwargs[name]), cls)
+    with pytest.raises(ValueError, match=r"unknown model 'cnn' \(allowed: gn, in, mlp\)"):
+        build_model("cnn", {})
