@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import re
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -22,6 +23,32 @@ from marl_gn.config.schema import RecipeConfig
 from marl_gn.config.validate import from_dict
 
 EXTENDS = "extends"
+
+
+class RecipeLoader(yaml.SafeLoader):
+    """YAML's safe loader, reading ``1e-3`` as a float as YAML 1.2 does (PyYAML keeps YAML 1.1,
+    where a float needs a dot: ``1.0e-3``)."""
+
+
+RecipeLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(
+        r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
+        |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
+        |\.[0-9_]+(?:[eE][-+]?[0-9]+)?
+        |[-+]?\.(?:inf|Inf|INF)
+        |\.(?:nan|NaN|NAN))$""",
+        re.X,
+    ),
+    list("-+0123456789."),
+)
+
+
+def parse_yaml(text: str) -> Any:
+    """Parse YAML text with :class:`RecipeLoader`."""
+    return yaml.load(text, Loader=RecipeLoader)  # a SafeLoader subclass: no arbitrary objects
+
+
 _PACKAGE_RECIPES = Path(__file__).resolve().parents[2] / "recipes"
 
 
@@ -56,7 +83,7 @@ def resolve_recipe_path(recipe: str | Path, relative_to: Path | None = None) -> 
 
 def _read_yaml(path: Path) -> dict[str, Any]:
     try:
-        data = yaml.safe_load(path.read_text())
+        data = parse_yaml(path.read_text())
     except yaml.YAMLError as err:
         mark = getattr(err, "problem_mark", None)
         where = f" at line {mark.line + 1}" if mark else ""
@@ -108,7 +135,7 @@ def _apply_override(data: dict, override: str, origin: dict[str, str]) -> None:
     if not sep or not key:
         raise RecipeError("expected key=value", source=source)
     try:
-        value = yaml.safe_load(text) if text.strip() else ""
+        value = parse_yaml(text) if text.strip() else ""
     except yaml.YAMLError:
         value = text
     *parents, last = key.split(".")

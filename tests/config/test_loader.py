@@ -138,3 +138,19 @@ def test_missing_recipe_lists_available():
 
 def test_shipped_recipes_by_name():
     assert load_recipe("quickstart").env.num_agents == 3
+
+
+@pytest.mark.parametrize("text", ["1e-3", "1E-3", "+2e5", "1.5e-2", "0.001"])
+def test_scientific_notation_is_a_float_in_files_and_overrides(tmp_path, text):
+    from marl_gn.config.loader import parse_yaml
+
+    assert isinstance(parse_yaml(text), float)
+    path = write(tmp_path / "lr.yaml", f"predict:\n  lr: {text}\n")
+    assert load_recipe(path).predict.lr == float(text)
+    assert load_recipe({}, [f"predict.lr={text}"]).predict.lr == float(text)
+
+
+def test_integers_and_strings_stay_what_they_are():
+    from marl_gn.config.loader import parse_yaml
+
+    assert parse_yaml("1000") == 1000 and parse_yaml("e5") == "e5" and parse_yaml("1e") == "1e"
