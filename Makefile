@@ -26,13 +26,7 @@ $(STAMP): pyproject.toml constraints.txt
 venv: $(STAMP)
 
 train: $(STAMP)
-	@if $(BIN)/marl-gn --help | grep -qE '^ +train '; then \
-		$(BIN)/marl-gn train $(RECIPE); \
-	else \
-		echo "marl-gn train is not available yet: the control algorithms have not landed."; \
-		echo "Try: $(BIN)/marl-gn show $(RECIPE)"; \
-		exit 2; \
-	fi
+	$(BIN)/marl-gn train $(RECIPE)
 
 test: $(STAMP)
 	$(BIN)/python -m pytest
