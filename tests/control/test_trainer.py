@@ -47,9 +47,10 @@ def test_sigint_writes_a_checkpoint_and_stops_cleanly(tiny, tmp_path):
         if frames == 150:
             os.kill(os.getpid(), signal.SIGINT)
 
+    before = signal.getsignal(signal.SIGINT)  # SIG_IGN when started in the background (CI, nohup)
     result = train(cfg, tmp_path, on_batch=interrupt)
     assert result.interrupted and result.frames == 150
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    assert signal.getsignal(signal.SIGINT) is before
     assert load_checkpoint(tmp_path / CHECKPOINT_FILE)["counters"]["frames"] == 150
     assert train(cfg, tmp_path, resume=True).frames == 300
 
