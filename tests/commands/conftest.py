@@ -36,9 +36,9 @@ def tiny_overrides():
 def marl_gn():
     """Run the real ``marl-gn`` command; returns the ``CompletedProcess``."""
 
-    def run(*args, cwd=ROOT, timeout=180):
+    def run(*args, cwd=ROOT, timeout=180, env=None):
         return subprocess.run(
-            [*COMMAND, *args], capture_output=True, text=True, cwd=cwd, timeout=timeout
+            [*COMMAND, *args], capture_output=True, text=True, cwd=cwd, timeout=timeout, env=env
         )
 
     return run

@@ -1,8 +1,6 @@
 """``marl-gn predict``: every prediction recipe runs with tiny overrides."""
 
 import os
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -51,21 +49,14 @@ def test_recipe_runs_with_tiny_overrides(tmp_path, recipe, capsys):
         assert (run_dir / "errors.md").exists() and (run_dir / "rollout_x.png").exists()
 
 
-def test_predict_with_wandb_offline_in_a_subprocess(tmp_path):
+def test_predict_with_wandb_offline_in_a_subprocess(tmp_path, marl_gn):
     run_dir = tmp_path / "run"
-    script = Path(sys.executable).with_name("marl-gn")
-    command = [str(script)] if script.exists() else [sys.executable, "-m", "marl_gn.cli"]
-    out = subprocess.run(
-        [
-            *command,
-            "predict",
-            "predict_state_in",
-            *TINY,
-            f"run.dir={run_dir}",
-            "logger.backends=[wandb]",
-        ],
-        capture_output=True,
-        text=True,
+    out = marl_gn(
+        "predict",
+        "predict_state_in",
+        *TINY,
+        f"run.dir={run_dir}",
+        "logger.backends=[wandb]",
         timeout=300,
         env={**os.environ, "HOME": str(tmp_path)},
     )
