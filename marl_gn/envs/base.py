@@ -8,6 +8,7 @@ them into one TensorDict per step with the layout of :mod:`marl_gn.keys`.
 
 from __future__ import annotations
 
+import abc
 from collections.abc import Sequence
 
 import numpy as np
@@ -129,19 +130,19 @@ class MPEEnvBase(EnvBase):
         return list(self.group_map)
 
     # ----------------------------------------------------------------------------- hooks
+    @abc.abstractmethod
     def _sim_reset(self, mask: Tensor) -> None:
         """Reset the environments where ``mask`` (bool ``[B]``) is true."""
-        raise NotImplementedError
 
+    @abc.abstractmethod
     def _sim_step(self, actions: dict[str, Tensor]) -> tuple[Tensor, Tensor, Tensor]:
         """Step with group actions ``[B, N, act]``; return rewards ``[B, A]``, terminated and
         truncated ``[B]`` (``A``: all agents, simulator order)."""
-        raise NotImplementedError
 
+    @abc.abstractmethod
     def _sim_read(self) -> tuple[dict, Tensor, Tensor, Tensor, Tensor]:
         """Current observations per group ``[B, N, obs]``, velocities and positions ``[B, A, 2]``,
         landmark positions ``[B, L, 2]`` and goal landmark index ``[B]`` (-1: none)."""
-        raise NotImplementedError
 
     # ----------------------------------------------------------------------------- TorchRL
     def _output(self, rewards: Tensor | None) -> TensorDictBase:
@@ -204,6 +205,7 @@ class MPEEnvBase(EnvBase):
             self._episode_reward[g] = self._episode_reward[g] * keep
         return self._output(None)
 
+    @abc.abstractmethod
     def render(self, env_index: int = 0) -> np.ndarray:
         """One RGB frame of sub-environment ``env_index``, headless.
 
@@ -213,4 +215,3 @@ class MPEEnvBase(EnvBase):
         Returns:
             np.ndarray: ``uint8`` image of shape ``[H, W, 3]``.
         """
-        raise NotImplementedError
