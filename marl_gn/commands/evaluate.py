@@ -3,8 +3,9 @@
 Loads the run's recipe and checkpoint, runs the deterministic policy for K episodes on the fixed
 evaluation seeds and prints the mean per-agent return, the task metrics and (simple_spread) the
 normalized score. ``--num-agents`` evaluates at another N a policy whose parameters and inputs do
-not depend on N (``control.share_params: true`` and an observation of fixed size); in the MPE
-tasks o_i grows with N, so this is refused there with a message that says why.
+not depend on N: ``control.share_params: true`` and ``control.policy_obs: local`` (a fixed-size
+local observation, with the GN embedding E_i for ``gn_maddpg``). A policy on MPE's o_i, which
+grows with N, is refused with a message that says why.
 """
 
 from __future__ import annotations
@@ -56,10 +57,12 @@ def load_policy(cfg, state: dict, num_agents: int | None = None):
             )
         trained = group_dims(build_env(cfg, num_envs=1))
         for g, (_, obs, _) in group_dims(env).items():
-            if obs != trained[g][1]:
+            if cfg.control.policy_obs == "observation" and obs != trained[g][1]:
                 raise RecipeError(
                     f"the policy reads o_i, which has {trained[g][1]} numbers per agent in "
-                    f"{cfg.env.task} with {cfg.env.num_agents} agents but {obs} with {num_agents}",
+                    f"{cfg.env.task} with {cfg.env.num_agents} agents but {obs} with "
+                    f"{num_agents}; train with control.policy_obs=local for a policy that runs "
+                    "at any N",
                     source="--num-agents",
                 )
     algo = build_algorithm(cfg.control, env)

@@ -49,6 +49,16 @@ class EmbeddingConfig:
 
 
 @dataclass
+class LocalObsConfig:
+    """What ``policy_obs: local`` keeps of the scene (``marl_gn.modules.LocalObservation``)."""
+
+    landmarks: int = setting(3, ge=0)
+    """Nearest landmarks whose relative positions the policy reads (k)."""
+    agents: int = setting(2, ge=0)
+    """Nearest teammates whose relative positions the policy reads (m)."""
+
+
+@dataclass
 class ExplorationConfig:
     """Noise added to the deterministic actions while collecting."""
 
@@ -108,6 +118,14 @@ class ControlConfig:
     policy_sees_embedding: bool = True
     """``gn_maddpg``: the policy reads (o_i, E_i) as in the paper; false for o_i alone
     (decentralized execution)."""
+    policy_obs: Literal["observation", "local"] = "observation"
+    """What the policy reads of agent i's own view: ``observation``, MPE's o_i (its size grows
+    with N); ``local``, agent i's velocity and position and the relative positions of its
+    ``local_obs.landmarks`` nearest landmarks and ``local_obs.agents`` nearest teammates, a fixed
+    size, so that a policy with ``share_params: true`` runs at any N (simple_spread only).
+    Critics keep reading o_i."""
+    local_obs: LocalObsConfig = field(default_factory=LocalObsConfig)
+    """Sizes of the local observation (``policy_obs: local``)."""
     share_params: bool = False
     """One actor and one critic network shared by the agents of a group (needed to evaluate a
     policy at another number of agents)."""

@@ -25,7 +25,14 @@ from torchrl.objectives import DDPGLoss, SoftUpdate, ValueEstimators
 
 from marl_gn import keys
 from marl_gn.config.control import ControlConfig
-from marl_gn.modules import GNEmbedding, build_gn_model, make_actor, make_critic, make_exploration
+from marl_gn.modules import (
+    GNEmbedding,
+    LocalObservation,
+    build_gn_model,
+    make_actor,
+    make_critic,
+    make_exploration,
+)
 from marl_gn.modules import keys as mkeys
 
 
@@ -155,15 +162,22 @@ def build_algorithm(cfg: ControlConfig, env) -> MultiAgentDDPG:
     actors, losses, noise = {}, {}, {}
     for g, (n, obs_dim, _) in dims.items():
         leaf = env.action_spec[g, keys.ACTION]
-        actors[g] = make_actor(
+        local = None
+        if cfg.policy_obs == "local":
+            local = LocalObservation(
+                g, landmarks=cfg.local_obs.landmarks, agents=cfg.local_obs.agents
+            )
+        actor = make_actor(
             g,
-            obs_dim=obs_dim,
+            obs_dim=local.size if local is not None else obs_dim,
+            obs_key=mkeys.LOCAL_OBSERVATION if local is not None else None,
             action_spec=leaf,
             n_agents=n,
             share_params=cfg.share_params,
             embedding_dim=embedding.hidden_size if sees_e else 0,
             **net,
         )
+        actors[g] = TensorDictSequential(local, actor) if local is not None else actor
         actor_net = actors[g]
         if sees_e:
             emb = keys.group_key(g, mkeys.EMBEDDING)

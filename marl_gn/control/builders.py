@@ -25,6 +25,9 @@ from marl_gn.control.algorithm import MultiAgentDDPG
 from marl_gn.envs import make_env
 from marl_gn.modules import gn_hidden_primer
 
+LOCAL_OBS_TASKS = ("simple_spread",)
+"""Tasks whose policies may read the local observation (``control.policy_obs: local``)."""
+
 
 def check_control(cfg: RecipeConfig) -> None:
     """Check the relations between settings of ``cfg.control`` and ``cfg.env``.
@@ -53,6 +56,16 @@ def check_control(cfg: RecipeConfig) -> None:
         )
     if c.replay.size < c.batch_size:
         problems.append(("control.replay.size", f"must be at least batch_size = {c.batch_size}"))
+    if c.policy_obs == "local" and e.task not in LOCAL_OBS_TASKS:
+        problems.append(
+            (
+                "control.policy_obs",
+                f"'local' is defined for {', '.join(LOCAL_OBS_TASKS)} (landmarks and teammates); "
+                f"{e.task}'s agents need their observation o_i",
+            )
+        )
+    if c.policy_obs == "local" and c.local_obs.landmarks + c.local_obs.agents == 0:
+        problems.append(("control.local_obs", "keeps no landmark and no teammate"))
     if problems:
         key, message = problems[0]
         raise RecipeError(message, source="recipe", key=key)

@@ -5,6 +5,8 @@
 * :class:`GNEmbedding`: the recurrent GN module over all agents, writing the embedding ``E``;
   :func:`gn_hidden_primer` carries its hidden graph across steps; :func:`build_gn_model` makes or
   loads the GN module (``joint``, ``frozen``, ``finetune``).
+* :class:`LocalObservation`: a fixed-size local observation (own state, nearest landmarks and
+  teammates), so that a shared policy runs at any number of agents.
 * :func:`make_critic`: per-agent Q networks with the three views ``ddpg``, ``maddpg``,
   ``gn_maddpg`` (:class:`CriticView`).
 
@@ -15,6 +17,7 @@ from marl_gn.modules.actor import Concat, agent_bounds, agent_mlp, make_actor
 from marl_gn.modules.critic import CRITIC_VIEWS, CriticView, critic_input_size, make_critic
 from marl_gn.modules.embedding import EMBEDDING_MODES, GNEmbedding, build_gn_model, gn_hidden_primer
 from marl_gn.modules.exploration import EXPLORATION_KINDS, make_exploration
+from marl_gn.modules.local_obs import LocalObservation, local_observation, local_observation_size
 
 __all__ = [
     "CRITIC_VIEWS",
@@ -23,11 +26,14 @@ __all__ = [
     "Concat",
     "CriticView",
     "GNEmbedding",
+    "LocalObservation",
     "agent_bounds",
     "agent_mlp",
     "build_gn_model",
     "critic_input_size",
     "gn_hidden_primer",
+    "local_observation",
+    "local_observation_size",
     "make_actor",
     "make_critic",
     "make_exploration",

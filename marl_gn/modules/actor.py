@@ -96,6 +96,7 @@ def make_actor(
     n_agents: int,
     share_params: bool,
     embedding_dim: int = 0,
+    obs_key: str | None = None,
     num_cells: int = 64,
     depth: int = 2,
 ) -> TensorDictSequential:
@@ -109,18 +110,20 @@ def make_actor(
         share_params (bool): One policy network for every agent of the group.
         embedding_dim (int, default 0): Size of ``E_i`` read from ``(group, "embedding")``; ``0``
             for a policy on ``o_i`` alone.
+        obs_key (str, optional): The per-agent leaf the policy reads under ``group``; default
+            ``"observation"`` (``"local_observation"`` for :class:`LocalObservation`).
         num_cells (int, default 64): Hidden width.
         depth (int, default 2): Hidden layers.
 
     Returns:
-        TensorDictSequential: Reads ``(group, "observation")`` (and ``(group, "embedding")``),
+        TensorDictSequential: Reads ``(group, obs_key)`` (and ``(group, "embedding")``),
         writes ``(group, "actor_param")`` and ``(group, "action")``.
 
     Shapes:
         - observation: ``[*B, N, obs_dim]``; embedding: ``[*B, N, embedding_dim]``
         - action: ``[*B, N, act]`` within ``[low, high]``
     """
-    obs_key = keys.group_key(group, keys.OBSERVATION)
+    obs_key = keys.group_key(group, obs_key or keys.OBSERVATION)
     param_key = keys.group_key(group, mkeys.ACTOR_PARAM)
     low, high = agent_bounds(action_spec)
     net = agent_mlp(

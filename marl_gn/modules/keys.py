@@ -6,6 +6,7 @@ Every entry is a per-agent leaf under its group, ``(group, LEAF)``; build the ke
     (group, "embedding")           float32 [*B, N, H]   GN embedding E_i of each agent
     (group, "gn_hidden")           float32 [*B, N, H]   hidden graph the GN module reads at t
     ("next", group, "gn_hidden")   float32 [*B, N, H]   hidden graph it wrote at t (read at t+1)
+    (group, "local_observation")   float32 [*B, N, D]   local observation (policy_obs: local)
     (group, "actor_param")         float32 [*B, N, act] pre-tanh actor output
     (group, "critic_input")        float32 [*B, N, D]   what agent i's critic sees (the view)
     (group, "state_action_value")  float32 [*B, N, 1]   Q_i
@@ -20,6 +21,7 @@ Example:
 
 EMBEDDING = "embedding"
 GN_HIDDEN = "gn_hidden"
+LOCAL_OBSERVATION = "local_observation"
 ACTOR_PARAM = "actor_param"
 ACTOR_INPUT = "actor_input"
 CRITIC_INPUT = "critic_input"

@@ -7,6 +7,7 @@ import time
 from pathlib import Path
 
 import pytest
+import torch
 
 from marl_gn.commands.evaluate import load_policy
 from marl_gn.config import RecipeError, load_recipe
@@ -44,6 +45,35 @@ def test_evaluate_at_another_n_says_why_it_cannot(tiny_overrides, tmp_path, reci
     assert load_policy(cfg, state, num_agents=3) is not None
     with pytest.raises(RecipeError, match=message):
         load_policy(cfg, state, num_agents=4)
+
+
+@pytest.mark.parametrize("algorithm", ["gn_maddpg", "ddpg"])
+def test_a_policy_on_the_local_observation_evaluates_at_any_n(
+    marl_gn, tiny_overrides, tmp_path, algorithm
+):
+    run_dir = tmp_path / "run"
+    overrides = [*tiny_overrides, f"control.algorithm={algorithm}", "control.policy_obs=local"]
+    out = marl_gn("train", "quickstart", *overrides, f"run.dir={run_dir}", "--no-progress")
+    assert out.returncode == 0, out.stderr
+    cfg = load_recipe(run_dir / "recipe.yaml")
+    state = load_checkpoint(run_dir / CHECKPOINT_FILE)
+    trained = load_policy(cfg, state)
+    for n in (2, 6):
+        algo = load_policy(cfg, state, num_agents=n)
+        # the very same trained weights, whatever N
+        for name, value in algo.actors.state_dict().items():
+            assert torch.equal(value, trained.actors.state_dict()[name])
+    out = marl_gn("evaluate", str(run_dir), "--episodes", "2", "--num-agents", "5")
+    assert out.returncode == 0, out.stderr
+    assert "agents: 5" in out.stdout and "eval/normalized_score:" in out.stdout
+
+
+def test_local_observation_is_refused_where_it_is_not_defined(tiny_overrides):
+    from marl_gn.control import check_control
+
+    cfg = load_recipe("maddpg_tag", [*tiny_overrides, "control.policy_obs=local"])
+    with pytest.raises(RecipeError, match="control.policy_obs"):
+        check_control(cfg)
 
 
 def test_ctrl_c_checkpoints_exits_130_and_resume_finishes_the_run(tiny_overrides, tmp_path):

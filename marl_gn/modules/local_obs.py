@@ -1,0 +1,120 @@
+"""A local observation of fixed size, so that one policy runs at any number of agents.
+
+MPE's observation ``o_i`` of Cooperative Navigation holds the relative position of *every* landmark
+and *every* other agent, so its size grows with ``N`` and no policy trained on it runs at another
+``N``. :class:`LocalObservation` builds instead, from the physical state that the environment
+writes (``(group, "node_state")`` and ``"landmark_pos"``), agent i's own velocity and position
+followed by the relative positions of its ``k`` nearest landmarks and ``m`` nearest teammates,
+nearest first, each with a presence flag (a slot is zeros with flag 0 when fewer exist)::
+
+    [vx, vy, x, y,  (dx, dy, 1) x k landmarks,  (dx, dy, 1) x m agents]   size 4 + 3 (k + m)
+
+With ``k = N`` and ``m = N - 1`` it holds what ``o_i`` holds about positions (``o_i`` has no
+presence flags, and sorts by index, not distance). Together with the GN embedding ``E_i``, which
+summarizes all agents whatever their number, it is the N-independent policy input of
+``control.policy_obs: local`` (``marl-gn evaluate RUN --num-agents N``).
+
+Example:
+    >>> import torch
+    >>> from tensordict import TensorDict
+    >>> module = LocalObservation("agents", landmarks=2, agents=1)
+    >>> state = torch.tensor([[[0.0, 0.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0]]])  # [vx, vy, x, y]
+    >>> landmarks = torch.tensor([[[0.0, 3.0], [0.5, 0.0]]])
+    >>> td = TensorDict({("agents", "node_state"): state, "landmark_pos": landmarks}, [1])
+    >>> module(td)["agents", "local_observation"][0, 0].tolist()
+    [0.0, 0.0, 0.0, 0.0, 0.5, 0.0, 1.0, 0.0, 3.0, 1.0, 1.0, 0.0, 1.0]
+"""
+
+from __future__ import annotations
+
+import torch
+from tensordict.nn import TensorDictModuleBase
+from torch import Tensor
+
+from marl_gn import keys
+from marl_gn.modules import keys as mkeys
+
+SLOT = 3  # dx, dy, present
+
+
+def local_observation_size(landmarks: int, agents: int) -> int:
+    """Size of :func:`local_observation` per agent: ``4 + 3 * (landmarks + agents)``."""
+    return keys.NODE_STATE_DIM + SLOT * (landmarks + agents)
+
+
+def _nearest(rel: Tensor, dist: Tensor, k: int) -> Tensor:
+    """The ``k`` entries of ``rel`` ``[..., M, 2]`` nearest by ``dist`` ``[..., M]`` with flags.
+
+    Returns ``[..., k * 3]``; slots beyond ``M`` (or with infinite distance) are zeros.
+    """
+    lead = rel.shape[:-2]
+    available = min(k, rel.shape[-2])
+    out = rel.new_zeros((*lead, k, SLOT))
+    if available:
+        d, idx = dist.topk(available, dim=-1, largest=False)  # sorted, nearest first
+        near = rel.gather(-2, idx.unsqueeze(-1).expand(*lead, available, 2))
+        present = torch.isfinite(d).unsqueeze(-1)
+        out[..., :available, :2] = torch.where(present, near, torch.zeros_like(near))
+        out[..., :available, 2:] = present.to(rel.dtype)
+    return out.flatten(-2)
+
+
+def local_observation(node_state: Tensor, landmark_pos: Tensor, landmarks: int, agents: int):
+    """Agent i's velocity, position and its nearest landmarks and teammates, fixed size.
+
+    Args:
+        node_state (Tensor): ``[*B, N, 4]``, columns ``[vx, vy, x, y]``.
+        landmark_pos (Tensor): ``[*B, L, 2]``.
+        landmarks (int): Nearest landmarks kept (``k``).
+        agents (int): Nearest other agents kept (``m``).
+
+    Returns:
+        Tensor: ``[*B, N, 4 + 3 (k + m)]`` (see the module docstring for the layout).
+    """
+    pos = node_state[..., keys.POS_SLICE]
+    n = pos.shape[-2]
+    rel_l = landmark_pos.unsqueeze(-3) - pos.unsqueeze(-2)  # [*B, N, L, 2]: landmark l - agent i
+    rel_a = pos.unsqueeze(-3) - pos.unsqueeze(-2)  # [*B, N, N, 2]: agent j - agent i
+    self_mask = torch.eye(n, dtype=torch.bool, device=pos.device)
+    dist_a = rel_a.norm(dim=-1).masked_fill(self_mask, float("inf"))
+    parts = [node_state, _nearest(rel_l, rel_l.norm(dim=-1), landmarks)]
+    parts.append(_nearest(rel_a, dist_a, agents))
+    return torch.cat(parts, dim=-1)
+
+
+class LocalObservation(TensorDictModuleBase):
+    """Write ``(group, "local_observation")`` from the node states and landmark positions.
+
+    Args:
+        group (str): The group whose agents observe.
+        landmarks (int, default 3): Nearest landmarks kept per agent.
+        agents (int, default 2): Nearest teammates kept per agent.
+
+    Reads ``(group, "node_state")`` ``[*B, N, 4]`` and ``"landmark_pos"`` ``[*B, L, 2]``; writes
+    ``(group, "local_observation")`` ``[*B, N, size]`` with ``size`` given by :attr:`size`. It has
+    no parameters: the result depends on the data only.
+    """
+
+    def __init__(self, group: str, *, landmarks: int = 3, agents: int = 2) -> None:
+        super().__init__()
+        if landmarks < 0 or agents < 0:
+            raise ValueError(f"landmarks and agents must be >= 0, got {landmarks}, {agents}")
+        self.group, self.landmarks, self.agents = group, landmarks, agents
+        self.in_keys = [keys.group_key(group, keys.NODE_STATE), keys.LANDMARK_POS]
+        self.out_keys = [keys.group_key(group, mkeys.LOCAL_OBSERVATION)]
+
+    @property
+    def size(self) -> int:
+        """Features per agent."""
+        return local_observation_size(self.landmarks, self.agents)
+
+    def forward(self, td):
+        node_state = td.get(self.in_keys[0])
+        landmark_pos = td.get(self.in_keys[1])
+        # landmark_pos has no agent dimension; bring it to the node states' batch shape
+        landmark_pos = landmark_pos.expand(*node_state.shape[:-2], *landmark_pos.shape[-2:])
+        td.set(
+            self.out_keys[0],
+            local_observation(node_state, landmark_pos, self.landmarks, self.agents),
+        )
+        return td
