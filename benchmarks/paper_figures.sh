@@ -1,0 +1,53 @@
+#!/usr/bin/env bash
+# The training runs behind docs/results.md (paper Fig. 4 and 6 at this machine's budget), one
+# `marl-gn train` run folder per (setting, seed) under runs/results/. The same grids run with
+# `marl-gn sweep` (see docs/results.md); this script is the sequential loop that was measured.
+#
+# Usage: bash benchmarks/paper_figures.sh [fig6_n3|fig4|fig6_n10 ...]   (default: all three)
+set -euo pipefail
+MARL_GN=${MARL_GN:-.venv/bin/marl-gn}
+ROOT=${ROOT:-runs/results}
+SEEDS=${SEEDS:-"0 1 2"}
+# The quickstart's schedule (8 environments, 8 updates per 200 frames, batch 512), shortened.
+SHORT="env.num_envs=8 control.frames_per_batch=200 control.updates_per_batch=8 control.batch_size=512
+ control.warmup_frames=5000 control.replay.size=200000 control.eval.episodes=20 logger.console=false"
+
+train() {  # train DIR RECIPE OVERRIDES...
+  local dir=$1; shift
+  if [[ -f $dir/checkpoint.pt && -f $dir/learning_curve.png ]]; then echo "done: $dir"; return; fi
+  rm -rf "$dir"
+  echo "$(date +%T) train $dir"
+  "$MARL_GN" train "$@" "run.dir=$dir" --no-progress > /dev/null
+}
+
+fig6() {  # fig6 N FRAMES EVAL_EVERY
+  for seed in $SEEDS; do
+    for algo in ddpg maddpg gn_maddpg; do
+      train "$ROOT/fig6_n$1/$algo/seed$seed" quickstart "control.algorithm=$algo" "env.num_agents=$1" \
+        "seed=$seed" "control.total_frames=$2" "control.eval.every_frames=$3" \
+        "control.exploration.annealing_frames=$(( $2 * 6 / 10 ))" "control.checkpoint.every_frames=$2"
+    done
+  done
+}
+
+fig4() {
+  for seed in $SEEDS; do
+    for task in simple_speaker_listener simple_push simple_adversary simple_tag; do
+      # shellcheck disable=SC2086
+      train "$ROOT/fig4/$task/seed$seed" "maddpg_${task#simple_}" $SHORT "seed=$seed" \
+        control.total_frames=100000 control.eval.every_frames=10000 \
+        control.exploration.annealing_frames=60000 control.checkpoint.every_frames=100000
+    done
+  done
+}
+
+for what in "${@:-fig6_n3 fig4 fig6_n10}"; do
+  for w in $what; do
+    case $w in
+      fig6_n3) fig6 3 150000 10000 ;;
+      fig6_n10) fig6 10 100000 10000 ;;
+      fig4) fig4 ;;
+      *) echo "unknown: $w" >&2; exit 2 ;;
+    esac
+  done
+done
