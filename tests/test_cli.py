@@ -21,10 +21,8 @@ def marl_gn(*args, cwd=ROOT):
 def test_help_lists_only_working_subcommands():
     out = marl_gn("--help")
     assert out.returncode == 0
-    for present in ("show", "recipes", "predict", "train", "evaluate"):
+    for present in ("show", "recipes", "predict", "train", "evaluate", "plot"):
         assert f"    {present} " in out.stdout
-    for missing in ("plot",):
-        assert f"    {missing} " not in out.stdout
 
 
 def test_show_prints_the_resolved_recipe_which_loads_back(tmp_path):

@@ -12,4 +12,5 @@ COMMAND_MODULES = (
     "marl_gn.commands.predict",
     "marl_gn.commands.train",
     "marl_gn.commands.evaluate",
+    "marl_gn.commands.plot",
 )

@@ -19,6 +19,8 @@ ROLLOUTS_FILE = "rollouts.pt"
 ROLLOUT_PLOT = "rollout_x.png"
 HORIZON_PLOT = "horizon_errors.png"
 SAVED_EPISODES = 4
+MIN_ERROR = 1e-12
+"""Floor of errors on the log-scale horizon plots (the exact baselines reach 0)."""
 
 
 def error_rows(errors: Mapping[str, Mapping[str, Any]], horizon: int) -> list[dict[str, Any]]:
@@ -32,6 +34,31 @@ def error_rows(errors: Mapping[str, Mapping[str, Any]], horizon: int) -> list[di
             row.update({f"h{h}": float(value[h - 1]) for h in HORIZONS if h <= horizon})
             rows.append(row)
     return rows
+
+
+def read_error_rows(path: str | Path) -> list[dict[str, Any]]:
+    """Read an ``errors.csv`` (or the run folder holding it) back into :func:`error_rows` rows.
+
+    Returns:
+        list of dict: ``model`` and ``protocol`` (str), then ``h1``, ``h5``... (float), in the
+        file's order.
+    """
+    path = Path(path)
+    if path.is_dir():
+        path = path / ERRORS_CSV
+    with path.open(newline="") as f:
+        return [
+            {k: v if k in ("model", "protocol") else float(v) for k, v in row.items()}
+            for row in csv.DictReader(f)
+        ]
+
+
+def format_horizon_axes(ax, title: str = "") -> None:
+    """The style of every horizon plot: log-scale position MSE against the horizon in steps."""
+    ax.set_yscale("log")
+    ax.set_xlabel("horizon (steps)")
+    ax.set_ylabel("position MSE")
+    ax.set_title(title, fontsize=10)
 
 
 def markdown_table(rows: Sequence[Mapping[str, Any]]) -> str:
@@ -103,11 +130,8 @@ def plot_horizon_errors(curves: Mapping[str, Tensor], path: str | Path, title: s
 
     fig, ax = plt.subplots(figsize=(5.5, 3.6))
     for label, curve in curves.items():
-        ax.plot(range(1, curve.numel() + 1), curve.clamp_min(1e-12), label=label)
-    ax.set_yscale("log")
-    ax.set_xlabel("horizon (steps)")
-    ax.set_ylabel("position MSE")
-    ax.set_title(title, fontsize=10)
+        ax.plot(range(1, curve.numel() + 1), curve.clamp_min(MIN_ERROR), label=label)
+    format_horizon_axes(ax, title)
     ax.legend(fontsize=8)
     fig.tight_layout()
     fig.savefig(path, dpi=110)

@@ -1,0 +1,55 @@
+"""``marl-gn plot RUN_DIR... [--out FILE] [--group-by KEY...] [--metrics NAME...]``: plot runs.
+
+Finds the run folders under each RUN_DIR (at any depth), groups them (by default by algorithm, or
+by predictor model for prediction runs, plus task and N where those differ) and draws, per group,
+the mean over seeds with a 95% bootstrap confidence band. Training runs: ``eval/return``,
+``eval/normalized_score`` and ``eval/collisions`` (those logged) against frames and against
+wall-clock time, at FILE (default ``plot.png`` in the current directory) and as SVG beside it.
+Prediction runs: position error against the horizon per rollout protocol, at FILE too when there
+are no training runs, else at ``<FILE stem>_prediction.png``. The plotted numbers go to
+``curves.csv`` beside FILE. Prints the files written.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+NAME = "plot"
+HELP = "plot learning curves and prediction errors of runs: mean over seeds, 95%% bands"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "run_dirs",
+        nargs="+",
+        metavar="RUN_DIR",
+        help="run folder, or a folder holding run folders at any depth",
+    )
+    parser.add_argument(
+        "--out", metavar="FILE", default="plot.png", help="the PNG to write (default: plot.png)"
+    )
+    parser.add_argument(
+        "--group-by",
+        nargs="+",
+        metavar="KEY",
+        default=None,
+        help="dotted recipe keys that name a line, e.g. control.algorithm env.num_agents",
+    )
+    parser.add_argument(
+        "--metrics",
+        nargs="+",
+        metavar="NAME",
+        default=None,
+        help="learning-curve metrics (default: eval/return, eval/normalized_score, "
+        "eval/collisions where logged)",
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    from marl_gn.tools import setup_logging
+    from marl_gn.tools.plots import plot_runs
+
+    setup_logging()  # warnings (seeds cut short, runs left out) go to stderr
+    for path in plot_runs(args.run_dirs, args.out, group_by=args.group_by, metrics=args.metrics):
+        print(path)
+    return 0
