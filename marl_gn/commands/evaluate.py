@@ -6,6 +6,12 @@ normalized score. ``--num-agents`` evaluates at another N a policy whose paramet
 not depend on N: ``control.share_params: true`` and ``control.policy_obs: local`` (a fixed-size
 local observation, with the GN embedding E_i for ``gn_maddpg``). A policy on MPE's o_i, which
 grows with N, is refused with a message that says why.
+
+``--video [PATH]`` also records ``--video-episodes`` episodes (default 1) of the deterministic
+policy on one environment from the first evaluation starts, headless, and writes them one after
+the other to PATH (``.gif``, or ``.mp4`` with the ``imageio-ffmpeg`` package) at ``--fps`` frames
+per second (default 10, real time); without PATH it writes ``RUN_DIR/videos/eval.gif``. The
+video's path is printed after the metrics.
 """
 
 from __future__ import annotations
@@ -20,6 +26,7 @@ NAME = "evaluate"
 HELP = "evaluate the policy of a training run (K episodes, optionally at another N)"
 
 POLICY_PREFIXES = ("actors.", "embedding.")
+DEFAULT_VIDEO = "eval.gif"  # in RUN_DIR/videos/
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -27,6 +34,21 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--episodes", type=int, default=None, help="episodes K (default: recipe)")
     parser.add_argument(
         "--num-agents", type=int, default=None, help="number of agents N (default: as trained)"
+    )
+    parser.add_argument(
+        "--video",
+        nargs="?",
+        const="",
+        default=None,
+        metavar="PATH",
+        help="also write a video of evaluation episodes, .gif or .mp4 "
+        "(default PATH: RUN_DIR/videos/eval.gif)",
+    )
+    parser.add_argument(
+        "--video-episodes", type=int, default=None, help="episodes in the video (default: 1)"
+    )
+    parser.add_argument(
+        "--fps", type=float, default=None, help="video frames per second (default: 10)"
     )
 
 
@@ -92,6 +114,7 @@ def run(args: argparse.Namespace) -> int:
     for name, value in (("--episodes", args.episodes), ("--num-agents", args.num_agents)):
         if value is not None and value < 1:
             raise RecipeError(f"must be at least 1, got {value}", source=name)
+    video = video_path(args, run_dir)
     cfg = load_recipe(run_dir / RECIPE_FILE)
     state = load_checkpoint(run_dir / CHECKPOINT_FILE)
     algo = load_policy(cfg, state, args.num_agents)
@@ -105,4 +128,41 @@ def run(args: argparse.Namespace) -> int:
     print(f"episodes: {evaluator.env.batch_size[0]}  seed: {evaluator.seed}")
     for name, value in results.items():
         print(f"{name}: {value:.4f}")
+    if video is not None:
+        from marl_gn.control import EpisodeRecorder
+        from marl_gn.tools.video import DEFAULT_FPS, write_video
+
+        recorder = EpisodeRecorder(
+            cfg, hidden_size=hidden, num_agents=args.num_agents, episodes=args.video_episodes or 1
+        )
+        path = write_video(recorder.record(algo.policy), video, fps=args.fps or DEFAULT_FPS)
+        print(f"video: {path}")
     return 0
+
+
+def video_path(args: argparse.Namespace, run_dir: Path) -> Path | None:
+    """Where ``--video`` writes (``None`` without it), checked before any work is done.
+
+    Raises:
+        RecipeError: A suffix other than ``.gif``/``.mp4``, ``.mp4`` without ``imageio-ffmpeg``,
+            ``--video-episodes`` below 1, ``--fps`` not positive, or either without ``--video``.
+    """
+    from marl_gn.tools.run_dir import VIDEO_DIR
+    from marl_gn.tools.video import check_video_path
+
+    if args.video is None:
+        for name, value in (("--video-episodes", args.video_episodes), ("--fps", args.fps)):
+            if value is not None:
+                raise RecipeError("needs --video", source=name)
+        return None
+    if args.video_episodes is not None and args.video_episodes < 1:
+        raise RecipeError(
+            f"must be at least 1, got {args.video_episodes}", source="--video-episodes"
+        )
+    if args.fps is not None and not args.fps > 0:
+        raise RecipeError(f"must be positive, got {args.fps}", source="--fps")
+    path = Path(args.video) if args.video else run_dir / VIDEO_DIR / DEFAULT_VIDEO
+    try:
+        return check_video_path(path)
+    except (ValueError, ImportError) as err:
+        raise RecipeError(str(err), source="--video") from None

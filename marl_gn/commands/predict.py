@@ -26,13 +26,23 @@ def run(args: argparse.Namespace) -> int:
     from marl_gn.prediction.train import check_recipe
 
     check_recipe(config)
+    from marl_gn.envs import get_task
     from marl_gn.prediction.train import train_predictor
     from marl_gn.tools import MetricLogger, create_run_dir, setup_runtime
+    from marl_gn.tools.metrics import run_tags
 
     setup_runtime(config)
     run_dir = create_run_dir(config)
+    e, p = config.env, config.predict
+    job = f"predict_{p.target}_{p.model.name}"  # e.g. predict_state_gn: one job type per model
+    n = e.num_agents if e.num_agents is not None else get_task(e.task).default_num_agents
     with MetricLogger(
-        run_dir, config.logger, name=config.name, hparams=recipe_to_dict(config)
+        run_dir,
+        config.logger,
+        name=config.name,
+        hparams=recipe_to_dict(config),
+        job_type=job,
+        tags=run_tags(e.task, job, backend=e.backend, num_agents=n),
     ) as logger:
         summary = train_predictor(config, run_dir, logger)
     print(f"run folder: {run_dir}")

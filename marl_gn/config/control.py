@@ -96,6 +96,11 @@ class EvalConfig:
     """Episodes per evaluation (K), run as that many environments side by side."""
     seed: int = setting(1_000_000, ge=0)
     """Seed of the evaluation episodes: every evaluation sees the same starts."""
+    video: bool = False
+    """At every evaluation, also record ``video_episodes`` episodes of the deterministic policy
+    into ``RUN_DIR/videos/eval_<frames>.gif`` (logged to W&B as ``eval/video``)."""
+    video_episodes: int = setting(1, ge=1)
+    """Episodes per video, one after the other, from the first evaluation starts."""
 
 
 @dataclass

@@ -4,6 +4,7 @@
   group, from the recipe's ``control`` section.
 * :func:`train`: the training loop (``marl-gn train``); :func:`update_step`: one update.
 * :class:`Evaluator`: deterministic evaluation with the normalized score (``marl-gn evaluate``).
+* :class:`EpisodeRecorder`: frames of evaluation episodes, for videos (``evaluate --video``).
 * :func:`load_checkpoint` / :func:`save_checkpoint`: atomic, ``weights_only`` training checkpoints.
 
 See ``docs/control.md``.
@@ -13,10 +14,12 @@ from marl_gn.control.algorithm import MultiAgentDDPG, build_algorithm, group_dim
 from marl_gn.control.builders import build_env, build_optimizers, build_replay_buffer, check_control
 from marl_gn.control.checkpoint import CHECKPOINT_FILE, load_checkpoint, save_checkpoint
 from marl_gn.control.evaluation import Evaluator
+from marl_gn.control.recording import EpisodeRecorder
 from marl_gn.control.trainer import NonFiniteLossError, TrainResult, train, update_step
 
 __all__ = [
     "CHECKPOINT_FILE",
+    "EpisodeRecorder",
     "Evaluator",
     "MultiAgentDDPG",
     "NonFiniteLossError",

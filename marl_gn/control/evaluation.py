@@ -9,6 +9,7 @@ episodes.
 Example:
     >>> from marl_gn.config import load_recipe
     >>> from marl_gn.envs import RandomPolicy
+    >>> _ = torch.manual_seed(0)  # RandomPolicy draws from torch's global generator
     >>> cfg = load_recipe({}, ["control.eval.episodes=4"])
     >>> ev = Evaluator(cfg)
     >>> out = ev.evaluate(RandomPolicy(ev.env.action_spec))

@@ -45,8 +45,12 @@ from marl_gn.control.checkpoint import (
     set_rng_state,
 )
 from marl_gn.control.evaluation import Evaluator
+from marl_gn.control.recording import EpisodeRecorder
 from marl_gn.modules import gn_hidden_primer
 from marl_gn.tools import MetricLogger, setup_runtime
+from marl_gn.tools.metrics import run_tags
+from marl_gn.tools.run_dir import VIDEO_DIR
+from marl_gn.tools.video import write_video
 
 log = logging.getLogger("marl_gn")
 PRIORITY_WEIGHT = "priority_weight"  # written by TorchRL's prioritized replay buffer
@@ -198,6 +202,12 @@ def train(
 ) -> TrainResult:
     """Train ``cfg.control.algorithm`` on ``cfg.env``; write metrics and checkpoints to ``run_dir``.
 
+    Evaluates after every ``control.eval.every_frames`` frames and at the end; with
+    ``control.eval.video`` each evaluation also writes ``run_dir/videos/eval_<frames>.gif``
+    (:class:`~marl_gn.control.recording.EpisodeRecorder`), logged as ``eval/video``. The W&B run
+    is grouped by recipe, has the algorithm as job type and ends with a summary: the last
+    evaluation, ``train/frames``, ``train/updates`` and ``time/elapsed_s``.
+
     Args:
         cfg (RecipeConfig): The resolved recipe.
         run_dir (str | Path): The run folder (``marl_gn.tools.create_run_dir``).
@@ -224,6 +234,9 @@ def train(
     buffer = build_replay_buffer(cfg)
     optimizers = build_optimizers(cfg, algo)
     evaluator = Evaluator(cfg, hidden_size=hidden)
+    recorder = None
+    if c.eval.video:
+        recorder = EpisodeRecorder(cfg, hidden_size=hidden, episodes=c.eval.video_episodes)
     counters = {"frames": 0, "updates": 0, "batches": 0, "elapsed_s": 0.0}
     wandb_id = None
     ckpt_path = run_dir / CHECKPOINT_FILE
@@ -258,6 +271,13 @@ def train(
         hparams=recipe_to_dict(cfg),
         resume_step=counters["frames"] if resume else None,
         wandb_id=wandb_id,
+        job_type=c.algorithm,
+        tags=run_tags(
+            cfg.env.task,
+            c.algorithm,
+            backend=cfg.env.backend,
+            num_agents=sum(len(a) for a in env.base_env.group_map.values()),
+        ),
     )
     bar = _progress(progress, c.total_frames, counters["frames"])
     cross = c.algorithm == "maddpg" and len(algo.groups) > 1
@@ -318,6 +338,11 @@ def train(
                 metrics.update(result.final_eval)
             if evaluate or _crossed(frames, batch.numel(), c.log_every_frames):
                 logger.log(metrics, step=frames)
+            if evaluate and recorder is not None:
+                video = run_dir / VIDEO_DIR / f"eval_{frames}.gif"
+                logger.log_video(
+                    "eval/video", write_video(recorder.record(algo.policy), video), frames
+                )
             if on_batch is not None:
                 on_batch(frames)
             if reseed:
@@ -333,6 +358,14 @@ def train(
             if done or stop.requested:
                 result.interrupted = stop.requested and not done
                 break
+        logger.set_summary(
+            {
+                **result.final_eval,
+                "train/frames": counters["frames"],
+                "train/updates": counters["updates"],
+                "time/elapsed_s": time.perf_counter() - started,
+            }
+        )
     bar.close()
     collector.shutdown()
     result.frames, result.updates = counters["frames"], counters["updates"]

@@ -1,8 +1,9 @@
-"""Run plumbing shared by every command: run folders, the metric logger, seeding."""
+"""Run plumbing shared by every command: run folders, the metric logger, seeding, videos."""
 
 from marl_gn.tools.metrics import MetricLogger, check_metric_name, read_metrics
 from marl_gn.tools.run_dir import create_run_dir, run_dir_for, setup_logging
 from marl_gn.tools.seeding import seed_everything, setup_runtime
+from marl_gn.tools.video import write_video
 from marl_gn.tools.wandb_mode import resolve_wandb_mode
 
 __all__ = [
@@ -15,4 +16,5 @@ __all__ = [
     "seed_everything",
     "setup_logging",
     "setup_runtime",
+    "write_video",
 ]

@@ -4,6 +4,8 @@ Metrics always go to the run folder's ``metrics.csv`` (one row per metric and st
 ``step,metric,value,wall_time``, flushed at every call, so a crash loses nothing). Weights & Biases
 and TensorBoard are added through TorchRL's loggers. Names follow one scheme, checked here:
 ``train/...``, ``eval/...``, ``predict/...`` and ``time/...`` (see ``docs/metrics.md``).
+Videos (:meth:`MetricLogger.log_video`) and the final summary (:meth:`MetricLogger.set_summary`)
+go to W&B only; runs there are grouped by recipe, with a job type and tags (:func:`run_tags`).
 """
 
 from __future__ import annotations
@@ -13,7 +15,7 @@ import logging
 import math
 import re
 import time
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -59,6 +61,17 @@ def read_metrics(path: str | Path) -> dict[str, list[tuple[int, float]]]:
     return out
 
 
+def run_tags(task: str, *labels: str, backend: str, num_agents: int | None) -> list[str]:
+    """The W&B tags of a run: the task, ``labels`` (algorithm or predictor), backend and N.
+
+    Example:
+        >>> run_tags("simple_spread", "gn_maddpg", backend="pettingzoo", num_agents=3)
+        ['simple_spread', 'gn_maddpg', 'pettingzoo', 'N=3']
+    """
+    tags = [task, *labels, backend]
+    return tags if num_agents is None else [*tags, f"N={num_agents}"]
+
+
 class MetricLogger:
     """Log scalar metrics of a run to CSV, and to W&B and TensorBoard when selected.
 
@@ -70,6 +83,10 @@ class MetricLogger:
         resume_step (int, optional): continue an existing ``metrics.csv``, dropping rows logged
             after this step (they were not covered by the checkpoint being resumed).
         wandb_id (str, optional): W&B run id to continue.
+        job_type (str, optional): W&B job type, the second grouping of the dashboard after the
+            group (``marl-gn train``: the algorithm; ``marl-gn predict``: target and model).
+        tags (sequence of str, default ()): W&B tags added to ``logger.wandb.tags``
+            (:func:`run_tags`).
 
     Example:
         >>> import tempfile
@@ -90,6 +107,8 @@ class MetricLogger:
         hparams: Mapping[str, Any] | None = None,
         resume_step: int | None = None,
         wandb_id: str | None = None,
+        job_type: str | None = None,
+        tags: Sequence[str] = (),
     ):
         self.run_dir = Path(run_dir)
         self.run_dir.mkdir(parents=True, exist_ok=True)
@@ -107,13 +126,20 @@ class MetricLogger:
         self.wandb_mode = None
         self.tensorboard = None
         if "wandb" in config.backends:
-            self._start_wandb(name, hparams, wandb_id)
+            self._start_wandb(name, hparams, wandb_id, job_type, tags)
         if "tensorboard" in config.backends:
             from torchrl.record.loggers import TensorboardLogger
 
             self.tensorboard = TensorboardLogger(exp_name=name, log_dir=str(self.run_dir / "tb"))
 
-    def _start_wandb(self, name: str, hparams: Mapping | None, wandb_id: str | None) -> None:
+    def _start_wandb(
+        self,
+        name: str,
+        hparams: Mapping | None,
+        wandb_id: str | None,
+        job_type: str | None,
+        tags: Sequence[str],
+    ) -> None:
         from torchrl.record.loggers import WandbLogger
 
         cfg = self.config.wandb
@@ -126,7 +152,8 @@ class MetricLogger:
             project=cfg.project,
             entity=cfg.entity,
             group=cfg.group or name,
-            tags=list(cfg.tags),
+            job_type=job_type,
+            tags=list(dict.fromkeys([*cfg.tags, *tags])),
             config=dict(hparams or {}),
             mode=self.wandb_mode,
             log_env_packages=False,
@@ -173,11 +200,35 @@ class MetricLogger:
             shown = ", ".join(f"{k}={_fmt(v)}" for k, v in values.items())
             log.info("step %d: %s", step, shown)
 
-    def set_summary(self, metrics: Mapping[str, float]) -> None:
-        """Record final values in the W&B run summary (the CSV keeps the logged history)."""
+    def log_video(self, name: str, path: str | Path, step: int) -> None:
+        """Log the video file ``path`` (``.gif`` or ``.mp4``) under ``name`` at ``step``.
+
+        W&B gets it as a ``wandb.Video`` (copied into the W&B run's media files, so offline runs
+        sync it); the CSV and TensorBoard keep only scalars, and the file stays where it is.
+
+        Raises:
+            ValueError: a name outside the scheme.
+        """
+        check_metric_name(name)
+        if self.wandb is not None:
+            import wandb
+
+            self.wandb.experiment.log({name: wandb.Video(str(path))}, step=step)
+        if self.config.console:
+            log.info("step %d: %s=%s", step, name, path)
+
+    def set_summary(self, metrics: Mapping[str, float | int]) -> None:
+        """Record final values in the W&B run summary (the CSV keeps the logged history).
+
+        Integers stay integers (frames, updates); other values are stored as floats.
+
+        Raises:
+            ValueError: a name outside the scheme.
+        """
         if self.wandb is not None:
             for k, v in metrics.items():
-                self.wandb.experiment.summary[check_metric_name(k)] = float(v)
+                value = v if isinstance(v, int) else float(v)
+                self.wandb.experiment.summary[check_metric_name(k)] = value
 
     def close(self) -> None:
         """Flush and close every backend."""

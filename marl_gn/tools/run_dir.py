@@ -12,6 +12,7 @@ from marl_gn.config import RecipeConfig, save_recipe
 RECIPE_FILE = "recipe.yaml"
 METRICS_FILE = "metrics.csv"
 LOG_FILE = "log.txt"
+VIDEO_DIR = "videos"  # evaluation videos (marl-gn train with control.eval.video, evaluate --video)
 
 log = logging.getLogger("marl_gn")
 

@@ -2,8 +2,10 @@
 
 An offline run keeps its records in ``RUN_DIR/wandb/offline-run-*/run-<id>.wandb``: a LevelDB-style
 log (32 KiB blocks of records with a 7-byte header) of ``wandb_internal_pb2.Record`` protobufs.
-:func:`read_offline_run` parses it into the logged history, summary and config, so tests and
-users can check an offline run before ``wandb sync``.
+:func:`read_offline_run` parses it into the logged history, summary and config and the run's
+dashboard labels (name, group, job type, tags), so tests and users can check an offline run before
+``wandb sync``. Logged media (``wandb.Video``) appear as dicts with the file's ``path`` under the
+offline run's ``files/`` folder (:meth:`OfflineRun.media_file`).
 """
 
 from __future__ import annotations
@@ -22,12 +24,38 @@ _FULL, _FIRST, _MIDDLE, _LAST = 1, 2, 3, 4
 
 @dataclass
 class OfflineRun:
-    """What an offline W&B run stored: one dict per ``log`` row, the summary and the config."""
+    """What an offline W&B run stored: one dict per ``log`` row, the summary and the config.
+
+    Values logged as nested dicts (media such as ``wandb.Video``, W&B's own ``_wandb`` entries)
+    are nested dicts here too: ``row["eval/video"]["path"]``.
+
+    Attributes:
+        run_id (str): The W&B run id.
+        dir (Path): The offline run's folder (``RUN_DIR/wandb/offline-run-*``).
+        history (list[dict]): One dict per logged row, with ``_step``.
+        summary (dict): The run summary (last values, then what ``set_summary`` wrote).
+        config (dict): The run config (the resolved recipe).
+        name (str): Display name of the run.
+        project (str): W&B project.
+        group (str): Run group of the dashboard.
+        job_type (str): Job type (the second grouping).
+        tags (list[str]): Tags.
+    """
 
     run_id: str
+    dir: Path = field(default_factory=Path)
     history: list[dict[str, Any]] = field(default_factory=list)
     summary: dict[str, Any] = field(default_factory=dict)
     config: dict[str, Any] = field(default_factory=dict)
+    name: str = ""
+    project: str = ""
+    group: str = ""
+    job_type: str = ""
+    tags: list[str] = field(default_factory=list)
+
+    def media_file(self, value: dict[str, Any]) -> Path:
+        """The stored file of a logged media value (a dict with ``path``, e.g. a video)."""
+        return self.dir / "files" / value["path"]
 
 
 def _records(data: bytes):
@@ -54,8 +82,12 @@ def _records(data: bytes):
             pending = b""
 
 
-def _item_key(item: Any) -> str:
-    return item.key or "/".join(item.nested_key)
+def _update(target: dict[str, Any], item: Any) -> None:
+    """Set ``item`` (a key or a nested key, and a JSON value) in ``target``."""
+    *parents, last = [item.key] if item.key else list(item.nested_key)
+    for key in parents:
+        target = target.setdefault(key, {})
+    target[last] = json.loads(item.value_json)
 
 
 def find_offline_runs(run_dir: str | Path) -> list[Path]:
@@ -76,20 +108,25 @@ def read_offline_run(path: str | Path) -> OfflineRun:
     data = path.read_bytes()
     if not data.startswith(b":W&B"):
         raise ValueError(f"{path} is not a W&B run file")
-    run = OfflineRun(run_id=path.stem.removeprefix("run-"))
+    run = OfflineRun(run_id=path.stem.removeprefix("run-"), dir=path.parent)
     for raw in _records(data):
         record = pb.Record()
         record.ParseFromString(raw)
         kind = record.WhichOneof("record_type")
         if kind == "history":
-            run.history.append(
-                {_item_key(i): json.loads(i.value_json) for i in record.history.item}
-            )
+            row: dict[str, Any] = {}
+            for item in record.history.item:
+                _update(row, item)
+            run.history.append(row)
         elif kind == "summary":
             for item in record.summary.update:
-                run.summary[_item_key(item)] = json.loads(item.value_json)
+                _update(run.summary, item)
         elif kind in ("config", "run"):
             config = record.config if kind == "config" else record.run.config
             for item in config.update:
-                run.config[_item_key(item)] = json.loads(item.value_json)
+                _update(run.config, item)
+            if kind == "run":
+                r = record.run
+                run.name, run.project = r.display_name, r.project
+                run.group, run.job_type, run.tags = r.run_group, r.job_type, list(r.tags)
     return run

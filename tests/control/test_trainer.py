@@ -99,3 +99,47 @@ def test_frozen_embedding_without_checkpoint_names_the_key(tiny, tmp_path):
     cfg = tiny("control.algorithm=gn_maddpg", "control.embedding.mode=frozen")
     with pytest.raises(RecipeError, match=r"control\.embedding\.checkpoint"):
         train(cfg, tmp_path)
+
+
+def test_wandb_offline_run_stores_labels_config_summary_and_videos(tiny, tmp_path, monkeypatch):
+    import json
+
+    from PIL import Image
+
+    from marl_gn.config import recipe_to_dict
+    from marl_gn.tools.wandb_read import read_offline_run
+
+    monkeypatch.setenv("HOME", str(tmp_path))  # no W&B credentials, nothing synced
+    monkeypatch.delenv("WANDB_API_KEY", raising=False)
+    cfg = tiny(
+        "control.total_frames=200",
+        "env.max_steps=5",
+        "control.eval.video=true",
+        "logger.backends=[wandb]",
+        "logger.wandb.mode=offline",
+        "logger.wandb.tags=[mine]",
+    )
+    run_dir = tmp_path / "run"
+    result = train(cfg, run_dir)
+    stored = read_offline_run(run_dir)
+    assert (stored.group, stored.job_type) == ("quickstart", "gn_maddpg")
+    assert sorted(stored.tags) == sorted(
+        ["mine", "simple_spread", "gn_maddpg", "pettingzoo", "N=3"]
+    )
+    config = {k: v for k, v in stored.config.items() if k != "_wandb"}
+    assert config == json.loads(json.dumps(recipe_to_dict(cfg)))  # the resolved recipe
+    summary = stored.summary
+    assert (summary["train/frames"], summary["train/updates"]) == (200, result.updates)
+    assert summary["eval/normalized_score"] == pytest.approx(
+        result.final_eval["eval/normalized_score"]
+    )
+    assert summary["time/elapsed_s"] > 0
+    videos = {row["_step"]: row["eval/video"] for row in stored.history if "eval/video" in row}
+    assert sorted(videos) == [100, 200]  # one video at every evaluation
+    for step, video in videos.items():
+        assert video["_type"] == "video-file"
+        kept = run_dir / "videos" / f"eval_{step}.gif"
+        assert stored.media_file(video).read_bytes() == kept.read_bytes()
+        with Image.open(kept) as gif:
+            assert gif.size == (700, 700)
+    assert "eval/video" not in read_metrics(run_dir)  # the CSV keeps scalars only

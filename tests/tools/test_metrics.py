@@ -101,3 +101,16 @@ def test_tensorboard_writes_event_files(tmp_path):
     with MetricLogger(tmp_path, config, name="tb") as logger:
         logger.log({"train/x": 1.0}, step=1)
     assert list((tmp_path / "tb").rglob("events.out.tfevents.*"))
+
+
+def test_log_video_without_wandb_keeps_the_csv_scalar_only(tmp_path):
+    video = tmp_path / "v.gif"
+    video.write_bytes(b"GIF89a")
+    with MetricLogger(tmp_path, LoggerConfig(console=False), name="t") as logger:
+        logger.log({"eval/return": 1.0}, step=5)
+        logger.log_video("eval/video", video, step=5)
+        logger.set_summary({"train/frames": 5})  # CSV-only: nothing to do
+        with pytest.raises(ValueError, match="must start with one of"):
+            logger.log_video("video", video, step=5)
+    assert read_metrics(tmp_path) == {"eval/return": [(5, 1.0)]}
+    assert video.read_bytes() == b"GIF89a"
