@@ -21,7 +21,7 @@ def marl_gn(*args, cwd=ROOT):
 def test_help_lists_only_working_subcommands():
     out = marl_gn("--help")
     assert out.returncode == 0
-    for present in ("show", "recipes", "predict", "train", "evaluate", "plot"):
+    for present in ("show", "recipes", "predict", "train", "evaluate", "sweep", "plot"):
         assert f"    {present} " in out.stdout
 
 

@@ -12,5 +12,6 @@ COMMAND_MODULES = (
     "marl_gn.commands.predict",
     "marl_gn.commands.train",
     "marl_gn.commands.evaluate",
+    "marl_gn.commands.sweep",
     "marl_gn.commands.plot",
 )

@@ -1,0 +1,503 @@
+"""Sweeps: one recipe over a grid of overrides times seeds, run through Hydra's multirun launchers.
+
+A sweep is planned, validated, launched, then summarized:
+
+1. :func:`plan_sweep` reads the grid in Hydra's override grammar (``control.actor_lr=0.01,0.001``,
+   ``range(2,5)``, ``choice(a,b)``; an override without a sweep is a fixed setting of every run)
+   and the seeds (:func:`parse_seeds`), and loads and checks the recipe of every point and seed,
+   so that a bad key or value fails at once with the :class:`~marl_gn.config.RecipeError` of
+   ``marl-gn train`` or ``marl-gn predict``, before any job runs.
+2. :func:`run_sweep` writes ``sweep.yaml`` and hands the jobs to a Hydra launcher: ``basic`` (one
+   after the other, in this process), ``joblib`` (parallel processes), ``submitit_local`` or
+   ``submitit_slurm`` (a SLURM cluster). Each job, :func:`sweep_job`, runs the recipe's command
+   (``train`` or ``predict``) in its process into its own run folder. Hydra's logging is off, its
+   files stay inside the sweep folder, and the working directory does not change.
+3. :func:`marl_gn.tools.sweep_summary.summarize_sweep` aggregates the runs' final metrics per
+   grid point into ``summary.csv`` and ``summary.md``: the mean and 95% bootstrap interval over
+   seeds (:func:`marl_gn.tools.stats.bootstrap_ci`) of the last logged value of each ``eval/*``
+   metric (train runs) or ``predict/*`` metric (predict runs).
+
+The sweep folder::
+
+    SWEEP_DIR/                        default runs/sweeps/<recipe name>/<YYYYmmdd-HHMMSS>
+      sweep.yaml                      the plan: recipe, command, seeds, grid, overrides, launcher
+      multirun.yaml                   Hydra's record of the multirun
+      <point>/seed<S>/                one run folder per point and seed: recipe.yaml,
+                                      metrics.csv, log.txt, what the command writes, plus
+                                      job.yaml (status: running, done, failed, interrupted)
+                                      and stdout.txt (what the command printed)
+      summary.csv, summary.md
+
+``<point>`` is Hydra's ``override_dirname``: the point's overrides sorted and joined by commas
+(``control.actor_lr=0.001,env.num_agents=6``); with seeds alone the run folders are
+``SWEEP_DIR/seed<S>``. A job that fails is marked ``failed`` in its ``job.yaml`` and the others go
+on; the summary counts the seeds done per point and names the run folders that are not.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import importlib.util
+import logging
+import sys
+import time
+import traceback
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from datetime import datetime
+from itertools import product
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import yaml
+
+from marl_gn.config import RecipeConfig, RecipeError, load_recipe, resolve_recipe_path
+from marl_gn.tools.run_dir import LOG_FILE, setup_logging
+
+if TYPE_CHECKING:
+    from marl_gn.tools.sweep_summary import SweepSummary
+
+LAUNCHERS = ("basic", "joblib", "submitit_local", "submitit_slurm")
+"""Hydra launchers a sweep can use (``hydra/launcher=<name>``)."""
+SWEEP_FILE = "sweep.yaml"
+"""The plan in the sweep folder (:meth:`SweepPlan.to_dict`)."""
+JOB_FILE = "job.yaml"
+"""In each run folder: the job's ``status``, ``command``, ``point``, ``seed`` (and ``error``)."""
+STDOUT_FILE = "stdout.txt"
+"""In each run folder: what the command printed."""
+
+_PLUGINS = {
+    "joblib": ("hydra_plugins.hydra_joblib_launcher", "hydra-joblib-launcher"),
+    "submitit_local": ("hydra_plugins.hydra_submitit_launcher", "hydra-submitit-launcher"),
+    "submitit_slurm": ("hydra_plugins.hydra_submitit_launcher", "hydra-submitit-launcher"),
+}
+_PARALLELISM = {"joblib": "n_jobs", "submitit_slurm": "array_parallelism"}
+_RESERVED = {"seed": "use --seeds", "run.dir": "the sweep sets each run's folder"}
+_CONFIG_NAME = "marl_gn_sweep"  # the primary config's name in Hydra's ConfigStore
+
+log = logging.getLogger("marl_gn")
+
+
+def parse_seeds(text: str) -> tuple[int, ...]:
+    """Seeds from ``"0-4"`` (inclusive), ``"0,2,5"``, ``"3"`` or a mix (``"0-2,7"``).
+
+    Raises:
+        RecipeError: A part that is not a seed or a range ``a-b`` with ``a <= b``, or a seed twice.
+
+    Example:
+        >>> parse_seeds("0-4"), parse_seeds("0,2,5"), parse_seeds("3"), parse_seeds("0-1,7")
+        ((0, 1, 2, 3, 4), (0, 2, 5), (3,), (0, 1, 7))
+    """
+    seeds: list[int] = []
+    for part in text.split(","):
+        lo, sep, hi = part.strip().partition("-")
+        if not lo.isdigit() or (sep and not hi.isdigit()) or (sep and int(hi) < int(lo)):
+            raise RecipeError(
+                f"expected seeds like 0-4, 0,2,5 or 3, got {part.strip()!r}", source="--seeds"
+            )
+        seeds += range(int(lo), int(hi if sep else lo) + 1)
+    if len(set(seeds)) != len(seeds):
+        raise RecipeError(f"a seed is given twice in {text!r}", source="--seeds")
+    return tuple(seeds)
+
+
+def parse_grid(overrides: Sequence[str]) -> tuple[dict[str, tuple[str, ...]], tuple[str, ...]]:
+    """Split overrides into the grid (sweeps, ``key=v1,v2``) and fixed settings (``key=v``).
+
+    Sweeps are read with Hydra's override grammar; the values come back as Hydra writes them
+    into each job's overrides (``1e-3`` becomes ``0.001``). Fixed overrides are kept as given.
+
+    Returns:
+        ``({key: values}, fixed)``, keys in the order given.
+
+    Raises:
+        RecipeError: An override Hydra cannot read, a continuous sweep (``interval``), a key given
+            twice, ``+``/``~``/``@`` forms, ``hydra.*`` keys, or a key the sweep sets itself.
+
+    Example:
+        >>> parse_grid(["control.actor_lr=1e-3,1e-2", "env.num_envs=2",
+        ...             "env.num_agents=range(3,5)"])
+        ({'control.actor_lr': ('0.001', '0.01'), 'env.num_agents': ('3', '4')}, ('env.num_envs=2',))
+    """
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+    from hydra.core.override_parser.types import OverrideType
+
+    parser = OverridesParser.create()
+    grid: dict[str, tuple[str, ...]] = {}
+    fixed: list[str] = []
+    seen: set[str] = set()
+    for text in overrides:
+        source = f"override {text!r}"
+        try:
+            override = parser.parse_override(text)
+        except Exception as err:  # Hydra raises several types; its first line says what
+            problem = str(err).strip().splitlines()[0] if str(err).strip() else "invalid"
+            raise RecipeError(f"not a Hydra override: {problem}", source=source) from None
+        key = override.key_or_group
+        if override.type != OverrideType.CHANGE or override.package is not None:
+            raise RecipeError("expected key=value (no +, ~ or @ forms)", source=source)
+        if key == "hydra" or key.startswith(("hydra.", "hydra/")):
+            raise RecipeError("Hydra settings go in --hydra", source=source, key=key)
+        if key in _RESERVED:
+            raise RecipeError(f"is set by the sweep ({_RESERVED[key]})", source=source, key=key)
+        if key in seen:
+            raise RecipeError("is given twice", source=source, key=key)
+        seen.add(key)
+        if not override.is_sweep_override():
+            fixed.append(text)
+        elif not override.is_discrete_sweep():
+            raise RecipeError("only lists of values, range() and choice() sweep", source=source)
+        else:
+            grid[key] = tuple(override.sweep_string_iterator())
+    for a in grid:
+        for b in grid:
+            if b.startswith(a + "."):
+                raise RecipeError(f"overlaps the swept key {a!r}", key=b)
+    return grid, tuple(fixed)
+
+
+def point_dirname(point: Sequence[str], seed: int) -> str:
+    """The run folder of a point and seed inside the sweep folder (Hydra's ``override_dirname``).
+
+    Example:
+        >>> point_dirname(["env.num_agents=6", "control.actor_lr=0.01"], 2)
+        'control.actor_lr=0.01,env.num_agents=6/seed2'
+        >>> point_dirname([], 0)
+        'seed0'
+    """
+    name = ",".join(sorted(point))
+    return f"{name}/seed{seed}" if name else f"seed{seed}"
+
+
+def recipe_command(config: RecipeConfig) -> str:
+    """``"predict"`` for a recipe with a ``predict`` section (settings off the defaults), else
+    ``"train"``."""
+    from marl_gn.config.predict import PredictConfig
+
+    return "predict" if config.predict != PredictConfig() else "train"
+
+
+@dataclass(frozen=True)
+class SweepPlan:
+    """What a sweep runs; written to and read from ``sweep.yaml``.
+
+    Args:
+        recipe (str): The recipe as given (name or file).
+        recipe_path (str): Its resolved YAML file.
+        command (str): ``train`` or ``predict``.
+        seeds (tuple of int): Seeds of every point.
+        grid (dict): ``{key: values}``, values as override text, in sweep order.
+        overrides (tuple of str): Fixed overrides of every run.
+        launcher (str, default "basic"): One of :data:`LAUNCHERS`.
+        jobs (int, optional): Jobs at once (joblib ``n_jobs``, SLURM ``array_parallelism``).
+        hydra (tuple of str): Extra Hydra overrides (``hydra.launcher.partition=dev``).
+    """
+
+    recipe: str
+    recipe_path: str
+    command: str
+    seeds: tuple[int, ...]
+    grid: dict[str, tuple[str, ...]] = field(default_factory=dict)
+    overrides: tuple[str, ...] = ()
+    launcher: str = "basic"
+    jobs: int | None = None
+    hydra: tuple[str, ...] = ()
+
+    @property
+    def points(self) -> list[tuple[str, ...]]:
+        """Every grid point as its overrides (``("control.actor_lr=0.01",)``), in launch order."""
+        keys = list(self.grid)
+        return [
+            tuple(f"{k}={v}" for k, v in zip(keys, values, strict=True))
+            for values in product(*self.grid.values())
+        ]
+
+    @property
+    def num_jobs(self) -> int:
+        """Runs in the sweep: points times seeds."""
+        return len(self.points) * len(self.seeds)
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain data for ``sweep.yaml``."""
+        return {
+            "recipe": self.recipe,
+            "recipe_path": self.recipe_path,
+            "command": self.command,
+            "seeds": list(self.seeds),
+            "grid": {k: list(v) for k, v in self.grid.items()},
+            "overrides": list(self.overrides),
+            "launcher": self.launcher,
+            "jobs": self.jobs,
+            "hydra": list(self.hydra),
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> SweepPlan:
+        """The plan of a ``sweep.yaml`` (other keys there, such as ``created``, are ignored)."""
+        return cls(
+            **{
+                **{k: v for k, v in data.items() if k in cls.__dataclass_fields__},
+                "seeds": tuple(data["seeds"]),
+                "grid": {k: tuple(str(x) for x in v) for k, v in data.get("grid", {}).items()},
+                "overrides": tuple(data.get("overrides", ())),
+                "hydra": tuple(data.get("hydra", ())),
+            }
+        )
+
+
+def plan_sweep(
+    recipe: str | Path,
+    overrides: Sequence[str] = (),
+    *,
+    seeds: str | Sequence[int] | None = None,
+    launcher: str = "basic",
+    jobs: int | None = None,
+    hydra: Sequence[str] = (),
+) -> SweepPlan:
+    """Read and validate a sweep: the recipe of every point and seed loads and passes the checks
+    of its command (``check_control`` or the prediction checks).
+
+    Args:
+        recipe (str or Path): A recipe file or name.
+        overrides (sequence of str): Grid sweeps ``key=v1,v2`` and fixed ``key=v`` overrides.
+        seeds (str or sequence of int, optional): ``"0-4"``, ``"0,2,5"``...; default the recipe's.
+        launcher (str, default "basic"): One of :data:`LAUNCHERS`.
+        jobs (int, optional): Jobs at once, for ``joblib`` and ``submitit_slurm``.
+        hydra (sequence of str): Extra Hydra overrides, passed as they are.
+
+    Raises:
+        RecipeError: The first bad setting, naming the point and the key.
+    """
+    if launcher not in LAUNCHERS:
+        allowed = ", ".join(LAUNCHERS)
+        raise RecipeError(
+            f"invalid launcher {launcher!r} (allowed: {allowed})", source="--launcher"
+        )
+    if launcher in _PLUGINS and importlib.util.find_spec(_PLUGINS[launcher][0]) is None:
+        package = _PLUGINS[launcher][1]
+        raise RecipeError(
+            f"launcher {launcher!r} needs {package}: pip install 'marl-gn[sweep]'",
+            source="--launcher",
+        )
+    if jobs is not None and (launcher not in _PARALLELISM or jobs < 1):
+        raise RecipeError(
+            "must be >= 1 and needs --launcher joblib or submitit_slurm", key="--jobs"
+        )
+    for text in hydra:
+        if not text.lstrip("+~").startswith(("hydra.", "hydra/")):
+            raise RecipeError("expected a Hydra setting hydra.KEY=VALUE", source=f"--hydra {text}")
+    grid, fixed = parse_grid(overrides)
+    path = resolve_recipe_path(recipe)
+    base = load_recipe(path, fixed)
+    seed_list = parse_seeds(seeds) if isinstance(seeds, str) else tuple(seeds or (base.seed,))
+    plan = SweepPlan(
+        recipe=str(recipe),
+        recipe_path=str(path.resolve()),
+        command=recipe_command(load_recipe(path)),
+        seeds=seed_list,
+        grid=grid,
+        overrides=fixed,
+        launcher=launcher,
+        jobs=jobs,
+        hydra=tuple(hydra),
+    )
+    for point in plan.points:
+        configs = [load_recipe(path, [*fixed, *point, f"seed={seed}"]) for seed in plan.seeds]
+        try:
+            _check(plan.command, configs[0])  # the checks relate settings; seeds do not enter
+        except RecipeError as err:
+            where = " ".join(point) or "the recipe"
+            raise RecipeError(err.message, source=f"sweep point {where}", key=err.key) from None
+    return plan
+
+
+def _check(command: str, config: RecipeConfig) -> None:
+    if command == "train":
+        from marl_gn.control import check_control
+
+        check_control(config)
+    else:
+        from marl_gn.prediction.train import check_recipe
+
+        check_recipe(config)
+
+
+def default_sweep_dir(plan: SweepPlan, now: datetime | None = None) -> Path:
+    """``<run.root>/sweeps/<recipe name>/<YYYYmmdd-HHMMSS>``, with a ``-1``... suffix if taken."""
+    config = load_recipe(plan.recipe_path, plan.overrides)
+    stamp = (now or datetime.now()).strftime("%Y%m%d-%H%M%S")
+    base = Path(config.run.root) / "sweeps" / config.name / stamp
+    path, i = base, 0
+    while path.exists():
+        i += 1
+        path = base.with_name(f"{stamp}-{i}")
+    return path
+
+
+def run_sweep(
+    plan: SweepPlan, sweep_dir: str | Path | None = None, *, progress: bool = True
+) -> SweepSummary:
+    """Run every job of ``plan`` through its Hydra launcher, then write the summary.
+
+    Args:
+        plan (SweepPlan): From :func:`plan_sweep`.
+        sweep_dir (str or Path, optional): The sweep folder; default :func:`default_sweep_dir`.
+        progress (bool, default True): Print a line when each job starts and ends.
+
+    Returns:
+        SweepSummary: Also written to ``summary.csv`` and ``summary.md`` (on Ctrl-C too, for the
+        jobs that finished).
+
+    Raises:
+        RecipeError: ``sweep_dir`` already holds a sweep.
+        RuntimeError: Hydra could not launch the jobs (its message is printed above).
+    """
+    sweep_dir = Path(sweep_dir) if sweep_dir is not None else default_sweep_dir(plan)
+    if (sweep_dir / SWEEP_FILE).exists():
+        raise RecipeError(
+            "already holds a sweep; choose another --dir, or rebuild its summary with --summarize",
+            source=str(sweep_dir),
+        )
+    sweep_dir.mkdir(parents=True, exist_ok=True)
+    data = {
+        **plan.to_dict(),
+        "progress": progress,
+        "created": datetime.now().isoformat(timespec="seconds"),
+    }
+    (sweep_dir / SWEEP_FILE).write_text(yaml.safe_dump(data, sort_keys=False))
+    from marl_gn.tools.sweep_summary import summarize_sweep
+
+    try:
+        _launch(plan, sweep_dir.resolve())
+    finally:
+        summary = summarize_sweep(sweep_dir)
+    return summary
+
+
+def hydra_overrides(plan: SweepPlan) -> list[str]:
+    """The command line Hydra's multirun gets: launcher, logging, then the sweeps and seeds."""
+    out = [
+        f"hydra/launcher={plan.launcher}",
+        "hydra/job_logging=none",  # the run folders' log.txt is marl_gn's own
+        "hydra/hydra_logging=none",
+    ]
+    if plan.jobs is not None:
+        out.append(f"hydra.launcher.{_PARALLELISM[plan.launcher]}={plan.jobs}")
+    out += plan.hydra
+    out += [f"{k}={','.join(v)}" for k, v in plan.grid.items()]
+    return [*out, f"seed={','.join(map(str, plan.seeds))}"]
+
+
+def _hydra_config(plan: SweepPlan, sweep_dir: Path) -> dict[str, Any]:
+    """The primary config: Hydra's folders, then a placeholder for every swept key."""
+    subdir = "${hydra.job.override_dirname}/seed${seed}" if plan.grid else "seed${seed}"
+    config: dict[str, Any] = {
+        "hydra": {
+            "sweep": {"dir": str(sweep_dir), "subdir": subdir},
+            "job": {"chdir": False, "config": {"override_dirname": {"exclude_keys": ["seed"]}}},
+            "output_subdir": None,  # no .hydra/ folder in every run folder
+        },
+        "seed": None,
+    }
+    for key in plan.grid:
+        *parents, last = key.split(".")
+        node = config
+        for part in parents:
+            node = node.setdefault(part, {})
+        node[last] = None
+    return config
+
+
+def _launch(plan: SweepPlan, sweep_dir: Path) -> None:
+    import hydra
+    from hydra.core.config_store import ConfigStore
+
+    ConfigStore.instance().store(name=_CONFIG_NAME, node=_hydra_config(plan, sweep_dir))
+    app = hydra.main(version_base="1.3", config_path=None, config_name=_CONFIG_NAME)(sweep_job)
+    # hydra.main is Hydra's public entry point and reads its command line from sys.argv.
+    argv = sys.argv
+    sys.argv = [argv[0] if argv else "marl-gn", "--multirun", *hydra_overrides(plan)]
+    try:
+        app()
+    except SystemExit as err:
+        if err.code:
+            raise RuntimeError(f"Hydra could not launch the sweep (exit code {err.code})") from None
+    finally:
+        sys.argv = argv
+
+
+def sweep_job(cfg: Any) -> str:
+    """Hydra's task function: run the recipe's command for one point and seed.
+
+    The run folder is Hydra's job output folder; the point is the job's Hydra overrides. Every
+    exception is caught and recorded in the run folder's ``job.yaml`` (and the traceback in its
+    ``log.txt``), so one failed run never stops the others.
+
+    Returns:
+        str: ``"done"`` or ``"failed"``.
+
+    Raises:
+        KeyboardInterrupt: The command was interrupted (Ctrl-C): the sweep stops.
+    """
+    from hydra.core.hydra_config import HydraConfig
+
+    hc = HydraConfig.get()
+    run_dir = Path(hc.runtime.output_dir)
+    plan_data = yaml.safe_load((Path(hc.sweep.dir) / SWEEP_FILE).read_text())
+    plan = SweepPlan.from_dict(plan_data)
+    seed = int(cfg.seed)
+    point = [o for o in hc.overrides.task if o.partition("=")[0] != "seed"]
+    tag = f"[{hc.job.num + 1}/{plan.num_jobs}] {' '.join([*point, f'seed={seed}'])}"
+    show = plan_data.get("progress", True)
+    setup_logging(run_dir / LOG_FILE)
+    job = {"status": "running", "command": plan.command, "point": point, "seed": seed}
+    _write_job(run_dir, job)
+    if show:
+        print(f"sweep {tag}: {run_dir}", flush=True)
+    start = time.perf_counter()
+    try:
+        code = _run_command(plan, [*point, f"seed={seed}", f"run.dir={run_dir}"], run_dir)
+        if code == 130:
+            raise KeyboardInterrupt
+        if code:
+            raise RuntimeError(f"marl-gn {plan.command} exited with code {code}")
+    except KeyboardInterrupt:
+        _write_job(run_dir, {**job, "status": "interrupted"})
+        raise
+    except Exception as err:
+        message = f"{type(err).__name__}: {err}".strip().splitlines()[0]
+        log.error("sweep job failed: %s (traceback in %s)", message, run_dir / LOG_FILE)
+        with (run_dir / LOG_FILE).open("a") as f:  # the traceback in the run's log only
+            f.write(traceback.format_exc())
+        _write_job(run_dir, {**job, "status": "failed", "error": message})
+        if show:
+            print(f"sweep {tag}: FAILED ({message})", flush=True)
+        return "failed"
+    seconds = round(time.perf_counter() - start, 1)
+    _write_job(run_dir, {**job, "status": "done", "seconds": seconds})
+    if show:
+        print(f"sweep {tag}: done in {seconds} s", flush=True)
+    return "done"
+
+
+def _run_command(plan: SweepPlan, overrides: list[str], run_dir: Path) -> int:
+    """Run ``marl-gn train`` or ``marl-gn predict`` in this process, its stdout to a file."""
+    import argparse
+    import importlib
+
+    module = importlib.import_module(f"marl_gn.commands.{plan.command}")
+    parser = argparse.ArgumentParser(prog=f"marl-gn {plan.command}")
+    module.add_arguments(parser)
+    quiet = ["--no-progress"] if plan.command == "train" else ["predict.progress=false"]
+    try:
+        args = parser.parse_args([plan.recipe_path, *plan.overrides, *overrides, *quiet])
+    except SystemExit:  # argparse printed why; a failed run, not the end of the sweep
+        raise RuntimeError(f"marl-gn {plan.command} did not accept the overrides") from None
+    with (run_dir / STDOUT_FILE).open("a") as out, contextlib.redirect_stdout(out):
+        return module.run(args)
+
+
+def _write_job(run_dir: Path, job: dict[str, Any]) -> None:
+    tmp = run_dir / (JOB_FILE + ".tmp")
+    tmp.write_text(yaml.safe_dump(job, sort_keys=False))
+    tmp.replace(run_dir / JOB_FILE)

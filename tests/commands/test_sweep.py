@@ -1,0 +1,136 @@
+"""``marl-gn sweep`` as a user runs it: a real tiny grid, its folders and its summary."""
+
+import csv
+
+import pytest
+import yaml
+
+from marl_gn.cli import main
+from marl_gn.tools import read_metrics
+from marl_gn.tools.stats import bootstrap_ci
+
+LRS = ("0.01", "0.001")
+
+
+def _read_csv(path):
+    with path.open(newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def test_sweep_writes_one_run_per_point_and_seed_and_the_summary(marl_gn, tiny_overrides, tmp_path):
+    sweep_dir = tmp_path / "sweep"
+    out = marl_gn(
+        "sweep",
+        "maddpg_spread",
+        "--seeds",
+        "0-1",
+        "control.actor_lr=0.01,0.001",
+        *tiny_overrides,
+        "--dir",
+        str(sweep_dir),
+        cwd=tmp_path,  # Hydra must leave nothing in the working directory
+    )
+    assert out.returncode == 0, out.stderr
+    assert "sweep: 4 runs (2 points x 2 seeds) of marl-gn train maddpg_spread" in out.stdout
+    for i, (lr, seed) in enumerate([(lr, s) for lr in LRS for s in (0, 1)], start=1):
+        assert f"sweep [{i}/4] control.actor_lr={lr} seed={seed}: done in" in out.stdout
+
+    runs = {p.parent.relative_to(sweep_dir).as_posix() for p in sweep_dir.rglob("recipe.yaml")}
+    assert runs == {f"control.actor_lr={lr}/seed{s}" for lr in LRS for s in (0, 1)}
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["sweep"]
+    assert not list(sweep_dir.rglob(".hydra"))
+    top = {p.name for p in sweep_dir.iterdir()}
+    assert top == {
+        "sweep.yaml",
+        "multirun.yaml",
+        "summary.csv",
+        "summary.md",
+        *(f"control.actor_lr={lr}" for lr in LRS),
+    }
+    plan = yaml.safe_load((sweep_dir / "sweep.yaml").read_text())
+    assert plan["seeds"] == [0, 1] and plan["grid"] == {"control.actor_lr": list(LRS)}
+    assert plan["launcher"] == "basic" and plan["command"] == "train"
+
+    final = {}
+    for lr in LRS:
+        for seed in (0, 1):
+            run = sweep_dir / f"control.actor_lr={lr}" / f"seed{seed}"
+            recipe = yaml.safe_load((run / "recipe.yaml").read_text())
+            assert recipe["seed"] == seed and recipe["control"]["actor_lr"] == float(lr)
+            assert recipe["run"]["dir"] == str(run)
+            assert yaml.safe_load((run / "job.yaml").read_text())["status"] == "done"
+            assert (run / "checkpoint.pt").is_file() and (run / "learning_curve.png").is_file()
+            metrics = read_metrics(run)
+            final[lr, seed] = {m: v[-1][1] for m, v in metrics.items() if m.startswith("eval/")}
+
+    rows = _read_csv(sweep_dir / "summary.csv")
+    assert [(r["control.actor_lr"], r["seeds"], r["seeds_done"]) for r in rows] == [
+        (lr, "2", "2") for lr in LRS
+    ]
+    for row, lr in zip(rows, LRS, strict=True):
+        for name in ("eval/return", "eval/normalized_score", "eval/collisions"):
+            ci = bootstrap_ci([final[lr, 0][name], final[lr, 1][name]])
+            assert float(row[f"{name}_mean"]) == pytest.approx(float(ci.mean), rel=1e-12)
+            assert float(row[f"{name}_low"]) == pytest.approx(float(ci.low), rel=1e-12)
+            assert float(row[f"{name}_high"]) == pytest.approx(float(ci.high), rel=1e-12)
+    md = (sweep_dir / "summary.md").read_text()
+    assert md in out.stdout and "| 0.001 | 2/2 |" in md
+
+    csv_text = (sweep_dir / "summary.csv").read_text()
+    (sweep_dir / "summary.csv").unlink()
+    (sweep_dir / "summary.md").unlink()
+    out = marl_gn("sweep", "--summarize", str(sweep_dir))
+    assert out.returncode == 0, out.stderr
+    assert (sweep_dir / "summary.csv").read_text() == csv_text
+    assert (sweep_dir / "summary.md").read_text() == md
+
+
+def test_a_failed_run_is_marked_and_the_others_kept_with_joblib(marl_gn, tiny_overrides, tmp_path):
+    pytest.importorskip("hydra_plugins.hydra_joblib_launcher")
+    sweep_dir = tmp_path / "sweep"
+    out = marl_gn(
+        "sweep",
+        "quickstart",
+        *tiny_overrides,
+        "control.embedding.mode=joint,frozen",  # frozen loads the (missing) checkpoint, and fails
+        f"control.embedding.checkpoint={tmp_path / 'missing.pt'}",
+        "--seeds",
+        "0",
+        "--launcher",
+        "joblib",
+        "--jobs",
+        "2",
+        "--dir",
+        str(sweep_dir),
+        timeout=300,
+    )
+    assert out.returncode == 1, out.stderr
+    failed = sweep_dir / "control.embedding.mode=frozen" / "seed0"
+    assert f"1 of 2 runs not done: {failed}" in out.stderr
+    assert "seed=0: FAILED (FileNotFoundError" in out.stdout
+    job = yaml.safe_load((failed / "job.yaml").read_text())
+    assert job["status"] == "failed" and "missing.pt" in job["error"]
+    assert "Traceback" in (failed / "log.txt").read_text()
+
+    rows = {r["control.embedding.mode"]: r for r in _read_csv(sweep_dir / "summary.csv")}
+    assert (rows["joint"]["seeds_done"], rows["frozen"]["seeds_done"]) == ("1", "0")
+    assert rows["frozen"]["seeds_missing"] == "0" and rows["frozen"]["eval/return_mean"] == ""
+    joint = read_metrics(sweep_dir / "control.embedding.mode=joint" / "seed0")["eval/return"]
+    assert float(rows["joint"]["eval/return_mean"]) == pytest.approx(joint[-1][1], rel=1e-12)
+    assert (
+        "- `control.embedding.mode=frozen/seed0`: failed" in (sweep_dir / "summary.md").read_text()
+    )
+
+    launcher = yaml.safe_load((sweep_dir / "multirun.yaml").read_text())["hydra"]["launcher"]
+    assert launcher["_target_"].endswith("JoblibLauncher") and launcher["n_jobs"] == 2
+
+
+def test_a_bad_value_fails_before_any_job_runs(tmp_path, capsys):
+    sweep_dir = tmp_path / "sweep"
+    code = main(["sweep", "quickstart", "control.algorithm=ddpg,iddpg", "--dir", str(sweep_dir)])
+    assert code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "control.algorithm: invalid value 'iddpg'" in err[0]
+    assert not sweep_dir.exists()
+    assert main(["sweep", "--summarize", str(tmp_path)]) == 2
+    assert "holds no sweep.yaml" in capsys.readouterr().err
