@@ -93,10 +93,13 @@ def run(args: argparse.Namespace) -> int:
     try:
         result = train(cfg, run_dir, resume=bool(args.resume), progress=not args.no_progress)
     except NonFiniteLossError as err:
-        print(
-            f"marl-gn: error: {err}; the last good checkpoint is {run_dir / CHECKPOINT_FILE}",
-            file=sys.stderr,
+        checkpoint = run_dir / CHECKPOINT_FILE
+        where = (
+            f"the last good checkpoint is {checkpoint}"
+            if checkpoint.is_file()
+            else "no checkpoint was written before it (control.checkpoint.every_frames)"
         )
+        print(f"marl-gn: error: {err}; {where}", file=sys.stderr)
         return EXIT_FAILED
     plot = plot_learning_curve(run_dir)
     score = result.final_eval.get("eval/normalized_score")

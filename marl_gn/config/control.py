@@ -43,6 +43,10 @@ class EmbeddingConfig:
     """Width of the GN module's MLPs for a new model (paper: 8)."""
     num_steps: int = setting(1, ge=1)
     """Message-passing steps per time step, for a new model."""
+    lr: float | None = setting(None, gt=0)
+    """Adam learning rate of the GN module when it is trained (``joint``, ``finetune``); unset,
+    the critics' ``critic_lr``. A recurrent GN module trained at the critics' 1e-2 can diverge
+    (docs/results.md); 1e-3 is the prediction tasks' rate."""
     aux_weight: float = setting(0.0, ge=0)
     """Weight of an auxiliary one-step state-prediction loss on replay data (the GN decoder
     predicts the change of every node state), added to the critic loss; 0 turns it off."""

@@ -129,13 +129,16 @@ def build_optimizers(cfg: RecipeConfig, algo: MultiAgentDDPG) -> dict[str, torch
     """Separate Adam optimizers: ``actor`` (one parameter group per group) and ``critic``.
 
     The critic optimizer also holds the GN embedding's trainable parameters (``joint`` and
-    ``finetune`` modes), as its own parameter group.
+    ``finetune`` modes), as its own parameter group, at ``control.embedding.lr`` when set.
     """
     c = cfg.control
     actor = [{"params": algo.actor_parameters(g)} for g in algo.groups]
     critic = [{"params": algo.critic_parameters(g)} for g in algo.groups]
     if algo.embedding_parameters():
-        critic.append({"params": algo.embedding_parameters()})
+        group = {"params": algo.embedding_parameters()}
+        if c.embedding.lr is not None:
+            group["lr"] = c.embedding.lr
+        critic.append(group)
     return {
         "actor": torch.optim.Adam(actor, lr=c.actor_lr),
         "critic": torch.optim.Adam(critic, lr=c.critic_lr),

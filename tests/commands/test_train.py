@@ -132,3 +132,34 @@ def test_settings_that_do_not_fit_stop_before_the_run_folder_exists(tmp_path, ca
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "control.frames_per_batch: must be a multiple of" in err[0]
     assert not run_dir.exists()
+
+
+@pytest.mark.parametrize("has_checkpoint", [True, False])
+def test_a_non_finite_loss_says_which_checkpoint_is_left(
+    tiny_overrides, tmp_path, monkeypatch, capsys, has_checkpoint
+):
+    import argparse
+
+    import marl_gn.control
+    from marl_gn.commands import train as train_command
+    from marl_gn.control import NonFiniteLossError
+
+    def diverge(cfg, run_dir, **kwargs):
+        if has_checkpoint:
+            (run_dir / CHECKPOINT_FILE).write_bytes(b"")
+        raise NonFiniteLossError("non-finite loss: train/loss_value=inf")
+
+    monkeypatch.setattr(marl_gn.control, "train", diverge)
+    args = argparse.Namespace(
+        recipe="quickstart",
+        overrides=[*tiny_overrides, f"run.dir={tmp_path / 'run'}"],
+        resume=None,
+        no_progress=True,
+    )
+    assert train_command.run(args) == train_command.EXIT_FAILED
+    err = capsys.readouterr().err
+    assert "train/loss_value=inf" in err
+    if has_checkpoint:
+        assert f"the last good checkpoint is {tmp_path / 'run' / CHECKPOINT_FILE}" in err
+    else:
+        assert "no checkpoint was written before it" in err

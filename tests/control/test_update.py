@@ -84,3 +84,15 @@ def test_actor_regularization_pulls_the_pre_tanh_outputs_towards_zero(built):
     out, _ = update_step(algo, optimizers, batch.clone(), max_grad_norm=10.0, actor_reg=100.0)
     assert out["train/actor_reg"] == pytest.approx(before.item(), rel=1e-5)
     assert algo.actor_param("agents", batch).square().mean() < before
+
+
+@pytest.mark.parametrize(
+    ("setting", "expected"), [([], 0.01), (["control.embedding.lr=0.0005"], 5e-4)]
+)
+def test_the_gn_module_learns_at_its_own_rate_when_set(built, setting, expected):
+    cfg, algo, _ = built("gn_maddpg", "control.critic_lr=0.01", *setting)
+    groups = build_optimizers(cfg, algo)["critic"].param_groups
+    gn = {id(p) for p in algo.embedding.parameters()}
+    (gn_group,) = [g for g in groups if {id(p) for p in g["params"]} == gn]
+    assert gn_group["lr"] == pytest.approx(expected)
+    assert all(g["lr"] == pytest.approx(0.01) for g in groups if g is not gn_group)
