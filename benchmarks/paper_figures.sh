@@ -12,12 +12,14 @@ SEEDS=${SEEDS:-"0 1 2"}
 SHORT="env.num_envs=8 control.frames_per_batch=200 control.updates_per_batch=8 control.batch_size=512
  control.warmup_frames=5000 control.replay.size=200000 control.eval.episodes=20 logger.console=false"
 
-train() {  # train DIR RECIPE OVERRIDES...
+train() {  # train DIR RECIPE OVERRIDES...; a run that fails (non-finite loss) is kept, marked
   local dir=$1; shift
-  if [[ -f $dir/checkpoint.pt && -f $dir/learning_curve.png ]]; then echo "done: $dir"; return; fi
+  if [[ -f $dir/learning_curve.png ]]; then echo "done: $dir"; return; fi
+  if [[ -f $dir/FAILED ]]; then echo "failed before: $dir"; return; fi
   rm -rf "$dir"
   echo "$(date +%T) train $dir"
-  "$MARL_GN" train "$@" "run.dir=$dir" --no-progress > /dev/null
+  "$MARL_GN" train "$@" "run.dir=$dir" --no-progress > /dev/null ||
+    { echo "$(date +%T) failed: $dir"; touch "$dir/FAILED"; }
 }
 
 fig6() {  # fig6 N FRAMES EVAL_EVERY
