@@ -43,6 +43,22 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="learning-curve metrics (default: eval/return, eval/normalized_score, "
         "eval/collisions where logged)",
     )
+    parser.add_argument(
+        "--baselines",
+        nargs="*",
+        metavar="NAME",
+        default=None,
+        help="prediction runs: the baselines to draw, e.g. constant_velocity (default: all "
+        "that errors.csv holds; the option alone: none)",
+    )
+    parser.add_argument(
+        "--protocols",
+        nargs="+",
+        metavar="NAME",
+        default=None,
+        help="prediction runs: the rollout protocols to draw (one_step, given_velocity, "
+        "recursive; default: all)",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -50,6 +66,14 @@ def run(args: argparse.Namespace) -> int:
     from marl_gn.tools.plots import plot_runs
 
     setup_logging()  # warnings (seeds cut short, runs left out) go to stderr
-    for path in plot_runs(args.run_dirs, args.out, group_by=args.group_by, metrics=args.metrics):
+    written = plot_runs(
+        args.run_dirs,
+        args.out,
+        group_by=args.group_by,
+        metrics=args.metrics,
+        baselines=args.baselines,
+        protocols=args.protocols,
+    )
+    for path in written:
         print(path)
     return 0

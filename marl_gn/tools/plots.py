@@ -340,7 +340,13 @@ def _learning_curve(
     return Curve(label, metric, steps, x_time, mean, low, high, tuple(r.path for r in used))
 
 
-def horizon_curves(runs: Sequence[Run], keys: Sequence[str] | None = None) -> list[Curve]:
+def horizon_curves(
+    runs: Sequence[Run],
+    keys: Sequence[str] | None = None,
+    *,
+    baselines: Sequence[str] | None = None,
+    protocols: Sequence[str] | None = None,
+) -> list[Curve]:
     """Position error against the horizon, per protocol and model, from each run's ``errors.csv``.
 
     The learnt model of a run is labelled as its group (:func:`run_label`); the baselines the run
@@ -350,6 +356,9 @@ def horizon_curves(runs: Sequence[Run], keys: Sequence[str] | None = None) -> li
         runs (sequence of Run): Prediction runs; those without ``errors.csv`` (action prediction)
             are left out with a warning.
         keys (sequence of str, optional): Group-by keys (default: :func:`default_group_keys`).
+        baselines (sequence of str, optional): The baselines to keep (``constant_velocity``,
+            ...); default all that the runs report, ``[]`` none.
+        protocols (sequence of str, optional): The rollout protocols to keep; default all.
 
     Returns:
         list of Curve: ``metric`` is ``<protocol>_position_mse``, ``steps`` the horizons that
@@ -361,18 +370,22 @@ def horizon_curves(runs: Sequence[Run], keys: Sequence[str] | None = None) -> li
 
     keys = default_group_keys(runs) if keys is None else keys
     samples: dict[tuple[str, str], dict[Any, tuple[Path, dict]]] = {}
-    protocols: dict[str, None] = {}
+    found_protocols: dict[str, None] = {}
     for run in runs:
         if not (run.path / ERRORS_CSV).is_file():
             log.warning("%s: no %s (not a state-prediction run), left out", run.path, ERRORS_CSV)
             continue
         for row in read_error_rows(run.path):
-            protocols.setdefault(row["protocol"], None)
             learnt = row["model"] == run.config.predict.model.name
+            if not learnt and baselines is not None and row["model"] not in baselines:
+                continue
+            if protocols is not None and row["protocol"] not in protocols:
+                continue
+            found_protocols.setdefault(row["protocol"], None)
             label = run_label(run, keys, model=row["model"])
             sample = run.path if learnt else ("seed", run.config.seed)
             samples.setdefault((row["protocol"], label), {}).setdefault(sample, (run.path, row))
-    order = {p: i for i, p in enumerate(protocols)}
+    order = {p: i for i, p in enumerate(found_protocols)}
     curves = []
     for (protocol, label), found in sorted(
         samples.items(), key=lambda i: (order[i[0][0]], i[0][1])
@@ -523,6 +536,8 @@ def plot_runs(
     *,
     group_by: Sequence[str] | None = None,
     metrics: Sequence[str] | None = None,
+    baselines: Sequence[str] | None = None,
+    protocols: Sequence[str] | None = None,
 ) -> list[Path]:
     """Find, group and plot runs: what ``marl-gn plot`` does.
 
@@ -535,6 +550,8 @@ def plot_runs(
         out (str or Path, default ``plot.png``): The PNG (a path without suffix gets ``.png``).
         group_by (sequence of str, optional): Dotted recipe keys of the group label.
         metrics (sequence of str, optional): Learning-curve metrics (training runs).
+        baselines (sequence of str, optional): Prediction baselines to draw (default all).
+        protocols (sequence of str, optional): Rollout protocols to draw (default all).
 
     Returns:
         list of Path: The files written.
@@ -566,7 +583,7 @@ def plot_runs(
                 "no evaluation metric (%s) in the training runs yet", ", ".join(DEFAULT_METRICS)
             )
     if predict:
-        found = horizon_curves(predict, group_by)
+        found = horizon_curves(predict, group_by, baselines=baselines, protocols=protocols)
         if found:
             where = out.with_name(out.stem + PREDICTION_SUFFIX + ".png") if written else out
             written += save_figure(horizon_figure(found), where)

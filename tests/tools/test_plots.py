@@ -199,6 +199,18 @@ def test_prediction_runs_give_error_against_horizon_per_model(tmp_path):
     plt.close(fig)
 
 
+def test_baselines_and_protocols_can_be_chosen(tmp_path):
+    for seed in (0, 1):
+        write_prediction_run(tmp_path / "gn" / str(seed), model="gn", seed=seed)
+    runs = load_runs([tmp_path])
+    everything = {(c.group, c.metric) for c in horizon_curves(runs)}
+    assert ("constant_velocity", "given_velocity_position_mse") in everything
+    none = horizon_curves(runs, baselines=[], protocols=["given_velocity"])
+    assert [(c.group, c.metric) for c in none] == [("gn", "given_velocity_position_mse")]
+    some = horizon_curves(runs, baselines=["constant_velocity"])
+    assert {c.group for c in some} == {"gn", "constant_velocity"}
+
+
 def test_plot_runs_writes_png_svg_and_csv_one_figure_per_kind(tmp_path):
     write_run(tmp_path / "runs" / "train")
     write_prediction_run(tmp_path / "runs" / "pred")
