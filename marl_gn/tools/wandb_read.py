@@ -11,10 +11,14 @@ offline run's ``files/`` folder (:meth:`OfflineRun.media_file`).
 from __future__ import annotations
 
 import json
+import logging
 import struct
+import time
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+
+log = logging.getLogger("marl_gn")
 
 _FILE_HEADER = 7  # ":W&B", magic 0xBEE1, version
 _BLOCK = 32 * 1024
@@ -95,23 +99,48 @@ def find_offline_runs(run_dir: str | Path) -> list[Path]:
     return sorted(Path(run_dir).glob("wandb/offline-run-*/run-*.wandb"))
 
 
-def read_offline_run(path: str | Path) -> OfflineRun:
-    """Parse one offline run's ``.wandb`` file (or a run folder holding exactly one)."""
+def _parsed_records(path: Path, wait: float) -> list:
+    """The records of a ``.wandb`` file, waiting up to ``wait`` s for its final ``exit`` record.
+
+    W&B's service process writes the file after ``finish()`` returns in the training process, so a
+    file read at once can still be incomplete; a run that was killed never gets its exit record.
+    """
     from wandb.proto import wandb_internal_pb2 as pb
 
+    deadline = time.monotonic() + wait
+    while True:
+        data = path.read_bytes()
+        if not data.startswith(b":W&B"):
+            raise ValueError(f"{path} is not a W&B run file")
+        records = []
+        for raw in _records(data):
+            record = pb.Record()
+            record.ParseFromString(raw)
+            records.append(record)
+        if any(r.WhichOneof("record_type") == "exit" for r in records):
+            return records
+        if time.monotonic() >= deadline:
+            log.warning("%s has no exit record (run still writing, or killed): read as it is", path)
+            return records
+        time.sleep(0.1)
+
+
+def read_offline_run(path: str | Path, *, wait: float = 10.0) -> OfflineRun:
+    """Parse one offline run's ``.wandb`` file (or a run folder holding exactly one).
+
+    Args:
+        path (str or Path): The ``.wandb`` file, or a run folder holding one offline run.
+        wait (float, default 10.0): Seconds to wait for W&B to finish writing the file (its
+            final ``exit`` record); after that the file is read as it is.
+    """
     path = Path(path)
     if path.is_dir():
         runs = find_offline_runs(path)
         if len(runs) != 1:
             raise FileNotFoundError(f"expected one offline W&B run under {path}, found {len(runs)}")
         path = runs[0]
-    data = path.read_bytes()
-    if not data.startswith(b":W&B"):
-        raise ValueError(f"{path} is not a W&B run file")
     run = OfflineRun(run_id=path.stem.removeprefix("run-"), dir=path.parent)
-    for raw in _records(data):
-        record = pb.Record()
-        record.ParseFromString(raw)
+    for record in _parsed_records(path, wait):
         kind = record.WhichOneof("record_type")
         if kind == "history":
             row: dict[str, Any] = {}

@@ -114,3 +114,33 @@ def test_log_video_without_wandb_keeps_the_csv_scalar_only(tmp_path):
             logger.log_video("video", video, step=5)
     assert read_metrics(tmp_path) == {"eval/return": [(5, 1.0)]}
     assert video.read_bytes() == b"GIF89a"
+
+
+def test_reading_a_run_file_that_is_still_being_written_waits_then_reads_what_is_there(
+    tmp_path, caplog
+):
+    import logging
+    import threading
+
+    config = LoggerConfig(backends=["wandb"], console=False)
+    with MetricLogger(tmp_path / "run", config, name="offline") as logger:
+        logger.log({"train/loss": 0.5}, step=1)
+    (path,) = find_offline_runs(tmp_path / "run")
+    complete = path.read_bytes()
+    header = complete[:7]  # a file that W&B has only just opened: no record yet
+
+    cut = tmp_path / "run-cut.wandb"
+    cut.write_bytes(header)
+    with caplog.at_level(logging.WARNING, logger="marl_gn"):
+        stored = read_offline_run(cut, wait=0.3)
+    assert stored.history == [] and stored.group == ""
+    assert "no exit record" in caplog.text
+
+    # the rest arrives while the reader waits: it returns the whole run
+    late = tmp_path / "run-late.wandb"
+    late.write_bytes(header)
+    timer = threading.Timer(0.5, late.write_bytes, args=(complete,))
+    timer.start()
+    stored = read_offline_run(late, wait=10.0)
+    timer.join()
+    assert [row["train/loss"] for row in stored.history] == [0.5]
