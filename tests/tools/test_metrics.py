@@ -126,6 +126,7 @@ def test_reading_a_run_file_that_is_still_being_written_waits_then_reads_what_is
     with MetricLogger(tmp_path / "run", config, name="offline") as logger:
         logger.log({"train/loss": 0.5}, step=1)
     (path,) = find_offline_runs(tmp_path / "run")
+    assert [row["train/loss"] for row in read_offline_run(path).history] == [0.5]  # waits
     complete = path.read_bytes()
     header = complete[:7]  # a file that W&B has only just opened: no record yet
 
