@@ -12,16 +12,14 @@ import torch
 from marl_gn.config import LoggerConfig, RecipeError, load_recipe, save_recipe
 from marl_gn.prediction.report import error_rows
 from marl_gn.tools import MetricLogger
-from marl_gn.tools.plots import (
+from marl_gn.tools.curves import (
     find_run_dirs,
     horizon_curves,
-    horizon_figure,
-    learning_curve_figure,
     learning_curves,
     load_runs,
-    plot_runs,
     write_curves_csv,
 )
+from marl_gn.tools.plots import horizon_figure, learning_curve_figure, plot_runs
 
 STEPS = (100, 200, 300, 400)
 
