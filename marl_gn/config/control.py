@@ -45,8 +45,8 @@ class EmbeddingConfig:
     """Message-passing steps per time step, for a new model."""
     lr: float | None = setting(None, gt=0)
     """Adam learning rate of the GN module when it is trained (``joint``, ``finetune``); unset,
-    the critics' ``critic_lr``. A recurrent GN module trained at the critics' 1e-2 can diverge
-    (docs/results.md); 1e-3 is the prediction tasks' rate."""
+    the critics' ``critic_lr``. At the critics' 1e-2 one run in three diverged, at 1e-3 none, but
+    the quickstart learnt more slowly (docs/results.md)."""
     aux_weight: float = setting(0.0, ge=0)
     """Weight of an auxiliary one-step state-prediction loss on replay data (the GN decoder
     predicts the change of every node state), added to the critic loss; 0 turns it off."""
