@@ -9,7 +9,8 @@ A sweep is planned, validated, launched, then summarized:
    ``marl-gn train`` or ``marl-gn predict``, before any job runs.
 2. :func:`run_sweep` writes ``sweep.yaml`` and hands the jobs to a Hydra launcher: ``basic`` (one
    after the other, in this process), ``joblib`` (parallel processes), ``submitit_local`` or
-   ``submitit_slurm`` (a SLURM cluster). Each job, :func:`sweep_job`, runs the recipe's command
+   ``submitit_slurm`` (a SLURM cluster). Each job,
+   :func:`marl_gn.tools.sweep_hydra.sweep_job`, runs the recipe's command
    (``train`` or ``predict``) in its process into its own run folder. Hydra's logging is off, its
    files stay inside the sweep folder, and the working directory does not change.
 3. :func:`marl_gn.tools.sweep_summary.summarize_sweep` aggregates the runs' final metrics per
@@ -36,12 +37,8 @@ on; the summary counts the seeds done per point and names the run folders that a
 
 from __future__ import annotations
 
-import contextlib
 import importlib.util
 import logging
-import sys
-import time
-import traceback
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from datetime import datetime
@@ -52,7 +49,6 @@ from typing import TYPE_CHECKING, Any
 import yaml
 
 from marl_gn.config import RecipeConfig, RecipeError, load_recipe, resolve_recipe_path
-from marl_gn.tools.run_dir import LOG_FILE, setup_logging
 
 if TYPE_CHECKING:
     from marl_gn.tools.sweep_summary import SweepSummary
@@ -63,8 +59,6 @@ SWEEP_FILE = "sweep.yaml"
 """The plan in the sweep folder (:meth:`SweepPlan.to_dict`)."""
 JOB_FILE = "job.yaml"
 """In each run folder: the job's ``status``, ``command``, ``point``, ``seed`` (and ``error``)."""
-STDOUT_FILE = "stdout.txt"
-"""In each run folder: what the command printed."""
 
 _PLUGINS = {
     "joblib": ("hydra_plugins.hydra_joblib_launcher", "hydra-joblib-launcher"),
@@ -73,7 +67,6 @@ _PLUGINS = {
 }
 _PARALLELISM = {"joblib": "n_jobs", "submitit_slurm": "array_parallelism"}
 _RESERVED = {"seed": "use --seeds", "run.dir": "the sweep sets each run's folder"}
-_CONFIG_NAME = "marl_gn_sweep"  # the primary config's name in Hydra's ConfigStore
 
 log = logging.getLogger("marl_gn")
 
@@ -365,139 +358,11 @@ def run_sweep(
         "created": datetime.now().isoformat(timespec="seconds"),
     }
     (sweep_dir / SWEEP_FILE).write_text(yaml.safe_dump(data, sort_keys=False))
+    from marl_gn.tools.sweep_hydra import launch
     from marl_gn.tools.sweep_summary import summarize_sweep
 
     try:
-        _launch(plan, sweep_dir.resolve())
+        launch(plan, sweep_dir.resolve())
     finally:
         summary = summarize_sweep(sweep_dir)
     return summary
-
-
-def hydra_overrides(plan: SweepPlan) -> list[str]:
-    """The command line Hydra's multirun gets: launcher, logging, then the sweeps and seeds."""
-    out = [
-        f"hydra/launcher={plan.launcher}",
-        "hydra/job_logging=none",  # the run folders' log.txt is marl_gn's own
-        "hydra/hydra_logging=none",
-    ]
-    if plan.jobs is not None:
-        out.append(f"hydra.launcher.{_PARALLELISM[plan.launcher]}={plan.jobs}")
-    out += plan.hydra
-    out += [f"{k}={','.join(v)}" for k, v in plan.grid.items()]
-    return [*out, f"seed={','.join(map(str, plan.seeds))}"]
-
-
-def _hydra_config(plan: SweepPlan, sweep_dir: Path) -> dict[str, Any]:
-    """The primary config: Hydra's folders, then a placeholder for every swept key."""
-    subdir = "${hydra.job.override_dirname}/seed${seed}" if plan.grid else "seed${seed}"
-    config: dict[str, Any] = {
-        "hydra": {
-            "sweep": {"dir": str(sweep_dir), "subdir": subdir},
-            "job": {"chdir": False, "config": {"override_dirname": {"exclude_keys": ["seed"]}}},
-            "output_subdir": None,  # no .hydra/ folder in every run folder
-        },
-        "seed": None,
-    }
-    for key in plan.grid:
-        *parents, last = key.split(".")
-        node = config
-        for part in parents:
-            node = node.setdefault(part, {})
-        node[last] = None
-    return config
-
-
-def _launch(plan: SweepPlan, sweep_dir: Path) -> None:
-    import hydra
-    from hydra.core.config_store import ConfigStore
-
-    ConfigStore.instance().store(name=_CONFIG_NAME, node=_hydra_config(plan, sweep_dir))
-    app = hydra.main(version_base="1.3", config_path=None, config_name=_CONFIG_NAME)(sweep_job)
-    # hydra.main is Hydra's public entry point and reads its command line from sys.argv.
-    argv = sys.argv
-    sys.argv = [argv[0] if argv else "marl-gn", "--multirun", *hydra_overrides(plan)]
-    try:
-        app()
-    except SystemExit as err:
-        if err.code:
-            raise RuntimeError(f"Hydra could not launch the sweep (exit code {err.code})") from None
-    finally:
-        sys.argv = argv
-
-
-def sweep_job(cfg: Any) -> str:
-    """Hydra's task function: run the recipe's command for one point and seed.
-
-    The run folder is Hydra's job output folder; the point is the job's Hydra overrides. Every
-    exception is caught and recorded in the run folder's ``job.yaml`` (and the traceback in its
-    ``log.txt``), so one failed run never stops the others.
-
-    Returns:
-        str: ``"done"`` or ``"failed"``.
-
-    Raises:
-        KeyboardInterrupt: The command was interrupted (Ctrl-C): the sweep stops.
-    """
-    from hydra.core.hydra_config import HydraConfig
-
-    hc = HydraConfig.get()
-    run_dir = Path(hc.runtime.output_dir)
-    plan_data = yaml.safe_load((Path(hc.sweep.dir) / SWEEP_FILE).read_text())
-    plan = SweepPlan.from_dict(plan_data)
-    seed = int(cfg.seed)
-    point = [o for o in hc.overrides.task if o.partition("=")[0] != "seed"]
-    tag = f"[{hc.job.num + 1}/{plan.num_jobs}] {' '.join([*point, f'seed={seed}'])}"
-    show = plan_data.get("progress", True)
-    setup_logging(run_dir / LOG_FILE)
-    job = {"status": "running", "command": plan.command, "point": point, "seed": seed}
-    _write_job(run_dir, job)
-    if show:
-        print(f"sweep {tag}: {run_dir}", flush=True)
-    start = time.perf_counter()
-    try:
-        code = _run_command(plan, [*point, f"seed={seed}", f"run.dir={run_dir}"], run_dir)
-        if code == 130:
-            raise KeyboardInterrupt
-        if code:
-            raise RuntimeError(f"marl-gn {plan.command} exited with code {code}")
-    except KeyboardInterrupt:
-        _write_job(run_dir, {**job, "status": "interrupted"})
-        raise
-    except Exception as err:
-        message = f"{type(err).__name__}: {err}".strip().splitlines()[0]
-        log.error("sweep job failed: %s (traceback in %s)", message, run_dir / LOG_FILE)
-        with (run_dir / LOG_FILE).open("a") as f:  # the traceback in the run's log only
-            f.write(traceback.format_exc())
-        _write_job(run_dir, {**job, "status": "failed", "error": message})
-        if show:
-            print(f"sweep {tag}: FAILED ({message})", flush=True)
-        return "failed"
-    seconds = round(time.perf_counter() - start, 1)
-    _write_job(run_dir, {**job, "status": "done", "seconds": seconds})
-    if show:
-        print(f"sweep {tag}: done in {seconds} s", flush=True)
-    return "done"
-
-
-def _run_command(plan: SweepPlan, overrides: list[str], run_dir: Path) -> int:
-    """Run ``marl-gn train`` or ``marl-gn predict`` in this process, its stdout to a file."""
-    import argparse
-    import importlib
-
-    module = importlib.import_module(f"marl_gn.commands.{plan.command}")
-    parser = argparse.ArgumentParser(prog=f"marl-gn {plan.command}")
-    module.add_arguments(parser)
-    quiet = ["--no-progress"] if plan.command == "train" else ["predict.progress=false"]
-    try:
-        args = parser.parse_args([plan.recipe_path, *plan.overrides, *overrides, *quiet])
-    except SystemExit:  # argparse printed why; a failed run, not the end of the sweep
-        raise RuntimeError(f"marl-gn {plan.command} did not accept the overrides") from None
-    with (run_dir / STDOUT_FILE).open("a") as out, contextlib.redirect_stdout(out):
-        return module.run(args)
-
-
-def _write_job(run_dir: Path, job: dict[str, Any]) -> None:
-    tmp = run_dir / (JOB_FILE + ".tmp")
-    tmp.write_text(yaml.safe_dump(job, sort_keys=False))
-    tmp.replace(run_dir / JOB_FILE)

@@ -14,7 +14,6 @@ from marl_gn.tools.sweep import (
     SWEEP_FILE,
     SweepPlan,
     default_sweep_dir,
-    hydra_overrides,
     parse_grid,
     parse_seeds,
     plan_sweep,
@@ -22,6 +21,7 @@ from marl_gn.tools.sweep import (
     recipe_command,
     run_sweep,
 )
+from marl_gn.tools.sweep_hydra import hydra_overrides
 from marl_gn.tools.sweep_summary import final_metrics, job_status, summarize_sweep
 
 TINY = ["env.num_envs=2", "control.frames_per_batch=50", "control.batch_size=32"]
