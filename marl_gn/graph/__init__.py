@@ -5,7 +5,14 @@ Tensors in, tensors out: this package imports only torch and torch_geometric (an
 dense per-agent features ``x: [*B, N, F]`` with any leading batch shape. See ``docs/graph.md``.
 """
 
-from marl_gn.graph.batching import batch_edge_index, flatten_graph, to_dense, to_flat
+from marl_gn.graph.batching import (
+    FlatGraph,
+    batch_edge_index,
+    flatten_dense,
+    flatten_graph,
+    to_dense,
+    to_flat,
+)
 from marl_gn.graph.block import AGGREGATIONS, GNBlock, InteractionNetwork
 from marl_gn.graph.checkpoint import GRAPH_MODELS, load_predictor, save_predictor
 from marl_gn.graph.mlp import MLP, MLPModel
@@ -16,12 +23,14 @@ __all__ = [
     "AGGREGATIONS",
     "GRAPH_MODELS",
     "MLP",
+    "FlatGraph",
     "GNBlock",
     "GNModule",
     "InteractionNetwork",
     "MLPModel",
     "batch_edge_index",
     "edge_features",
+    "flatten_dense",
     "flatten_graph",
     "fully_connected",
     "knn_graph",

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from dataclasses import dataclass
 from functools import lru_cache
 
 import torch
@@ -18,7 +19,7 @@ from torch import Tensor
 
 from marl_gn.graph.topology import fully_connected
 
-__all__ = ["batch_edge_index", "flatten_graph", "to_dense", "to_flat"]
+__all__ = ["FlatGraph", "batch_edge_index", "flatten_dense", "flatten_graph", "to_dense", "to_flat"]
 
 
 @lru_cache(maxsize=64)
@@ -204,3 +205,100 @@ def to_dense(x: Tensor, batch_shape: Sequence[int], num_nodes: int) -> Tensor:
             f"batch_shape={batch_shape}, num_nodes={num_nodes}; got {tuple(x.shape)}"
         )
     return x.reshape(*batch_shape, num_nodes, x.size(-1))
+
+
+@dataclass(frozen=True)
+class FlatGraph:
+    """Dense graphs ``[*B, N, ...]`` as one flat PyG batch, and the way back to dense.
+
+    Made by :func:`flatten_dense`; the models of this package run their ``forward_flat`` on its
+    fields and return :meth:`nodes` and :meth:`globals` of the results.
+
+    Attributes:
+        x (Tensor): Node features ``[G * N, F]``.
+        edge_index (LongTensor): Edges of the flat batch ``[2, G * E]``.
+        batch (LongTensor): Graph of each node ``[G * N]``.
+        ptr (LongTensor | None): CSR pointer of the receivers (see :func:`flatten_graph`).
+        edge_attr (Tensor | None): Edge features ``[G * E, F_e]``, ordered like ``edge_index``.
+        u (Tensor | None): Global features ``[G, F_u]``.
+        batch_shape (tuple of int): The leading batch shape ``B``.
+        num_nodes (int): Nodes per graph ``N``.
+    """
+
+    x: Tensor
+    edge_index: Tensor
+    batch: Tensor
+    ptr: Tensor | None
+    edge_attr: Tensor | None
+    u: Tensor | None
+    batch_shape: tuple[int, ...]
+    num_nodes: int
+
+    @property
+    def num_graphs(self) -> int:
+        """``G = prod(B)``."""
+        return math.prod(self.batch_shape)
+
+    def nodes(self, x: Tensor) -> Tensor:
+        """Flat node values ``[G * N, F]`` back to dense ``[*B, N, F]`` (:func:`to_dense`)."""
+        return to_dense(x, self.batch_shape, self.num_nodes)
+
+    def globals(self, u: Tensor) -> Tensor:
+        """Flat global values ``[G, F]`` back to ``[*B, F]``."""
+        return u.reshape(*self.batch_shape, u.size(-1))
+
+
+def flatten_dense(
+    x: Tensor,
+    edge_index: Tensor | None = None,
+    edge_attr: Tensor | None = None,
+    u: Tensor | None = None,
+    *,
+    owner: str = "flatten_dense",
+) -> FlatGraph:
+    """The one dense -> flat adapter of the models: node, edge and global features checked and
+    flattened together.
+
+    Args:
+        x (Tensor): Dense node features ``[*B, N, F]``.
+        edge_index (LongTensor, optional): Local edges (:func:`batch_edge_index`); default the
+            fully connected graph.
+        edge_attr (Tensor, optional): Edge features ``[*B, E, F_e]``, ordered like ``edge_index``.
+        u (Tensor, optional): Global features ``[*B, F_u]``.
+        owner (str): The model named in error messages.
+
+    Raises:
+        ValueError: A tensor whose shape does not fit ``x``'s batch shape or the edge count.
+
+    Example:
+        >>> g = flatten_dense(torch.zeros(4, 3, 2), u=torch.zeros(4, 5))
+        >>> g.x.shape, g.edge_index.shape, g.u.shape, g.num_graphs
+        (torch.Size([12, 2]), torch.Size([2, 24]), torch.Size([4, 5]), 4)
+        >>> g.nodes(g.x).shape, g.globals(g.u).shape
+        (torch.Size([4, 3, 2]), torch.Size([4, 5]))
+
+    Shapes:
+        - **x:** ``[*B, N, F]``; **edge_attr:** ``[*B, E, F_e]``; **u:** ``[*B, F_u]``
+    """
+    if x.dim() < 2:
+        raise ValueError(f"{owner}: x must be [*B, N, F], got {tuple(x.shape)}")
+    batch_shape, num_nodes = tuple(x.shape[:-2]), x.size(-2)
+    num_graphs = math.prod(batch_shape)
+    flat_x, flat_edge_index, batch, ptr = flatten_graph(x, edge_index)
+    num_edges = flat_edge_index.size(1) // max(num_graphs, 1)
+    if edge_attr is not None:
+        if tuple(edge_attr.shape[:-1]) != (*batch_shape, num_edges):
+            raise ValueError(
+                f"{owner}: edge_attr must be [*B, E, edge_in_features] with "
+                f"[*B, E] = [{', '.join(map(str, (*batch_shape, num_edges)))}] (ordered like "
+                f"edge_index), got {tuple(edge_attr.shape)}"
+            )
+        edge_attr = edge_attr.reshape(-1, edge_attr.size(-1))
+    if u is not None:
+        if tuple(u.shape[:-1]) != batch_shape:
+            raise ValueError(
+                f"{owner}: u must be [*B, global_in_features] with B={batch_shape}, "
+                f"got {tuple(u.shape)}"
+            )
+        u = u.reshape(num_graphs, u.size(-1))
+    return FlatGraph(flat_x, flat_edge_index, batch, ptr, edge_attr, u, batch_shape, num_nodes)

@@ -2,15 +2,13 @@
 
 from __future__ import annotations
 
-import math
-
 import torch
 from torch import Tensor
 from torch_geometric.nn import MessagePassing
 from torch_geometric.utils import scatter
 
-from marl_gn.graph.batching import flatten_graph, to_dense
-from marl_gn.graph.mlp import MLP, _check_size
+from marl_gn.graph.batching import flatten_dense
+from marl_gn.graph.mlp import MLP, check_size
 
 __all__ = ["AGGREGATIONS", "GNBlock", "InteractionNetwork"]
 
@@ -112,7 +110,7 @@ class GNBlock(MessagePassing):
             ("hidden_features", hidden_features, 1),
             ("num_layers", num_layers, 1),
         ]:
-            _check_size(arg, value, minimum=minimum, owner=name)
+            check_size(arg, value, minimum=minimum, owner=name)
         self.in_features, self.out_features = in_features, out_features
         self.edge_in_features, self.edge_out_features = edge_in_features, edge_out_features
         self.global_in_features, self.global_out_features = global_in_features, global_out_features
@@ -150,36 +148,11 @@ class GNBlock(MessagePassing):
             Tensor or (Tensor, Tensor): ``v'`` as ``[*B, N, F_out]``, and ``u'`` as
             ``[*B, global_out_features]`` when the block has a global update.
         """
-        if x.dim() < 2:
-            raise ValueError(
-                f"{self.__class__.__name__}: x must be [*B, N, F], got {tuple(x.shape)}"
-            )
-        batch_shape, num_nodes = tuple(x.shape[:-2]), x.size(-2)
-        num_graphs = math.prod(batch_shape)
-        flat_x, flat_edge_index, batch, ptr = flatten_graph(x, edge_index)
-        num_edges = flat_edge_index.size(1) // max(num_graphs, 1)
-        if edge_attr is not None:
-            if tuple(edge_attr.shape[:-1]) != (*batch_shape, num_edges):
-                raise ValueError(
-                    f"{self.__class__.__name__}: edge_attr must be [*B, E, edge_in_features] = "
-                    f"[{', '.join(map(str, (*batch_shape, num_edges)))}, "
-                    f"{self.edge_in_features}], got {tuple(edge_attr.shape)}"
-                )
-            edge_attr = edge_attr.reshape(-1, edge_attr.size(-1))
-        if u is not None:
-            if tuple(u.shape[:-1]) != batch_shape:
-                raise ValueError(
-                    f"{self.__class__.__name__}: u must be [*B, global_in_features] with "
-                    f"B={batch_shape}, got {tuple(u.shape)}"
-                )
-            u = u.reshape(num_graphs, u.size(-1))
+        g = flatten_dense(x, edge_index, edge_attr, u, owner=self.__class__.__name__)
         out, _, u_out = self.forward_flat(
-            flat_x, flat_edge_index, edge_attr, u, batch, num_graphs, ptr=ptr
+            g.x, g.edge_index, g.edge_attr, g.u, g.batch, g.num_graphs, ptr=g.ptr
         )
-        out = to_dense(out, batch_shape, num_nodes)
-        if u_out is None:
-            return out
-        return out, u_out.reshape(*batch_shape, u_out.size(-1))
+        return g.nodes(out) if u_out is None else (g.nodes(out), g.globals(u_out))
 
     def forward_flat(
         self,

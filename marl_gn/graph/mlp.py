@@ -6,10 +6,18 @@ import itertools
 
 from torch import Tensor, nn
 
-__all__ = ["MLP", "MLPModel"]
+__all__ = ["MLP", "MLPModel", "check_size"]
 
 
-def _check_size(name: str, value: object, *, minimum: int = 1, owner: str) -> None:
+def check_size(name: str, value: object, *, minimum: int = 1, owner: str) -> None:
+    """Raise a ``ValueError`` naming ``owner`` and ``name`` unless ``value`` is an int >= minimum.
+
+    Example:
+        >>> check_size("hidden_size", 0, owner="GNModule")
+        Traceback (most recent call last):
+        ...
+        ValueError: GNModule: hidden_size must be an int >= 1, got 0
+    """
     if not isinstance(value, int) or isinstance(value, bool) or value < minimum:
         raise ValueError(f"{owner}: {name} must be an int >= {minimum}, got {value!r}")
 
@@ -44,10 +52,10 @@ class MLP(nn.Sequential):
     def __init__(
         self, in_features: int, out_features: int, *, hidden_features: int = 64, num_layers: int = 2
     ) -> None:
-        _check_size("in_features", in_features, owner="MLP")
-        _check_size("out_features", out_features, owner="MLP")
-        _check_size("hidden_features", hidden_features, owner="MLP")
-        _check_size("num_layers", num_layers, owner="MLP")
+        check_size("in_features", in_features, owner="MLP")
+        check_size("out_features", out_features, owner="MLP")
+        check_size("hidden_features", hidden_features, owner="MLP")
+        check_size("num_layers", num_layers, owner="MLP")
         sizes = [in_features] + [hidden_features] * (num_layers - 1) + [out_features]
         layers: list[nn.Module] = []
         for i, (fan_in, fan_out) in enumerate(itertools.pairwise(sizes)):
@@ -107,9 +115,9 @@ class MLPModel(nn.Module):
         num_layers: int = 2,
     ) -> None:
         super().__init__()
-        _check_size("num_nodes", num_nodes, owner="MLPModel")
-        _check_size("in_features", in_features, owner="MLPModel")
-        _check_size("out_features", out_features, owner="MLPModel")
+        check_size("num_nodes", num_nodes, owner="MLPModel")
+        check_size("in_features", in_features, owner="MLPModel")
+        check_size("out_features", out_features, owner="MLPModel")
         self.num_nodes, self.in_features, self.out_features = num_nodes, in_features, out_features
         self.mlp = MLP(
             num_nodes * in_features,

@@ -2,14 +2,12 @@
 
 from __future__ import annotations
 
-import math
-
 import torch
 from torch import Tensor, nn
 
-from marl_gn.graph.batching import flatten_graph, to_dense
+from marl_gn.graph.batching import flatten_dense
 from marl_gn.graph.block import GNBlock
-from marl_gn.graph.mlp import MLP, _check_size
+from marl_gn.graph.mlp import MLP, check_size
 
 __all__ = ["GNModule"]
 
@@ -84,7 +82,7 @@ class GNModule(nn.Module):
             ("num_layers", num_layers),
             ("num_steps", num_steps),
         ]:
-            _check_size(arg, value, owner="GNModule")
+            check_size(arg, value, owner="GNModule")
         self.in_features, self.out_features = in_features, out_features
         self.hidden_size, self.num_steps = hidden_size, num_steps
         mlp = {"hidden_features": hidden_features, "num_layers": num_layers}
@@ -135,22 +133,19 @@ class GNModule(nn.Module):
                 f"GNModule: hidden must be [*B, N, hidden_size] = "
                 f"{[*x.shape[:-1], self.hidden_size]} like x, got {list(hidden.shape)}"
             )
-        batch_shape, num_nodes = tuple(x.shape[:-2]), x.size(-2)
-        num_graphs = math.prod(batch_shape)
-        z, edge_index, batch, ptr = flatten_graph(self.encoder(x), edge_index)
-        if edge_attr is not None:
-            edge_attr = edge_attr.reshape(-1, edge_attr.size(-1))
-            if edge_attr.size(0) != edge_index.size(1):
-                raise ValueError(
-                    f"GNModule: edge_attr must be [*B, E, edge_in_features] ordered like "
-                    f"edge_index ({edge_index.size(1) // max(num_graphs, 1)} edges per graph)"
-                )
+        g = flatten_dense(self.encoder(x), edge_index, edge_attr, owner="GNModule")
         h = hidden.reshape(-1, self.hidden_size)
         for _ in range(self.num_steps):
             h, _, _ = self.core.forward_flat(
-                torch.cat([z, h], dim=-1), edge_index, edge_attr, None, batch, num_graphs, ptr=ptr
+                torch.cat([g.x, h], dim=-1),
+                g.edge_index,
+                g.edge_attr,
+                None,
+                g.batch,
+                g.num_graphs,
+                ptr=g.ptr,
             )
-        hidden = to_dense(h, batch_shape, num_nodes)
+        hidden = g.nodes(h)
         return self.decoder(hidden), hidden
 
     def extra_repr(self) -> str:
