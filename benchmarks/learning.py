@@ -23,7 +23,7 @@ from pathlib import Path
 
 from marl_gn.config import load_recipe
 from marl_gn.control import train
-from marl_gn.tools import read_metrics
+from marl_gn.runs import read_metrics
 
 COLUMNS = (
     "algorithm",

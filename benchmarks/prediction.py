@@ -21,10 +21,9 @@ from pathlib import Path
 
 import torch
 
-from marl_gn.config import LoggerConfig, load_recipe
+from marl_gn.config import load_recipe
 from marl_gn.prediction.report import markdown_table, plot_rollouts
 from marl_gn.prediction.train import train_predictor
-from marl_gn.tools import MetricLogger, setup_runtime
 
 MODELS = ("mlp", "in", "gn")
 
@@ -42,10 +41,8 @@ def run_one(model: str, n: int, args: argparse.Namespace, root: Path) -> Path:
         f"run.dir={run_dir}",
     ]
     cfg = load_recipe(f"predict_state_{model}", overrides)
-    setup_runtime(cfg)
     start = time.perf_counter()
-    with MetricLogger(run_dir, LoggerConfig(console=False), name=cfg.name) as logger:
-        train_predictor(cfg, run_dir, logger)
+    train_predictor(cfg, run_dir)
     print(f"{model} N={n}: {time.perf_counter() - start:.0f} s", flush=True)
     return run_dir
 

@@ -147,7 +147,7 @@ def marl_gn(algorithm: str, n: int, backend: str, num_envs: int, args) -> tuple[
         ],
     )
     env = build_env(cfg)
-    algo = build_algorithm(cfg.control, env)
+    algo = build_algorithm(cfg, env)
     if algo.embedding is not None:
         env.append_transform(gn_hidden_primer(algo.groups, algo.embedding.hidden_size, num_envs))
     per_batch = 25 * num_envs * max(1, 400 // (25 * num_envs))

@@ -8,20 +8,21 @@ for the traceback).
 from __future__ import annotations
 
 import argparse
-import importlib
 import sys
 from collections.abc import Sequence
 
 from marl_gn import __version__
-from marl_gn.commands import COMMAND_MODULES
+from marl_gn.commands import evaluate, plot, predict, recipes, show, sweep, train
 from marl_gn.config import RecipeError
 
+COMMANDS = (show, recipes, predict, train, evaluate, sweep, plot)
+"""The subcommand modules, in the order ``marl-gn --help`` lists them."""
 EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The argument parser of ``marl-gn``: one subparser per module of ``COMMAND_MODULES``."""
+    """The argument parser of ``marl-gn``: one subparser per module of :data:`COMMANDS`."""
     parser = argparse.ArgumentParser(
         prog="marl-gn",
         description="Multi-agent reinforcement learning with Graph Networks (TorchRL).",
@@ -29,8 +30,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"marl-gn {__version__}")
     parser.add_argument("--debug", action="store_true", help="show tracebacks of errors")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for module_name in COMMAND_MODULES:
-        module = importlib.import_module(module_name)
+    for module in COMMANDS:
         p = sub.add_parser(module.NAME, help=module.HELP, description=module.__doc__)
         module.add_arguments(p)
         p.set_defaults(func=module.run)

@@ -1,7 +1,7 @@
 """Plots of many runs: mean over seeds with a 95% bootstrap confidence band, one line per group.
 
-``marl-gn plot RUN_DIR...`` is :func:`plot_runs`: :mod:`marl_gn.tools.curves` finds, groups and
-summarizes the runs (:class:`~marl_gn.tools.curves.Curve`), which are written to ``curves.csv``
+``marl-gn plot RUN_DIR...`` is :func:`plot_runs`: :mod:`marl_gn.analysis.curves` finds, groups and
+summarizes the runs (:class:`~marl_gn.analysis.curves.Curve`), which are written to ``curves.csv``
 and drawn by :func:`learning_curve_figure` (training runs: against frames and against wall-clock
 time) and :func:`horizon_figure` (prediction runs: position error against the horizon).
 """
@@ -9,36 +9,32 @@ time) and :func:`horizon_figure` (prediction runs: position error against the ho
 from __future__ import annotations
 
 import logging
+import warnings
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
-from marl_gn.config import RecipeError
-from marl_gn.tools.curves import (
+from marl_gn.analysis.curves import (
     CURVES_FILE,
     DEFAULT_METRICS,
     Curve,
     horizon_curves,
     learning_curves,
-    load_runs,
     write_curves_csv,
 )
+from marl_gn.analysis.grouping import load_runs
+from marl_gn.config import RecipeError
+from marl_gn.runs.figures import pyplot
+from marl_gn.runs.metrics import read_metrics
 
 DEFAULT_OUT = "plot.png"
 """Where :func:`plot_runs` writes the figure unless told otherwise (the current directory)."""
 PREDICTION_SUFFIX = "_prediction"
+LEARNING_CURVE_FILE = "learning_curve.png"
+"""The learning-curve plot that ``marl-gn train`` writes into its run folder."""
 
 log = logging.getLogger("marl_gn")
-
-
-def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
 
 
 def _legend_label(curve: Curve) -> str:
@@ -54,7 +50,7 @@ def _draw(ax, x, curve: Curve, color: str, *, floor: float | None = None) -> Non
 
 
 def _colors(curves: Sequence[Curve]) -> dict[str, str]:
-    palette = _pyplot().rcParams["axes.prop_cycle"].by_key()["color"]
+    palette = pyplot().rcParams["axes.prop_cycle"].by_key()["color"]
     groups = sorted({c.group for c in curves})
     return {g: palette[i % len(palette)] for i, g in enumerate(groups)}
 
@@ -68,7 +64,7 @@ def learning_curve_figure(curves: Sequence[Curve]):
     Returns:
         matplotlib.figure.Figure: Close it with ``plt.close(fig)`` or :func:`save_figure`.
     """
-    plt = _pyplot()
+    plt = pyplot()
     metrics = list(dict.fromkeys(c.metric for c in curves))
     timed = any(c.x_time is not None for c in curves)
     rows = 2 if timed else 1
@@ -98,9 +94,11 @@ def horizon_figure(curves: Sequence[Curve]):
     Returns:
         matplotlib.figure.Figure: Log-log axes in the style of the prediction run's own plot.
     """
-    from marl_gn.prediction.report import MIN_ERROR, format_horizon_axes
+    with warnings.catch_warnings():  # the prediction layer imports torchrl
+        warnings.filterwarnings("ignore", message=".*torch.jit.script.* is deprecated")
+        from marl_gn.prediction.report import MIN_ERROR, format_horizon_axes
 
-    plt = _pyplot()
+    plt = pyplot()
     metrics = list(dict.fromkeys(c.metric for c in curves))
     fig, axes = plt.subplots(1, len(metrics), figsize=(5 * len(metrics), 3.8), squeeze=False)
     colors = _colors(curves)
@@ -129,7 +127,7 @@ def save_figure(fig, path: str | Path) -> tuple[Path, Path]:
     png.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(png, dpi=120)
     fig.savefig(svg)
-    _pyplot().close(fig)
+    pyplot().close(fig)
     return png, svg
 
 
@@ -198,3 +196,29 @@ def plot_runs(
         )
     written.append(write_curves_csv(curves, out.parent / CURVES_FILE))
     return written
+
+
+def plot_learning_curve(run_dir: str | Path) -> Path | None:
+    """Plot one run's ``eval/return`` (and normalized score) against frames into its folder.
+
+    Returns:
+        Path | None: ``run_dir/learning_curve.png``, or ``None`` when nothing was evaluated yet.
+    """
+    run_dir = Path(run_dir)
+    metrics = read_metrics(run_dir)
+    curves = [m for m in ("eval/return", "eval/normalized_score") if m in metrics]
+    if not curves:
+        return None
+    plt = pyplot()
+    fig, axes = plt.subplots(1, len(curves), figsize=(5 * len(curves), 3.5), squeeze=False)
+    for ax, name in zip(axes[0], curves, strict=True):
+        steps, values = zip(*metrics[name], strict=True)
+        ax.plot(steps, values, marker=".")
+        ax.set_xlabel("frames")
+        ax.set_title(name)
+        ax.grid(alpha=0.3)
+    fig.tight_layout()
+    path = run_dir / LEARNING_CURVE_FILE
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+    return path

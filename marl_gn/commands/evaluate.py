@@ -87,7 +87,7 @@ def load_policy(cfg, state: dict, num_agents: int | None = None):
                     "at any N",
                     source="--num-agents",
                 )
-    algo = build_algorithm(cfg.control, env)
+    algo = build_algorithm(cfg, env)
     own = algo.state_dict()
     policy = {k: v for k, v in state["algo"].items() if k.startswith(POLICY_PREFIXES)}
     wrong = [k for k, v in policy.items() if k not in own or own[k].shape != v.shape]
@@ -106,7 +106,7 @@ def run(args: argparse.Namespace) -> int:
     )  # torchrl import
     from marl_gn.config import load_recipe
     from marl_gn.control import CHECKPOINT_FILE, Evaluator, load_checkpoint
-    from marl_gn.tools.run_dir import RECIPE_FILE
+    from marl_gn.runs.run_dir import RECIPE_FILE
 
     run_dir = Path(args.run_dir)
     if not (run_dir / CHECKPOINT_FILE).is_file():
@@ -115,7 +115,7 @@ def run(args: argparse.Namespace) -> int:
         if value is not None and value < 1:
             raise RecipeError(f"must be at least 1, got {value}", source=name)
     video = video_path(args, run_dir)
-    cfg = load_recipe(run_dir / RECIPE_FILE)
+    cfg = load_recipe(run_dir / RECIPE_FILE, command="train")
     state = load_checkpoint(run_dir / CHECKPOINT_FILE)
     algo = load_policy(cfg, state, args.num_agents)
     hidden = algo.embedding.hidden_size if algo.embedding is not None else None
@@ -130,7 +130,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"{name}: {value:.4f}")
     if video is not None:
         from marl_gn.control import EpisodeRecorder
-        from marl_gn.tools.video import DEFAULT_FPS, write_video
+        from marl_gn.runs.video import DEFAULT_FPS, write_video
 
         recorder = EpisodeRecorder(
             cfg, hidden_size=hidden, num_agents=args.num_agents, episodes=args.video_episodes or 1
@@ -147,8 +147,8 @@ def video_path(args: argparse.Namespace, run_dir: Path) -> Path | None:
         RecipeError: A suffix other than ``.gif``/``.mp4``, ``.mp4`` without ``imageio-ffmpeg``,
             ``--video-episodes`` below 1, ``--fps`` not positive, or either without ``--video``.
     """
-    from marl_gn.tools.run_dir import VIDEO_DIR
-    from marl_gn.tools.video import check_video_path
+    from marl_gn.runs.run_dir import VIDEO_DIR
+    from marl_gn.runs.video import check_video_path
 
     if args.video is None:
         for name, value in (("--video-episodes", args.video_episodes), ("--fps", args.fps)):

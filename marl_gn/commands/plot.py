@@ -62,8 +62,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from marl_gn.tools import setup_logging
-    from marl_gn.tools.plots import plot_runs
+    from marl_gn.analysis.plots import plot_runs
+    from marl_gn.runs import setup_logging
 
     setup_logging()  # warnings (seeds cut short, runs left out) go to stderr
     written = plot_runs(

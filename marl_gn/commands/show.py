@@ -19,6 +19,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    config = load_recipe(args.recipe, args.overrides)
+    config = load_recipe(args.recipe, args.overrides, command="auto")
     sys.stdout.write(yaml.safe_dump(recipe_to_dict(config), sort_keys=False))
     return 0

@@ -80,8 +80,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from marl_gn.config import RecipeError
-    from marl_gn.tools.sweep import plan_sweep, run_sweep
-    from marl_gn.tools.sweep_summary import SUMMARY_CSV, SUMMARY_MD, summarize_sweep
+    from marl_gn.sweep.plan import plan_sweep
+    from marl_gn.sweep.run import run_sweep
+    from marl_gn.sweep.summary import SUMMARY_CSV, SUMMARY_MD, summarize_sweep
 
     if args.summarize:
         if args.recipe or args.overrides:

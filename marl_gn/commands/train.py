@@ -21,7 +21,6 @@ HELP = "train a control recipe (DDPG, MADDPG, GN-MADDPG); --resume RUN_DIR conti
 
 EXIT_FAILED = 1
 EXIT_INTERRUPTED = 130
-PLOT_FILE = "learning_curve.png"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -37,58 +36,27 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
 
 
-def plot_learning_curve(run_dir: Path) -> Path | None:
-    """Plot ``eval/return`` (and the normalized score) against frames into the run folder.
-
-    Returns:
-        Path | None: The PNG, or ``None`` when nothing was evaluated yet.
-    """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from marl_gn.tools import read_metrics
-
-    metrics = read_metrics(run_dir)
-    curves = [m for m in ("eval/return", "eval/normalized_score") if m in metrics]
-    if not curves:
-        return None
-    fig, axes = plt.subplots(1, len(curves), figsize=(5 * len(curves), 3.5), squeeze=False)
-    for ax, name in zip(axes[0], curves, strict=True):
-        steps, values = zip(*metrics[name], strict=True)
-        ax.plot(steps, values, marker=".")
-        ax.set_xlabel("frames")
-        ax.set_title(name)
-        ax.grid(alpha=0.3)
-    fig.tight_layout()
-    path = run_dir / PLOT_FILE
-    fig.savefig(path, dpi=100)
-    plt.close(fig)
-    return path
-
-
 def run(args: argparse.Namespace) -> int:
     warnings.filterwarnings(
         "ignore", message=".*torch.jit.script.* is deprecated"
     )  # torchrl import
-    from marl_gn.control import CHECKPOINT_FILE, NonFiniteLossError, check_control, train
-    from marl_gn.tools import create_run_dir
-    from marl_gn.tools.run_dir import METRICS_FILE, RECIPE_FILE
+    from marl_gn.analysis.plots import plot_learning_curve
+    from marl_gn.control import CHECKPOINT_FILE, NonFiniteLossError, train
+    from marl_gn.runs import create_run_dir
+    from marl_gn.runs.run_dir import RECIPE_FILE
 
     if args.resume:
         run_dir = Path(args.resume)
         extra = [args.recipe] if args.recipe else []
         if not (run_dir / CHECKPOINT_FILE).is_file():
             raise RecipeError(f"no checkpoint to resume in {run_dir}", source="--resume")
-        cfg = load_recipe(run_dir / RECIPE_FILE, [*extra, *args.overrides])
+        cfg = load_recipe(run_dir / RECIPE_FILE, [*extra, *args.overrides], command="train")
         cfg = replace(cfg, run=replace(cfg.run, dir=str(run_dir)))
         create_run_dir(cfg, resume=True)
     else:
         if not args.recipe:
             raise RecipeError("give a RECIPE, or --resume RUN_DIR", source="marl-gn train")
-        cfg = load_recipe(args.recipe, args.overrides)
-        check_control(cfg)  # before the run folder exists
+        cfg = load_recipe(args.recipe, args.overrides, command="train")  # before the run folder
         run_dir = create_run_dir(cfg)
     try:
         result = train(cfg, run_dir, resume=bool(args.resume), progress=not args.no_progress)
@@ -102,14 +70,7 @@ def run(args: argparse.Namespace) -> int:
         print(f"marl-gn: error: {err}; {where}", file=sys.stderr)
         return EXIT_FAILED
     plot = plot_learning_curve(run_dir)
-    score = result.final_eval.get("eval/normalized_score")
-    summary = f"frames {result.frames}, updates {result.updates}"
-    if "eval/return" in result.final_eval:
-        summary += f", eval return {result.final_eval['eval/return']:.2f}"
-    if score is not None:
-        summary += f", normalized score {score:.2f}"
-    print(summary)
-    print(f"metrics: {run_dir / METRICS_FILE}")
+    print("\n".join(result.report()))
     if plot is not None:
         print(f"plot:    {plot}")
     print(f"checkpoint: {run_dir / CHECKPOINT_FILE}")

@@ -7,6 +7,12 @@ Example:
     (3, 10, 'simple_spread')
 """
 
+from marl_gn.config.checks import (
+    check_control,
+    check_predict,
+    check_recipe,
+    recipe_command,
+)
 from marl_gn.config.errors import RecipeError
 from marl_gn.config.fields import field_docs, setting
 from marl_gn.config.loader import (
@@ -29,9 +35,13 @@ __all__ = [
     "RunConfig",
     "WandbConfig",
     "available_recipes",
+    "check_control",
+    "check_predict",
+    "check_recipe",
     "field_docs",
     "from_dict",
     "load_recipe",
+    "recipe_command",
     "recipe_to_dict",
     "resolve_recipe_path",
     "save_recipe",

@@ -12,12 +12,13 @@ import dataclasses
 import re
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import yaml
 from omegaconf import OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
+from marl_gn.config.checks import Command, check_recipe
 from marl_gn.config.errors import RecipeError
 from marl_gn.config.schema import RecipeConfig
 from marl_gn.config.validate import from_dict
@@ -182,15 +183,24 @@ def load_recipe(
     recipe: str | Path | Mapping[str, Any],
     overrides: Sequence[str] = (),
     *,
+    command: Command | Literal["auto"] | None = None,
     schema: type = RecipeConfig,
 ) -> Any:
     """Load, merge, override and validate a recipe.
+
+    Each value is checked against the schema (type, bounds, allowed names). Given a ``command``,
+    the recipe is also checked as a whole for it (:func:`~marl_gn.config.checks.check_recipe`):
+    what loads is then a recipe that the command can run. Every ``marl-gn`` command and the sweep
+    load their recipes so; ``command=None`` reads a recipe's parts only (a tool that reads the
+    recipe of a finished run, a test of the loader).
 
     Args:
         recipe (str, Path or mapping): a YAML file, a recipe name from :func:`recipe_dirs`, or
             already-parsed data.
         overrides (sequence of str): ``dotted.key=value`` strings; values are parsed as YAML
             (``3``, ``true``, ``null``, ``[a, b]``); ``key.0=v`` sets an item of a list.
+        command (str, optional): ``"train"`` or ``"predict"``: also apply that command's
+            relation checks; ``"auto"``: the command of :func:`~marl_gn.config.recipe_command`.
         schema (type): the dataclass to build (default :class:`RecipeConfig`).
 
     Returns:
@@ -234,7 +244,10 @@ def load_recipe(
         except OmegaConfBaseException as err:
             problem = str(err).splitlines()[0]
             raise RecipeError(f"interpolation failed: {problem}", source="recipe") from None
-    return from_dict(schema, data, source_of)
+    config = from_dict(schema, data, source_of)
+    if command is not None and isinstance(config, RecipeConfig):
+        check_recipe(config, None if command == "auto" else command)
+    return config
 
 
 def save_recipe(config: Any, path: str | Path) -> Path:

@@ -2,7 +2,8 @@
 
 * :func:`build_algorithm` / :class:`MultiAgentDDPG`: actors, critics, targets and losses of every
   group, from the recipe's ``control`` section.
-* :func:`train`: the training loop (``marl-gn train``); :func:`update_step`: one update.
+* :func:`train`: the training loop (``marl-gn train``) in named steps (build, restore, loop,
+  finish); :func:`update_step`: one update.
 * :class:`Evaluator`: deterministic evaluation with the normalized score (``marl-gn evaluate``).
 * :class:`EpisodeRecorder`: frames of evaluation episodes, for videos (``evaluate --video``).
 * :func:`load_checkpoint` / :func:`save_checkpoint`: atomic, ``weights_only`` training checkpoints.
@@ -11,11 +12,12 @@ See ``docs/control.md``.
 """
 
 from marl_gn.control.algorithm import MultiAgentDDPG, build_algorithm, group_dims
-from marl_gn.control.builders import build_env, build_optimizers, build_replay_buffer, check_control
+from marl_gn.control.builders import build_env, build_optimizers, build_replay_buffer
 from marl_gn.control.checkpoint import CHECKPOINT_FILE, load_checkpoint, save_checkpoint
 from marl_gn.control.evaluation import Evaluator
 from marl_gn.control.recording import EpisodeRecorder
-from marl_gn.control.trainer import NonFiniteLossError, TrainResult, train, update_step
+from marl_gn.control.trainer import Training, TrainResult, build_training, train
+from marl_gn.control.update import NonFiniteLossError, update_step
 
 __all__ = [
     "CHECKPOINT_FILE",
@@ -24,11 +26,12 @@ __all__ = [
     "MultiAgentDDPG",
     "NonFiniteLossError",
     "TrainResult",
+    "Training",
     "build_algorithm",
     "build_env",
     "build_optimizers",
     "build_replay_buffer",
-    "check_control",
+    "build_training",
     "group_dims",
     "load_checkpoint",
     "save_checkpoint",

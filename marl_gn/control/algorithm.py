@@ -1,6 +1,6 @@
 """One multi-agent DDPG algorithm with three critic views: the learner object and its builder.
 
-:func:`build_algorithm` turns the ``control`` section of a recipe and an environment into a
+:func:`build_algorithm` turns a recipe (its ``control`` section) and an environment into a
 :class:`MultiAgentDDPG`: for every group an actor, a critic (view ``ddpg``, ``maddpg`` or
 ``gn_maddpg``), a TorchRL ``DDPGLoss`` with target actor and critic, a ``SoftUpdate`` and an
 exploration module, plus the shared GN embedding for ``gn_maddpg``. Nothing else differs between
@@ -9,7 +9,7 @@ the three algorithms.
 Example:
     >>> from marl_gn.config import load_recipe
     >>> from marl_gn.envs import make_env
-    >>> cfg = load_recipe({}, ["control.algorithm=gn_maddpg"]).control
+    >>> cfg = load_recipe({}, ["control.algorithm=gn_maddpg"])
     >>> algo = build_algorithm(cfg, make_env("simple_spread", num_agents=3, num_envs=2, seed=0))
     >>> algo.groups, algo.embedding.hidden_size
     ({'agents': 3}, 8)
@@ -24,7 +24,7 @@ from torch import Tensor, nn
 from torchrl.objectives import DDPGLoss, SoftUpdate, ValueEstimators
 
 from marl_gn import keys
-from marl_gn.config.control import ControlConfig
+from marl_gn.config import RecipeConfig
 from marl_gn.modules import (
     GNEmbedding,
     LocalObservation,
@@ -133,16 +133,17 @@ def group_dims(env) -> dict[str, tuple[int, int, int]]:
     return dims
 
 
-def build_algorithm(cfg: ControlConfig, env) -> MultiAgentDDPG:
-    """Build the learner for ``cfg.algorithm`` on ``env``'s groups and specs.
+def build_algorithm(recipe: RecipeConfig, env) -> MultiAgentDDPG:
+    """Build the learner for ``control.algorithm`` on ``env``'s groups and specs.
 
     Args:
-        cfg (ControlConfig): The recipe's ``control`` section.
+        recipe (RecipeConfig): The recipe; its ``control`` section is read.
         env (EnvBase): An environment from :func:`marl_gn.envs.make_env` (only specs are read).
 
     Returns:
         MultiAgentDDPG: Untrained networks with targets equal to them.
     """
+    cfg = recipe.control
     dims = group_dims(env)
     groups = {g: n for g, (n, _, _) in dims.items()}
     gn = cfg.algorithm == "gn_maddpg"

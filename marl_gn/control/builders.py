@@ -1,17 +1,7 @@
 """Builders from a recipe to training objects: environment, replay buffer, optimizers.
 
-Each builder reads one part of the recipe and checks what the schema cannot (relations between
-settings), raising :class:`~marl_gn.config.RecipeError` that names the key.
-
-Example:
-    >>> from marl_gn.config import load_recipe
-    >>> cfg = load_recipe({}, ["env.num_envs=2", "control.frames_per_batch=50"])
-    >>> check_control(cfg)
-    >>> check_control(load_recipe({}, ["control.frames_per_batch=30"]))
-    Traceback (most recent call last):
-    ...
-    marl_gn.config.errors.RecipeError: recipe: control.frames_per_batch: must be a multiple of \
-env.num_envs * env.max_steps = 25 (every batch holds whole episodes), got 30
+The recipe they get is a valid one: :func:`~marl_gn.config.load_recipe` checks every setting and
+their relations (:mod:`marl_gn.config.checks`).
 """
 
 from __future__ import annotations
@@ -20,55 +10,10 @@ import torch
 from torchrl.data import LazyTensorStorage, PrioritizedSampler, TensorDictReplayBuffer
 from torchrl.envs import Compose, InitTracker, TransformedEnv
 
-from marl_gn.config import RecipeConfig, RecipeError
+from marl_gn.config import RecipeConfig
 from marl_gn.control.algorithm import MultiAgentDDPG
 from marl_gn.envs import make_env
 from marl_gn.modules import gn_hidden_primer
-
-LOCAL_OBS_TASKS = ("simple_spread",)
-"""Tasks whose policies may read the local observation (``control.policy_obs: local``)."""
-
-
-def check_control(cfg: RecipeConfig) -> None:
-    """Check the relations between settings of ``cfg.control`` and ``cfg.env``.
-
-    Raises:
-        RecipeError: Naming the first setting that does not fit.
-    """
-    c, e = cfg.control, cfg.env
-    episode_frames = e.num_envs * e.max_steps
-    problems = []
-    if c.frames_per_batch % episode_frames:
-        problems.append(
-            (
-                "control.frames_per_batch",
-                f"must be a multiple of env.num_envs * env.max_steps = {episode_frames} "
-                f"(every batch holds whole episodes), got {c.frames_per_batch}",
-            )
-        )
-    if c.exploration.sigma_end > c.exploration.sigma_init:
-        problems.append(
-            ("control.exploration.sigma_end", "must not exceed control.exploration.sigma_init")
-        )
-    if c.algorithm == "gn_maddpg" and c.embedding.mode != "joint" and not c.embedding.checkpoint:
-        problems.append(
-            ("control.embedding.checkpoint", f"mode {c.embedding.mode!r} needs a checkpoint")
-        )
-    if c.replay.size < c.batch_size:
-        problems.append(("control.replay.size", f"must be at least batch_size = {c.batch_size}"))
-    if c.policy_obs == "local" and e.task not in LOCAL_OBS_TASKS:
-        problems.append(
-            (
-                "control.policy_obs",
-                f"'local' is defined for {', '.join(LOCAL_OBS_TASKS)} (landmarks and teammates); "
-                f"{e.task}'s agents need their observation o_i",
-            )
-        )
-    if c.policy_obs == "local" and c.local_obs.landmarks + c.local_obs.agents == 0:
-        problems.append(("control.local_obs", "keeps no landmark and no teammate"))
-    if problems:
-        key, message = problems[0]
-        raise RecipeError(message, source="recipe", key=key)
 
 
 def build_env(

@@ -111,3 +111,64 @@ def load_buffer_state(buffer: TensorDictReplayBuffer, state: dict[str, Any]) -> 
     for name, values in trees.items():
         if len(values):
             getattr(sampler, name)[torch.arange(len(values))] = values
+
+
+def save_training(
+    path: str | Path,
+    *,
+    algo: torch.nn.Module,
+    optimizers: dict[str, torch.optim.Optimizer],
+    buffer: TensorDictReplayBuffer,
+    counters: dict[str, Any],
+    wandb_id: str | None,
+    save_buffer: bool = True,
+) -> Path:
+    """Write the whole training state to ``path``: what :func:`restore_training` reads back.
+
+    Args:
+        path (str | Path): The checkpoint file (``RUN_DIR/checkpoint.pt``).
+        algo (nn.Module): The learner (actors, critics, targets, GN, exploration state).
+        optimizers (dict[str, Optimizer]): The optimizers by name.
+        buffer (TensorDictReplayBuffer): The replay buffer.
+        counters (dict): ``frames``, ``updates``, ``batches``, ``elapsed_s``.
+        wandb_id (str | None): The W&B run to continue on resume.
+        save_buffer (bool, default True): Include the replay buffer (exact resume).
+    """
+    return save_checkpoint(
+        path,
+        {
+            "algo": algo.state_dict(),
+            "optimizers": {k: o.state_dict() for k, o in optimizers.items()},
+            "counters": dict(counters),
+            "rng": rng_state(),
+            "wandb_id": wandb_id,
+            "buffer": buffer_state(buffer) if save_buffer else None,
+        },
+    )
+
+
+def restore_training(
+    path: str | Path,
+    *,
+    algo: torch.nn.Module,
+    optimizers: dict[str, torch.optim.Optimizer],
+    buffer: TensorDictReplayBuffer,
+) -> tuple[dict[str, Any], str | None, dict[str, Any]]:
+    """Load what :func:`save_training` wrote into objects built as the saved ones were.
+
+    The random states are returned, not applied: the caller sets them (:func:`set_rng_state`)
+    once everything that draws while it is built (the collector) exists.
+
+    Returns:
+        ``(counters, wandb_id, rng)``.
+
+    Raises:
+        FileNotFoundError, ValueError: As :func:`load_checkpoint`.
+    """
+    state = load_checkpoint(path)
+    algo.load_state_dict(state["algo"])
+    for name, opt in optimizers.items():
+        opt.load_state_dict(state["optimizers"][name])
+    if state["buffer"] is not None:
+        load_buffer_state(buffer, state["buffer"])
+    return state["counters"], state["wandb_id"], state["rng"]

@@ -14,17 +14,14 @@ import torch
 from torch import Tensor, nn
 
 from marl_gn import keys
-from marl_gn.config.registry import Registry
 from marl_gn.graph import edge_features, fully_connected
-from marl_gn.graph.checkpoint import GRAPH_MODELS
+from marl_gn.graph.checkpoint import GRAPH_MODELS, build_model
 from marl_gn.prediction.rollout import StepFn
 
-MODEL_NAMES = ("gn", "in", "mlp")
+PREDICTOR_MODELS = GRAPH_MODELS
+"""The prediction models by name: the graph layer's models (one list, in ``marl_gn.graph``)."""
+MODEL_NAMES = tuple(PREDICTOR_MODELS)
 EDGE_FEATURES = 3  # relative position (2) and distance of sender to receiver
-
-PREDICTOR_MODELS: Registry[type[nn.Module]] = Registry("model")
-for _name, _cls in GRAPH_MODELS.items():
-    PREDICTOR_MODELS.register(_name, _cls)
 
 
 def model_kwargs(
@@ -73,15 +70,6 @@ def model_kwargs(
             **mlp,
         }
     raise ValueError(f"unknown model {name!r} (allowed: {', '.join(MODEL_NAMES)})")
-
-
-def build_model(name: str, kwargs: Mapping[str, Any]) -> nn.Module:
-    """Instantiate the model registered as ``name``."""
-    try:
-        factory = PREDICTOR_MODELS.get_or_raise(name)
-    except KeyError as err:
-        raise ValueError(err.args[0]) from None
-    return factory(**kwargs)
 
 
 class Predictor(nn.Module):

@@ -12,6 +12,7 @@ from torch import Tensor
 
 from marl_gn.prediction.data import Trajectories
 from marl_gn.prediction.rollout import HORIZONS
+from marl_gn.runs.figures import pyplot
 
 ERRORS_CSV = "errors.csv"
 ERRORS_MD = "errors.md"
@@ -91,10 +92,7 @@ def plot_rollouts(
         episodes (sequence of int): one row per episode (paper: two rollouts).
         coordinate (int): state column to plot (2 = x).
     """
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     labels = list(predictions)
     fig, axes = plt.subplots(
@@ -123,10 +121,7 @@ def plot_rollouts(
 
 def plot_horizon_errors(curves: Mapping[str, Tensor], path: str | Path, title: str = "") -> Path:
     """Position MSE against the horizon, one line per label, log scale."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     fig, ax = plt.subplots(figsize=(5.5, 3.6))
     for label, curve in curves.items():

@@ -1,15 +1,17 @@
 """Training a predictor from a recipe: data, model, loop, evaluation, outputs (``marl-gn predict``).
 
-The loop follows the paper (section 5.2): Adam, batches of windows sampled from trajectories that
-are replaced by fresh ones every ``refresh_every`` iterations; a held-out set from its own seed
-measures one-step and rollout errors.
+:func:`train_predictor` takes what :func:`marl_gn.control.train` takes (the recipe, the run
+folder, whether to show progress), sets up the runtime and the metric logger itself, and returns
+a result that says what it did. The loop follows the paper (section 5.2): Adam, batches of
+windows sampled from trajectories that are replaced by fresh ones every ``refresh_every``
+iterations; a held-out set from its own seed measures one-step and rollout errors.
 """
 
 from __future__ import annotations
 
 import logging
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -17,7 +19,7 @@ import torch
 from torch import Tensor
 from tqdm.auto import tqdm
 
-from marl_gn.config import RecipeConfig, RecipeError
+from marl_gn.config import RecipeConfig, check_predict, recipe_to_dict
 from marl_gn.graph.checkpoint import save_predictor
 from marl_gn.prediction.data import Trajectories, collect_trajectories, make_data_policy
 from marl_gn.prediction.evaluate import (
@@ -29,7 +31,8 @@ from marl_gn.prediction.evaluate import (
 from marl_gn.prediction.models import Predictor, model_kwargs, state_step
 from marl_gn.prediction.report import write_outputs
 from marl_gn.prediction.rollout import HORIZONS, rollout
-from marl_gn.tools import MetricLogger
+from marl_gn.runs.metrics import MetricLogger, run_tags
+from marl_gn.runs.seeding import setup_runtime
 
 log = logging.getLogger("marl_gn")
 
@@ -45,27 +48,6 @@ class PredictionSetup:
     num_agents: int
     in_features: int
     out_features: int
-
-
-def check_recipe(cfg: RecipeConfig) -> None:
-    """Raise :class:`RecipeError` for settings that cannot go together."""
-    p = cfg.predict
-    if cfg.env.task != "simple_spread":
-        raise RecipeError("prediction runs on simple_spread only", key="env.task")
-    if p.horizon > cfg.env.max_steps:
-        raise RecipeError(
-            f"episodes of env.max_steps={cfg.env.max_steps} steps are shorter than the horizon "
-            f"{p.horizon}; set env.max_steps >= predict.horizon",
-            key="predict.horizon",
-        )
-    if p.window > cfg.env.max_steps:
-        raise RecipeError(f"must be <= env.max_steps={cfg.env.max_steps}", key="predict.window")
-    if p.model.edge_features and p.model.name == "mlp":
-        raise RecipeError("the MLP baseline has no edges", key="predict.model.edge_features")
-    if p.target == "action" and p.policy == "random":
-        raise RecipeError(
-            "action prediction needs an expert policy (allowed: greedy)", key="predict.policy"
-        )
 
 
 def action_features(setup: PredictionSetup, data: Trajectories) -> tuple[Tensor, Tensor]:
@@ -114,14 +96,71 @@ def _make_envs(cfg: RecipeConfig):
     return train_env, eval_env
 
 
-def train_predictor(cfg: RecipeConfig, run_dir: str | Path, logger: MetricLogger) -> dict[str, Any]:
+@dataclass
+class PredictResult:
+    """What a call to :func:`train_predictor` did.
+
+    Attributes:
+        run_dir (Path): The run folder.
+        predictor (Path): The predictor checkpoint (``predictor.pt``).
+        metrics (dict[str, float]): The final evaluation, by metric name.
+        outputs (dict[str, str]): Tables, rollouts and plots written (state prediction).
+    """
+
+    run_dir: Path
+    predictor: Path
+    metrics: dict[str, float] = field(default_factory=dict)
+    outputs: dict[str, str] = field(default_factory=dict)
+
+    def report(self) -> list[str]:
+        """What ``marl-gn predict`` prints at the end: the folder, final metrics, the files."""
+        lines = [f"run folder: {self.run_dir}"]
+        lines += [f"  {name}: {value:.4g}" for name, value in self.metrics.items()]
+        lines += [f"{what}: {where}" for what, where in self.outputs.items()]
+        return [*lines, f"predictor: {self.predictor}"]
+
+
+def train_predictor(
+    cfg: RecipeConfig, run_dir: str | Path, *, progress: bool | None = None
+) -> PredictResult:
     """Train and evaluate the recipe's predictor; write its outputs to ``run_dir``.
 
+    Sets the recipe's runtime (seed, threads) and logs to ``run_dir/metrics.csv`` (and W&B or
+    TensorBoard as ``logger`` says), with the job type ``predict_<target>_<model>``.
+
+    Args:
+        cfg (RecipeConfig): The resolved recipe.
+        run_dir (str | Path): The run folder (:func:`marl_gn.runs.create_run_dir`).
+        progress (bool | None): Show a progress bar; default ``predict.progress``.
+
     Returns:
-        A summary: final metrics (plain floats) and the paths written.
+        PredictResult: The final metrics and the paths written.
     """
-    check_recipe(cfg)
-    p, run_dir = cfg.predict, Path(run_dir)
+    check_predict(cfg)
+    setup_runtime(cfg)
+    with _logger(cfg, Path(run_dir)) as logger:
+        show = cfg.predict.progress if progress is None else progress
+        return _train(cfg, Path(run_dir), logger, show)
+
+
+def _logger(cfg: RecipeConfig, run_dir: Path) -> MetricLogger:
+    from marl_gn.envs import get_task
+
+    e, p = cfg.env, cfg.predict
+    job = f"predict_{p.target}_{p.model.name}"  # e.g. predict_state_gn: one job type per model
+    n = e.num_agents if e.num_agents is not None else get_task(e.task).default_num_agents
+    return MetricLogger(
+        run_dir,
+        cfg.logger,
+        name=cfg.name,
+        hparams=recipe_to_dict(cfg),
+        job_type=job,
+        tags=run_tags(e.task, job, backend=e.backend, num_agents=n),
+    )
+
+
+def _train(cfg: RecipeConfig, run_dir: Path, logger: MetricLogger, progress: bool) -> PredictResult:
+    p = cfg.predict
     start = time.perf_counter()
     train_env, eval_env = _make_envs(cfg)
     policy = make_data_policy(p.policy, train_env)
@@ -176,7 +215,7 @@ def train_predictor(cfg: RecipeConfig, run_dir: str | Path, logger: MetricLogger
         return out
 
     generator = torch.Generator().manual_seed(cfg.seed)
-    bar = tqdm(range(1, p.iterations + 1), disable=not p.progress, desc="predict", unit="it")
+    bar = tqdm(range(1, p.iterations + 1), disable=not progress, desc="predict", unit="it")
     running, last_log = 0.0, time.perf_counter()
     for it in bar:
         if it > 1 and (it - 1) % p.refresh_every == 0:
@@ -225,20 +264,20 @@ def train_predictor(cfg: RecipeConfig, run_dir: str | Path, logger: MetricLogger
         model_kwargs=kwargs,
         meta={**meta, "iterations": p.iterations},
     )
-    summary: dict[str, Any] = {"predictor": str(path), "metrics": _scalars(final)}
+    result = PredictResult(run_dir, path, _scalars(final))
     if p.target == "state":
         predictor.eval()
         models = {predictor.name: state_step(predictor, scale), **reference_models(cfg.env.backend)}
         rollouts = {name: rollout_all(fn, eval_data, p.horizon) for name, fn in models.items()}
         errors = {name: state_metrics(r, eval_data, p.horizon) for name, r in rollouts.items()}
-        summary["outputs"] = write_outputs(run_dir, eval_data, rollouts, errors, p.horizon)
+        result.outputs = write_outputs(run_dir, eval_data, rollouts, errors, p.horizon)
         for name in reference_models(cfg.env.backend):
             logger.log(
                 _scalars(errors[name], prefix=f"predict/baseline/{name}/"), step=p.iterations
             )
     logger.log({"time/total_s": time.perf_counter() - start}, step=p.iterations)
-    logger.set_summary(summary["metrics"])
-    return summary
+    logger.set_summary(result.metrics)
+    return result
 
 
 def _scalars(metrics: dict[str, Any], prefix: str = "predict/") -> dict[str, float]:

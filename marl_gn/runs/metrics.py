@@ -22,8 +22,8 @@ from typing import Any
 import torch
 
 from marl_gn.config import LoggerConfig
-from marl_gn.tools.run_dir import METRICS_FILE
-from marl_gn.tools.wandb_mode import resolve_wandb_mode
+from marl_gn.runs.run_dir import METRICS_FILE
+from marl_gn.runs.wandb_mode import resolve_wandb_mode
 
 PREFIXES = ("train", "eval", "predict", "time")
 _NAME = re.compile(rf"^({'|'.join(PREFIXES)})/[A-Za-z0-9_.\-/]+$")

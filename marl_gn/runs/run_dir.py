@@ -17,6 +17,27 @@ VIDEO_DIR = "videos"  # evaluation videos (marl-gn train with control.eval.video
 log = logging.getLogger("marl_gn")
 
 
+def timestamped_dir(parent: str | Path, now: datetime | None = None) -> Path:
+    """``parent/<YYYYmmdd-HHMMSS>``, with a ``-1``, ``-2``... suffix when that folder exists.
+
+    Example:
+        >>> import tempfile
+        >>> with tempfile.TemporaryDirectory() as d:
+        ...     now = datetime(2026, 1, 2, 3, 4, 5)
+        ...     first = timestamped_dir(d, now)
+        ...     first.mkdir()
+        ...     first.name, timestamped_dir(d, now).name
+        ('20260102-030405', '20260102-030405-1')
+    """
+    stamp = (now or datetime.now()).strftime("%Y%m%d-%H%M%S")
+    base = Path(parent) / stamp
+    path, i = base, 0
+    while path.exists():
+        i += 1
+        path = base.with_name(f"{stamp}-{i}")
+    return path
+
+
 def run_dir_for(config: RecipeConfig, now: datetime | None = None) -> Path:
     """The folder a run of ``config`` writes to: ``run.dir`` or ``<run.root>/<name>/<timestamp>``.
 
@@ -24,13 +45,7 @@ def run_dir_for(config: RecipeConfig, now: datetime | None = None) -> Path:
     """
     if config.run.dir is not None:
         return Path(config.run.dir)
-    stamp = (now or datetime.now()).strftime("%Y%m%d-%H%M%S")
-    base = Path(config.run.root) / config.name / stamp
-    path, i = base, 0
-    while path.exists():
-        i += 1
-        path = base.with_name(f"{stamp}-{i}")
-    return path
+    return timestamped_dir(Path(config.run.root) / config.name, now)
 
 
 def create_run_dir(config: RecipeConfig, *, resume: bool = False) -> Path:

@@ -1,13 +1,12 @@
 """The Hydra side of a sweep: its command line, its config, the launch and the job function.
 
-:func:`marl_gn.tools.sweep.run_sweep` calls :func:`launch`, which runs Hydra's public
+:func:`marl_gn.sweep.run.run_sweep` calls :func:`launch`, which runs Hydra's public
 ``hydra.main`` in multirun mode with the plan's launcher; Hydra calls :func:`sweep_job` once per
 point and seed, in this process (``basic``) or in the launcher's workers.
 """
 
 from __future__ import annotations
 
-import contextlib
 import logging
 import sys
 import time
@@ -17,11 +16,10 @@ from typing import Any
 
 import yaml
 
-from marl_gn.tools.run_dir import LOG_FILE, setup_logging
-from marl_gn.tools.sweep import _PARALLELISM, JOB_FILE, SWEEP_FILE, SweepPlan
+from marl_gn.runs.run_dir import LOG_FILE, setup_logging
+from marl_gn.sweep.job import EXIT_INTERRUPTED, run_job
+from marl_gn.sweep.plan import JOB_FILE, PARALLELISM, SWEEP_FILE, SweepPlan
 
-STDOUT_FILE = "stdout.txt"
-"""In each run folder: what the command printed."""
 _CONFIG_NAME = "marl_gn_sweep"  # the primary config's name in Hydra's ConfigStore
 
 log = logging.getLogger("marl_gn")
@@ -35,7 +33,7 @@ def hydra_overrides(plan: SweepPlan) -> list[str]:
         "hydra/hydra_logging=none",
     ]
     if plan.jobs is not None:
-        out.append(f"hydra.launcher.{_PARALLELISM[plan.launcher]}={plan.jobs}")
+        out.append(f"hydra.launcher.{PARALLELISM[plan.launcher]}={plan.jobs}")
     out += plan.hydra
     out += [f"{k}={','.join(v)}" for k, v in plan.grid.items()]
     return [*out, f"seed={','.join(map(str, plan.seeds))}"]
@@ -110,11 +108,8 @@ def sweep_job(cfg: Any) -> str:
         print(f"sweep {tag}: {run_dir}", flush=True)
     start = time.perf_counter()
     try:
-        code = _run_command(plan, [*point, f"seed={seed}", f"run.dir={run_dir}"], run_dir)
-        if code == 130:
+        if run_job(plan, [*point, f"seed={seed}"], run_dir) == EXIT_INTERRUPTED:
             raise KeyboardInterrupt
-        if code:
-            raise RuntimeError(f"marl-gn {plan.command} exited with code {code}")
     except KeyboardInterrupt:
         _write_job(run_dir, {**job, "status": "interrupted"})
         raise
@@ -132,23 +127,6 @@ def sweep_job(cfg: Any) -> str:
     if show:
         print(f"sweep {tag}: done in {seconds} s", flush=True)
     return "done"
-
-
-def _run_command(plan: SweepPlan, overrides: list[str], run_dir: Path) -> int:
-    """Run ``marl-gn train`` or ``marl-gn predict`` in this process, its stdout to a file."""
-    import argparse
-    import importlib
-
-    module = importlib.import_module(f"marl_gn.commands.{plan.command}")
-    parser = argparse.ArgumentParser(prog=f"marl-gn {plan.command}")
-    module.add_arguments(parser)
-    quiet = ["--no-progress"] if plan.command == "train" else ["predict.progress=false"]
-    try:
-        args = parser.parse_args([plan.recipe_path, *plan.overrides, *overrides, *quiet])
-    except SystemExit:  # argparse printed why; a failed run, not the end of the sweep
-        raise RuntimeError(f"marl-gn {plan.command} did not accept the overrides") from None
-    with (run_dir / STDOUT_FILE).open("a") as out, contextlib.redirect_stdout(out):
-        return module.run(args)
 
 
 def _write_job(run_dir: Path, job: dict[str, Any]) -> None:

@@ -7,15 +7,16 @@ A sweep is planned, validated, launched, then summarized:
    and the seeds (:func:`parse_seeds`), and loads and checks the recipe of every point and seed,
    so that a bad key or value fails at once with the :class:`~marl_gn.config.RecipeError` of
    ``marl-gn train`` or ``marl-gn predict``, before any job runs.
-2. :func:`run_sweep` writes ``sweep.yaml`` and hands the jobs to a Hydra launcher: ``basic`` (one
-   after the other, in this process), ``joblib`` (parallel processes), ``submitit_local`` or
-   ``submitit_slurm`` (a SLURM cluster). Each job,
-   :func:`marl_gn.tools.sweep_hydra.sweep_job`, runs the recipe's command
-   (``train`` or ``predict``) in its process into its own run folder. Hydra's logging is off, its
+2. :func:`marl_gn.sweep.run.run_sweep` writes ``sweep.yaml`` and hands the jobs to a Hydra
+   launcher: ``basic`` (one after the other, in this process), ``joblib`` (parallel processes),
+   ``submitit_local`` or ``submitit_slurm`` (a SLURM cluster). Each job,
+   :func:`marl_gn.sweep.launch.sweep_job`, runs the recipe's command
+   (``train`` or ``predict``, :func:`marl_gn.sweep.job.run_job`) in its process into its own run
+   folder. Hydra's logging is off, its
    files stay inside the sweep folder, and the working directory does not change.
-3. :func:`marl_gn.tools.sweep_summary.summarize_sweep` aggregates the runs' final metrics per
+3. :func:`marl_gn.sweep.summary.summarize_sweep` aggregates the runs' final metrics per
    grid point into ``summary.csv`` and ``summary.md``: the mean and 95% bootstrap interval over
-   seeds (:func:`marl_gn.tools.stats.bootstrap_ci`) of the last logged value of each ``eval/*``
+   seeds (:func:`marl_gn.analysis.stats.bootstrap_ci`) of the last logged value of each ``eval/*``
    metric (train runs) or ``predict/*`` metric (predict runs).
 
 The sweep folder::
@@ -44,14 +45,10 @@ from dataclasses import dataclass, field
 from datetime import datetime
 from itertools import product
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
-import yaml
-
-from marl_gn.config import RecipeConfig, RecipeError, load_recipe, resolve_recipe_path
-
-if TYPE_CHECKING:
-    from marl_gn.tools.sweep_summary import SweepSummary
+from marl_gn.config import RecipeError, load_recipe, recipe_command, resolve_recipe_path
+from marl_gn.runs.run_dir import timestamped_dir
 
 LAUNCHERS = ("basic", "joblib", "submitit_local", "submitit_slurm")
 """Hydra launchers a sweep can use (``hydra/launcher=<name>``)."""
@@ -65,7 +62,8 @@ _PLUGINS = {
     "submitit_local": ("hydra_plugins.hydra_submitit_launcher", "hydra-submitit-launcher"),
     "submitit_slurm": ("hydra_plugins.hydra_submitit_launcher", "hydra-submitit-launcher"),
 }
-_PARALLELISM = {"joblib": "n_jobs", "submitit_slurm": "array_parallelism"}
+PARALLELISM = {"joblib": "n_jobs", "submitit_slurm": "array_parallelism"}
+"""The Hydra launcher setting that ``--jobs`` sets, by launcher."""
 _RESERVED = {"seed": "use --seeds", "run.dir": "the sweep sets each run's folder"}
 
 log = logging.getLogger("marl_gn")
@@ -160,14 +158,6 @@ def point_dirname(point: Sequence[str], seed: int) -> str:
     """
     name = ",".join(sorted(point))
     return f"{name}/seed{seed}" if name else f"seed{seed}"
-
-
-def recipe_command(config: RecipeConfig) -> str:
-    """``"predict"`` for a recipe with a ``predict`` section (settings off the defaults), else
-    ``"train"``."""
-    from marl_gn.config.predict import PredictConfig
-
-    return "predict" if config.predict != PredictConfig() else "train"
 
 
 @dataclass(frozen=True)
@@ -272,7 +262,7 @@ def plan_sweep(
             f"launcher {launcher!r} needs {package}: pip install 'marl-gn[sweep]'",
             source="--launcher",
         )
-    if jobs is not None and (launcher not in _PARALLELISM or jobs < 1):
+    if jobs is not None and (launcher not in PARALLELISM or jobs < 1):
         raise RecipeError(
             "must be >= 1 and needs --launcher joblib or submitit_slurm", key="--jobs"
         )
@@ -281,12 +271,13 @@ def plan_sweep(
             raise RecipeError("expected a Hydra setting hydra.KEY=VALUE", source=f"--hydra {text}")
     grid, fixed = parse_grid(overrides)
     path = resolve_recipe_path(recipe)
-    base = load_recipe(path, fixed)
+    command = recipe_command(load_recipe(path))
+    base = load_recipe(path, fixed)  # its seed; each point is checked whole below
     seed_list = parse_seeds(seeds) if isinstance(seeds, str) else tuple(seeds or (base.seed,))
     plan = SweepPlan(
         recipe=str(recipe),
         recipe_path=str(path.resolve()),
-        command=recipe_command(load_recipe(path)),
+        command=command,
         seeds=seed_list,
         grid=grid,
         overrides=fixed,
@@ -295,74 +286,16 @@ def plan_sweep(
         hydra=tuple(hydra),
     )
     for point in plan.points:
-        configs = [load_recipe(path, [*fixed, *point, f"seed={seed}"]) for seed in plan.seeds]
-        try:
-            _check(plan.command, configs[0])  # the checks relate settings; seeds do not enter
+        try:  # loading checks every setting and their relations, for the plan's command
+            for seed in plan.seeds:
+                load_recipe(path, [*fixed, *point, f"seed={seed}"], command=plan.command)
         except RecipeError as err:
             where = " ".join(point) or "the recipe"
             raise RecipeError(err.message, source=f"sweep point {where}", key=err.key) from None
     return plan
 
 
-def _check(command: str, config: RecipeConfig) -> None:
-    if command == "train":
-        from marl_gn.control import check_control
-
-        check_control(config)
-    else:
-        from marl_gn.prediction.train import check_recipe
-
-        check_recipe(config)
-
-
 def default_sweep_dir(plan: SweepPlan, now: datetime | None = None) -> Path:
     """``<run.root>/sweeps/<recipe name>/<YYYYmmdd-HHMMSS>``, with a ``-1``... suffix if taken."""
     config = load_recipe(plan.recipe_path, plan.overrides)
-    stamp = (now or datetime.now()).strftime("%Y%m%d-%H%M%S")
-    base = Path(config.run.root) / "sweeps" / config.name / stamp
-    path, i = base, 0
-    while path.exists():
-        i += 1
-        path = base.with_name(f"{stamp}-{i}")
-    return path
-
-
-def run_sweep(
-    plan: SweepPlan, sweep_dir: str | Path | None = None, *, progress: bool = True
-) -> SweepSummary:
-    """Run every job of ``plan`` through its Hydra launcher, then write the summary.
-
-    Args:
-        plan (SweepPlan): From :func:`plan_sweep`.
-        sweep_dir (str or Path, optional): The sweep folder; default :func:`default_sweep_dir`.
-        progress (bool, default True): Print a line when each job starts and ends.
-
-    Returns:
-        SweepSummary: Also written to ``summary.csv`` and ``summary.md`` (on Ctrl-C too, for the
-        jobs that finished).
-
-    Raises:
-        RecipeError: ``sweep_dir`` already holds a sweep.
-        RuntimeError: Hydra could not launch the jobs (its message is printed above).
-    """
-    sweep_dir = Path(sweep_dir) if sweep_dir is not None else default_sweep_dir(plan)
-    if (sweep_dir / SWEEP_FILE).exists():
-        raise RecipeError(
-            "already holds a sweep; choose another --dir, or rebuild its summary with --summarize",
-            source=str(sweep_dir),
-        )
-    sweep_dir.mkdir(parents=True, exist_ok=True)
-    data = {
-        **plan.to_dict(),
-        "progress": progress,
-        "created": datetime.now().isoformat(timespec="seconds"),
-    }
-    (sweep_dir / SWEEP_FILE).write_text(yaml.safe_dump(data, sort_keys=False))
-    from marl_gn.tools.sweep_hydra import launch
-    from marl_gn.tools.sweep_summary import summarize_sweep
-
-    try:
-        launch(plan, sweep_dir.resolve())
-    finally:
-        summary = summarize_sweep(sweep_dir)
-    return summary
+    return timestamped_dir(Path(config.run.root) / "sweeps" / config.name, now)

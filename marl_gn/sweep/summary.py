@@ -2,7 +2,7 @@
 
 For each point, the seeds asked and done (a run is done when its ``job.yaml`` says so), and for
 each final metric the mean and the 95% percentile-bootstrap interval over the seeds done
-(:func:`marl_gn.tools.stats.bootstrap_ci`). A final metric is the last logged value of an
+(:func:`marl_gn.analysis.stats.bootstrap_ci`). A final metric is the last logged value of an
 ``eval/*`` metric for ``train`` runs or of a ``predict/*`` metric for ``predict`` runs
 (:data:`FINAL_PREFIX`); non-finite values are left out. Written to the sweep folder as
 ``summary.csv`` (one column per grid key, ``seeds``, ``seeds_done``, ``seeds_missing``, then
@@ -19,10 +19,10 @@ from typing import Any
 
 import yaml
 
-from marl_gn.tools.metrics import read_metrics
-from marl_gn.tools.run_dir import METRICS_FILE
-from marl_gn.tools.stats import Interval, bootstrap_ci
-from marl_gn.tools.sweep import JOB_FILE, SWEEP_FILE, SweepPlan, point_dirname
+from marl_gn.analysis.stats import Interval, bootstrap_ci
+from marl_gn.runs.metrics import read_metrics
+from marl_gn.runs.run_dir import METRICS_FILE
+from marl_gn.sweep.plan import JOB_FILE, SWEEP_FILE, SweepPlan, point_dirname
 
 FINAL_PREFIX = {"train": "eval/", "predict": "predict/"}
 """Per command, the prefix of the metrics whose last logged value the summary aggregates."""
@@ -59,7 +59,7 @@ def final_metrics(run_dir: str | Path, command: str) -> dict[str, float]:
 
 
 def load_plan(sweep_dir: str | Path) -> SweepPlan:
-    """The :class:`~marl_gn.tools.sweep.SweepPlan` in a sweep folder's ``sweep.yaml``.
+    """The :class:`~marl_gn.sweep.plan.SweepPlan` in a sweep folder's ``sweep.yaml``.
 
     Raises:
         FileNotFoundError: The folder holds no ``sweep.yaml``.
@@ -170,7 +170,7 @@ def summarize_sweep(sweep_dir: str | Path, *, write: bool = True) -> SweepSummar
     """Aggregate the runs of a sweep folder per grid point (and write the summary files).
 
     Args:
-        sweep_dir (str or Path): A folder written by :func:`marl_gn.tools.sweep.run_sweep`.
+        sweep_dir (str or Path): A folder written by :func:`marl_gn.sweep.plan.run_sweep`.
         write (bool, default True): Write ``summary.csv`` and ``summary.md``.
 
     Raises:

@@ -9,17 +9,12 @@ import numpy as np
 import pytest
 import torch
 
+from marl_gn.analysis.curves import horizon_curves, learning_curves, write_curves_csv
+from marl_gn.analysis.grouping import find_run_dirs, load_runs
+from marl_gn.analysis.plots import horizon_figure, learning_curve_figure, plot_runs
 from marl_gn.config import LoggerConfig, RecipeError, load_recipe, save_recipe
 from marl_gn.prediction.report import error_rows
-from marl_gn.tools import MetricLogger
-from marl_gn.tools.curves import (
-    find_run_dirs,
-    horizon_curves,
-    learning_curves,
-    load_runs,
-    write_curves_csv,
-)
-from marl_gn.tools.plots import horizon_figure, learning_curve_figure, plot_runs
+from marl_gn.runs import MetricLogger
 
 STEPS = (100, 200, 300, 400)
 

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from marl_gn.tools.stats import bootstrap_ci
+from marl_gn.analysis.stats import bootstrap_ci
 
 
 def test_mean_and_band_per_column():

@@ -4,7 +4,7 @@ from pathlib import Path
 
 from marl_gn.cli import main
 from marl_gn.config import LoggerConfig, load_recipe, save_recipe
-from marl_gn.tools import MetricLogger
+from marl_gn.runs import MetricLogger
 
 
 def write_run(path, *, algorithm="maddpg", seed=0, evals=3):

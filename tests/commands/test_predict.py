@@ -61,7 +61,7 @@ def test_predict_with_wandb_offline_in_a_subprocess(tmp_path, marl_gn):
         env={**os.environ, "HOME": str(tmp_path)},
     )
     assert out.returncode == 0, out.stderr
-    from marl_gn.tools.wandb_read import read_offline_run
+    from wandb_read import read_offline_run
 
     stored = read_offline_run(run_dir)
     logged = {k for row in stored.history for k in row}

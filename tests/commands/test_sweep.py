@@ -5,9 +5,9 @@ import csv
 import pytest
 import yaml
 
+from marl_gn.analysis.stats import bootstrap_ci
 from marl_gn.cli import main
-from marl_gn.tools import read_metrics
-from marl_gn.tools.stats import bootstrap_ci
+from marl_gn.runs import read_metrics
 
 LRS = ("0.01", "0.001")
 

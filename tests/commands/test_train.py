@@ -12,7 +12,7 @@ import torch
 from marl_gn.commands.evaluate import load_policy
 from marl_gn.config import RecipeError, load_recipe
 from marl_gn.control import CHECKPOINT_FILE, load_checkpoint, train
-from marl_gn.tools import read_metrics
+from marl_gn.runs import read_metrics
 
 ROOT = Path(__file__).resolve().parents[2]
 SCRIPT = Path(sys.executable).with_name("marl-gn")
@@ -69,7 +69,7 @@ def test_a_policy_on_the_local_observation_evaluates_at_any_n(
 
 
 def test_local_observation_is_refused_where_it_is_not_defined(tiny_overrides):
-    from marl_gn.control import check_control
+    from marl_gn.config import check_control
 
     cfg = load_recipe("maddpg_tag", [*tiny_overrides, "control.policy_obs=local"])
     with pytest.raises(RecipeError, match="control.policy_obs"):

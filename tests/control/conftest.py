@@ -57,7 +57,7 @@ def built():
     def make(algorithm, *overrides):
         torch.manual_seed(0)
         cfg = tiny_recipe(f"control.algorithm={algorithm}", *overrides)
-        algo = build_algorithm(cfg.control, build_env(cfg))
+        algo = build_algorithm(cfg, build_env(cfg))
         return cfg, algo, random_batch(cfg, algo)
 
     return make

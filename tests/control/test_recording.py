@@ -32,7 +32,7 @@ def test_the_gn_policy_is_recorded_deterministically(tiny):
     cfg = tiny("env.num_agents=2", "env.max_steps=4")
     torch.manual_seed(0)
     recorder = EpisodeRecorder(cfg, hidden_size=8)
-    algo = build_algorithm(cfg.control, recorder.env)  # gn_maddpg: carries the hidden graph
+    algo = build_algorithm(cfg, recorder.env)  # gn_maddpg: carries the hidden graph
     frames = recorder.record(algo.policy)
     assert frames.shape == (4 + 1, 700, 700, 3) and any(moved(frames))
     assert np.array_equal(recorder.record(algo.policy), frames)  # no noise, same start

@@ -1,10 +1,10 @@
 import pytest
 import torch
 
-from marl_gn.config import LoggerConfig, RecipeError, load_recipe
+from marl_gn.config import RecipeError, load_recipe
 from marl_gn.graph.checkpoint import load_predictor
 from marl_gn.prediction.train import PREDICTOR_FILE, train_predictor
-from marl_gn.tools import MetricLogger, read_metrics
+from marl_gn.runs import read_metrics
 
 TINY = [
     "env.max_steps=25",
@@ -18,10 +18,8 @@ TINY = [
 
 
 def run(tmp_path, recipe, *overrides):
-    cfg = load_recipe(recipe, [*TINY, *overrides])
-    torch.manual_seed(cfg.seed)
-    with MetricLogger(tmp_path, LoggerConfig(console=False), name="t") as logger:
-        summary = train_predictor(cfg, tmp_path, logger)
+    cfg = load_recipe(recipe, [*TINY, *overrides, "logger.console=false"])
+    summary = train_predictor(cfg, tmp_path)
     return summary, read_metrics(tmp_path)
 
 
@@ -36,7 +34,7 @@ def test_brief_training_beats_constant_baselines_on_held_out_one_step_error(
         f"predict.iterations={iterations}",
         f"predict.window={window}",
     )
-    learnt = summary["metrics"]["predict/one_step_mse"]
+    learnt = summary.metrics["predict/one_step_mse"]
     for baseline in ("constant_state", "constant_velocity"):
         assert learnt < metrics[f"predict/baseline/{baseline}/one_step_mse"][0][1]
     assert metrics["predict/baseline/exact_physics/one_step_mse"][0][1] < 1e-10
@@ -71,7 +69,7 @@ def test_action_prediction_learns_the_expert(tmp_path, inputs):
         "predict.model.hidden_size=32",
         "predict.refresh_every=50",
     )
-    final = summary["metrics"]
+    final = summary.metrics
     assert 0.0 <= final["predict/direction_agreement"] <= 1.0
     loss = [v for _, v in metrics["predict/train_loss"]]
     assert loss[-1] < loss[0]
@@ -89,11 +87,11 @@ def test_action_prediction_learns_the_expert(tmp_path, inputs):
     ],
 )
 def test_settings_that_cannot_go_together(tmp_path, overrides, key):
-    from marl_gn.prediction.train import check_recipe
+    from marl_gn.config import check_predict
 
     cfg = load_recipe("predict_state_gn", overrides)
     with pytest.raises(RecipeError) as info:
-        check_recipe(cfg)
+        check_predict(cfg)
     assert info.value.key == key
 
 

@@ -5,8 +5,8 @@ import pytest
 import torch
 
 from marl_gn.config import LoggerConfig, WandbConfig
-from marl_gn.tools import MetricLogger, check_metric_name, read_metrics
-from marl_gn.tools.wandb_read import find_offline_runs, read_offline_run
+from marl_gn.runs import MetricLogger, check_metric_name, read_metrics
+from wandb_read import find_offline_runs, read_offline_run
 
 
 def test_csv_holds_every_logged_metric(tmp_path):
@@ -76,7 +76,7 @@ def test_wandb_offline_without_network_stores_the_logged_values(tmp_path, monkey
     def no_network(*args, **kwargs):
         raise AssertionError("auto mode without credentials must not touch the network")
 
-    monkeypatch.setattr("marl_gn.tools.wandb_mode.can_reach", no_network)
+    monkeypatch.setattr("marl_gn.runs.wandb_mode.can_reach", no_network)
     config = LoggerConfig(backends=["wandb"], wandb=WandbConfig(tags=["test"]), console=False)
     run_dir = tmp_path / "run"
     with MetricLogger(run_dir, config, name="offline", hparams={"seed": 5}) as logger:

@@ -3,7 +3,7 @@ from datetime import datetime
 import pytest
 
 from marl_gn.config import load_recipe
-from marl_gn.tools import create_run_dir, run_dir_for
+from marl_gn.runs import create_run_dir, run_dir_for
 
 
 def test_default_layout_is_root_name_timestamp(tmp_path):
@@ -35,7 +35,7 @@ def test_the_log_follows_sys_stderr_when_it_is_replaced(tmp_path, monkeypatch):
     import logging
     import sys
 
-    from marl_gn.tools import setup_logging
+    from marl_gn.runs import setup_logging
 
     setup_logging(tmp_path / "log.txt")
     first, second = io.StringIO(), io.StringIO()

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import torch
 
-from marl_gn.tools import seed_everything
+from marl_gn.runs import seed_everything
 
 
 def draw():
@@ -36,7 +36,7 @@ def test_negative_seed():
 
 def test_setup_runtime_applies_threads_and_seed():
     from marl_gn.config import load_recipe
-    from marl_gn.tools import setup_runtime
+    from marl_gn.runs import setup_runtime
 
     before = torch.get_num_threads()
     try:

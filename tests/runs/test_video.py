@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from marl_gn.tools.video import check_video_path, write_video
+from marl_gn.runs.video import check_video_path, write_video
 
 COLOURS = [(255, 0, 0), (0, 255, 0), (0, 0, 255), (255, 255, 255)]
 

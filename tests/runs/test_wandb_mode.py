@@ -1,7 +1,7 @@
 import pytest
 
-from marl_gn.tools import resolve_wandb_mode
-from marl_gn.tools import wandb_mode as wm
+from marl_gn.runs import resolve_wandb_mode
+from marl_gn.runs import wandb_mode as wm
 
 
 @pytest.fixture

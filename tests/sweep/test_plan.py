@@ -7,10 +7,11 @@ import numpy as np
 import pytest
 import yaml
 
-from marl_gn.config import LoggerConfig, RecipeError, load_recipe, save_recipe
-from marl_gn.tools import MetricLogger
-from marl_gn.tools.stats import bootstrap_ci
-from marl_gn.tools.sweep import (
+from marl_gn.analysis.stats import bootstrap_ci
+from marl_gn.config import LoggerConfig, RecipeError, load_recipe, recipe_command, save_recipe
+from marl_gn.runs import MetricLogger
+from marl_gn.sweep.launch import hydra_overrides
+from marl_gn.sweep.plan import (
     SWEEP_FILE,
     SweepPlan,
     default_sweep_dir,
@@ -18,11 +19,9 @@ from marl_gn.tools.sweep import (
     parse_seeds,
     plan_sweep,
     point_dirname,
-    recipe_command,
-    run_sweep,
 )
-from marl_gn.tools.sweep_hydra import hydra_overrides
-from marl_gn.tools.sweep_summary import final_metrics, job_status, summarize_sweep
+from marl_gn.sweep.run import run_sweep
+from marl_gn.sweep.summary import final_metrics, job_status, summarize_sweep
 
 TINY = ["env.num_envs=2", "control.frames_per_batch=50", "control.batch_size=32"]
 

@@ -1,0 +1,136 @@
+"""Checks of a recipe that relate settings to each other, beside the schema that types them.
+
+The schema (:mod:`marl_gn.config.validate`) checks each value on its own: its type, bounds and
+allowed names. The checks here relate settings (``control.frames_per_batch`` against
+``env.num_envs * env.max_steps``, ``predict.horizon`` against ``env.max_steps``...).
+:func:`~marl_gn.config.loader.load_recipe` runs them for the command it is given, so a recipe
+that a command loaded is a valid one, and whatever validates a recipe (a command, a sweep) needs
+this package alone.
+
+A recipe serves one command: ``train`` (the control section) or ``predict`` (the prediction
+section); :func:`recipe_command` tells which from the recipe, and a command may say it.
+
+Example:
+    >>> from marl_gn.config import load_recipe
+    >>> cfg = load_recipe({}, ["env.num_envs=2", "control.frames_per_batch=50"], command="train")
+    >>> load_recipe({}, ["control.frames_per_batch=30"], command="train")
+    Traceback (most recent call last):
+    ...
+    marl_gn.config.errors.RecipeError: recipe: control.frames_per_batch: must be a multiple of \
+env.num_envs * env.max_steps = 25 (every batch holds whole episodes), got 30
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Literal
+
+from marl_gn.config.errors import RecipeError
+from marl_gn.config.predict import PredictConfig
+from marl_gn.config.schema import RecipeConfig
+
+Command = Literal["train", "predict"]
+"""What a recipe is for: ``train`` (``marl-gn train``, ``evaluate``) or ``predict``."""
+LOCAL_OBS_TASKS = ("simple_spread",)
+"""Tasks whose policies may read the local observation (``control.policy_obs: local``)."""
+PREDICTION_TASKS = ("simple_spread",)
+"""Tasks with prediction data (node states, the greedy expert)."""
+
+
+def recipe_command(config: RecipeConfig) -> Command:
+    """``"predict"`` for a recipe whose ``predict`` section is off the defaults, else ``"train"``.
+
+    Example:
+        >>> from marl_gn.config import load_recipe
+        >>> recipe_command(load_recipe("quickstart"))
+        'train'
+        >>> recipe_command(load_recipe("predict_state_in"))
+        'predict'
+    """
+    return "predict" if config.predict != PredictConfig() else "train"
+
+
+def check_control(cfg: RecipeConfig) -> None:
+    """Check the relations between the settings of ``cfg.control`` and ``cfg.env``.
+
+    Raises:
+        RecipeError: Naming the first setting that does not fit.
+    """
+    c, e = cfg.control, cfg.env
+    episode_frames = e.num_envs * e.max_steps
+    problems = []
+    if c.frames_per_batch % episode_frames:
+        problems.append(
+            (
+                "control.frames_per_batch",
+                f"must be a multiple of env.num_envs * env.max_steps = {episode_frames} "
+                f"(every batch holds whole episodes), got {c.frames_per_batch}",
+            )
+        )
+    if c.exploration.sigma_end > c.exploration.sigma_init:
+        problems.append(
+            ("control.exploration.sigma_end", "must not exceed control.exploration.sigma_init")
+        )
+    if c.algorithm == "gn_maddpg" and c.embedding.mode != "joint" and not c.embedding.checkpoint:
+        problems.append(
+            ("control.embedding.checkpoint", f"mode {c.embedding.mode!r} needs a checkpoint")
+        )
+    if c.replay.size < c.batch_size:
+        problems.append(("control.replay.size", f"must be at least batch_size = {c.batch_size}"))
+    if c.policy_obs == "local" and e.task not in LOCAL_OBS_TASKS:
+        problems.append(
+            (
+                "control.policy_obs",
+                f"'local' is defined for {', '.join(LOCAL_OBS_TASKS)} (landmarks and teammates); "
+                f"{e.task}'s agents need their observation o_i",
+            )
+        )
+    if c.policy_obs == "local" and c.local_obs.landmarks + c.local_obs.agents == 0:
+        problems.append(("control.local_obs", "keeps no landmark and no teammate"))
+    if problems:
+        key, message = problems[0]
+        raise RecipeError(message, source="recipe", key=key)
+
+
+def check_predict(cfg: RecipeConfig) -> None:
+    """Check the relations between the settings of ``cfg.predict`` and ``cfg.env``.
+
+    Raises:
+        RecipeError: Naming the first setting that does not fit.
+    """
+    p = cfg.predict
+    if cfg.env.task not in PREDICTION_TASKS:
+        raise RecipeError(f"prediction runs on {', '.join(PREDICTION_TASKS)} only", key="env.task")
+    if p.horizon > cfg.env.max_steps:
+        raise RecipeError(
+            f"episodes of env.max_steps={cfg.env.max_steps} steps are shorter than the horizon "
+            f"{p.horizon}; set env.max_steps >= predict.horizon",
+            key="predict.horizon",
+        )
+    if p.window > cfg.env.max_steps:
+        raise RecipeError(f"must be <= env.max_steps={cfg.env.max_steps}", key="predict.window")
+    if p.model.edge_features and p.model.name == "mlp":
+        raise RecipeError("the MLP baseline has no edges", key="predict.model.edge_features")
+    if p.target == "action" and p.policy == "random":
+        raise RecipeError(
+            "action prediction needs an expert policy (allowed: greedy)", key="predict.policy"
+        )
+
+
+CHECKS: dict[str, Callable[[RecipeConfig], None]] = {
+    "train": check_control,
+    "predict": check_predict,
+}
+"""The relation checks of each command's recipe."""
+
+
+def check_recipe(cfg: RecipeConfig, command: Command | None = None) -> None:
+    """Run the relation checks of ``command`` (default: :func:`recipe_command`) on ``cfg``.
+
+    Raises:
+        RecipeError: The first setting that does not fit, or an unknown ``command``.
+    """
+    command = recipe_command(cfg) if command is None else command
+    if command not in CHECKS:
+        raise RecipeError(f"unknown command {command!r} (allowed: {', '.join(CHECKS)})")
+    CHECKS[command](cfg)

@@ -1,0 +1,92 @@
+"""One gradient update of every group: losses summed explicitly, clipping, Adam, soft update.
+
+:func:`update_step` is the update of the DDPG family (``loss_actor + loss_value`` of every group's
+TorchRL ``DDPGLoss``, separate Adam optimizers, gradient clipping, soft target update), with the
+optional actor regularization and auxiliary GN state-prediction loss.
+"""
+
+from __future__ import annotations
+
+import torch
+from tensordict import TensorDictBase
+
+from marl_gn import keys
+from marl_gn.control.algorithm import MultiAgentDDPG
+
+PRIORITY_WEIGHT = "priority_weight"  # written by TorchRL's prioritized replay buffer
+
+
+class NonFiniteLossError(RuntimeError):
+    """A loss became NaN or Inf; the run stops and keeps its last good checkpoint."""
+
+
+def update_step(
+    algo: MultiAgentDDPG,
+    optimizers: dict[str, torch.optim.Optimizer],
+    batch: TensorDictBase,
+    *,
+    max_grad_norm: float,
+    aux_weight: float = 0.0,
+    actor_reg: float = 0.0,
+    cross_group_targets: bool = False,
+) -> tuple[dict[str, float], torch.Tensor]:
+    """One gradient update of every group's actor and critic on ``batch``, then the soft update.
+
+    Args:
+        algo (MultiAgentDDPG): The learner.
+        optimizers (dict[str, Optimizer]): ``actor`` and ``critic`` (one parameter group each per
+            group, plus the GN embedding in ``critic``).
+        batch (TensorDictBase): Transitions ``[batch_size]`` from the replay buffer.
+        max_grad_norm (float): Clip of each parameter group's gradient norm.
+        aux_weight (float, default 0.0): Weight of the GN one-step state-prediction loss.
+        actor_reg (float, default 0.0): Weight of ``mean(p^2)`` of the actors' pre-tanh outputs.
+        cross_group_targets (bool, default False): Write every group's target action at ``t + 1``
+            first (MADDPG critics that see several groups).
+
+    Returns:
+        (dict[str, float], Tensor): The metrics ``train/loss_actor``, ``train/loss_value``
+        (summed over groups), ``train/loss_aux`` when used and ``train/td_error``; and the squared
+        TD error of every transition ``[batch_size]`` (mean over agents and groups), the priority
+        of prioritized replay.
+
+    Raises:
+        NonFiniteLossError: A loss is NaN or Inf (nothing is updated).
+    """
+    if cross_group_targets:
+        algo.write_next_target_actions(batch)
+    weight = batch.get(PRIORITY_WEIGHT, None)  # importance weights of prioritized replay
+
+    def reduce(x: torch.Tensor) -> torch.Tensor:  # [batch, N] -> scalar
+        return x.mean() if weight is None else (x * weight.unsqueeze(-1)).mean()
+
+    outs = {g: loss(batch) for g, loss in algo.losses.items()}
+    loss_actor = sum(reduce(out["loss_actor"]) for out in outs.values())
+    loss_value = sum(reduce(out["loss_value"]) for out in outs.values())
+    metrics = {"train/loss_actor": loss_actor, "train/loss_value": loss_value}
+    total = loss_actor + loss_value
+    if actor_reg > 0:
+        params = [algo.actor_param(g, batch).square().mean() for g in algo.groups]
+        metrics["train/actor_reg"] = sum(params)
+        total = total + actor_reg * metrics["train/actor_reg"]
+    if aux_weight > 0 and algo.embedding is not None:
+        pred, _ = algo.embedding.step(batch)
+        now = torch.cat([batch.get((g, keys.NODE_STATE)) for g in algo.groups], dim=-2)
+        nxt = torch.cat([batch.get((keys.NEXT, g, keys.NODE_STATE)) for g in algo.groups], -2)
+        metrics["train/loss_aux"] = (pred - (nxt - now)).square().mean()
+        total = total + aux_weight * metrics["train/loss_aux"]
+    bad = [k for k, v in metrics.items() if not torch.isfinite(v)]
+    if bad:
+        shown = ", ".join(f"{k}={metrics[k].item()}" for k in bad)
+        raise NonFiniteLossError(f"non-finite loss: {shown}")
+    for opt in optimizers.values():
+        opt.zero_grad(set_to_none=True)
+    total.backward()
+    for opt in optimizers.values():
+        for group in opt.param_groups:
+            torch.nn.utils.clip_grad_norm_(group["params"], max_grad_norm)
+        opt.step()
+    algo.soft_update()
+    td_error = torch.stack([out["td_error"].mean(-1) for out in outs.values()]).mean(0)
+    metrics = {k: v.item() for k, v in metrics.items()}
+    metrics["train/td_error"] = td_error.mean().item()
+    return metrics, td_error

@@ -1,0 +1,53 @@
+"""Every name list has one source per side: the recipe schema's ``Literal`` and the registry of
+the layer that implements the names. This test checks every pair, so that a name added on one
+side only fails here, not in a user's run."""
+
+from __future__ import annotations
+
+import typing
+
+import pytest
+
+from marl_gn.config import schema
+from marl_gn.config.control import ControlConfig, EmbeddingConfig, ExplorationConfig
+from marl_gn.config.predict import PredictConfig, PredictModelConfig
+from marl_gn.envs.tasks import BACKENDS, TASKS
+from marl_gn.graph.block import AGGREGATIONS
+from marl_gn.graph.checkpoint import GRAPH_MODELS
+from marl_gn.modules.critic import CRITIC_VIEWS
+from marl_gn.modules.embedding import EMBEDDING_MODES
+from marl_gn.modules.exploration import EXPLORATION_KINDS
+from marl_gn.prediction.data import POLICIES
+from marl_gn.prediction.models import MODEL_NAMES, PREDICTOR_MODELS
+from marl_gn.prediction.rollout import PROTOCOLS
+
+
+def allowed(section: type, name: str) -> set[str]:
+    """The names a schema field's ``Literal`` allows (inside ``list[...]`` too)."""
+    hint = typing.get_type_hints(section)[name]
+    while typing.get_origin(hint) is list:
+        (hint,) = typing.get_args(hint)
+    assert typing.get_origin(hint) is typing.Literal, f"{section.__name__}.{name}: not a Literal"
+    return set(typing.get_args(hint))
+
+
+PAIRS = [
+    ("env.task", schema.EnvConfig, "task", TASKS),
+    ("env.backend", schema.EnvConfig, "backend", BACKENDS),
+    ("control.algorithm", ControlConfig, "algorithm", CRITIC_VIEWS),
+    ("control.embedding.mode", EmbeddingConfig, "mode", EMBEDDING_MODES),
+    ("control.exploration.kind", ExplorationConfig, "kind", EXPLORATION_KINDS),
+    ("predict.model.name", PredictModelConfig, "name", GRAPH_MODELS),
+    ("predict.model.aggregation", PredictModelConfig, "aggregation", AGGREGATIONS),
+    ("predict.policy", PredictConfig, "policy", POLICIES),
+    ("predict.train_protocol", PredictConfig, "train_protocol", PROTOCOLS),
+]
+
+
+@pytest.mark.parametrize(("key", "section", "name", "registry"), PAIRS, ids=[p[0] for p in PAIRS])
+def test_schema_names_are_the_implemented_names(key, section, name, registry):
+    assert allowed(section, name) == set(registry), key
+
+
+def test_the_prediction_layer_keeps_no_list_of_its_own():
+    assert PREDICTOR_MODELS is GRAPH_MODELS and set(MODEL_NAMES) == set(GRAPH_MODELS)
