@@ -69,3 +69,49 @@ def test_prioritized_buffer_round_trips_with_its_priorities(tmp_path):
     assert torch.equal(a["x"], b["x"]) and torch.allclose(
         a["priority_weight"], b["priority_weight"]
     )
+
+
+def test_training_state_round_trips_into_freshly_built_objects(tmp_path, tiny):
+    """save_training / restore_training: weights, optimizer moments, buffer and counters."""
+    from marl_gn.control.trainer import build_training
+
+    cfg = tiny("control.algorithm=gn_maddpg")
+    run = build_training(cfg, tmp_path)
+    for p in run.algo.parameters():  # something no fresh build has
+        p.data.add_(0.5)
+    run.buffer.extend(TensorDict({"x": torch.arange(40.0)}, batch_size=[40]))
+    run.counters.update(frames=1234, updates=7, batches=5)
+    run.wandb_id = "abc123"
+    run.save(elapsed_s=9.5)
+
+    fresh = build_training(cfg, tmp_path)  # built anew: not the shifted weights
+    assert not all(
+        torch.equal(a, b)
+        for a, b in zip(
+            run.algo.state_dict().values(), fresh.algo.state_dict().values(), strict=True
+        )
+    )
+    rng = fresh.restore()
+    assert fresh.counters == {"frames": 1234, "updates": 7, "batches": 5, "elapsed_s": 9.5}
+    assert fresh.wandb_id == "abc123" and set(rng) == {"torch", "numpy", "python"}
+    for name, value in run.algo.state_dict().items():
+        assert torch.equal(value, fresh.algo.state_dict()[name]), name
+    assert len(fresh.buffer) == 40
+    assert torch.equal(fresh.buffer[:]["x"].sort().values, torch.arange(40.0))
+    assert (
+        fresh.optimizers["actor"].state_dict()["param_groups"]
+        == run.optimizers["actor"].state_dict()["param_groups"]
+    )
+
+
+def test_without_the_buffer_the_restored_buffer_stays_empty(tmp_path, tiny):
+    from marl_gn.control.trainer import build_training
+
+    cfg = tiny("control.checkpoint.save_buffer=false")
+    run = build_training(cfg, tmp_path)
+    run.buffer.extend(TensorDict({"x": torch.arange(4.0)}, batch_size=[4]))
+    run.save(elapsed_s=1.0)
+    assert load_checkpoint(run.checkpoint_path)["buffer"] is None
+    fresh = build_training(cfg, tmp_path)
+    fresh.restore()
+    assert len(fresh.buffer) == 0

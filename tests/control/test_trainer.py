@@ -105,9 +105,9 @@ def test_wandb_offline_run_stores_labels_config_summary_and_videos(tiny, tmp_pat
     import json
 
     from PIL import Image
-    from wandb_read import read_offline_run
 
     from marl_gn.config import recipe_to_dict
+    from wandb_read import read_offline_run
 
     monkeypatch.setenv("HOME", str(tmp_path))  # no W&B credentials, nothing synced
     monkeypatch.delenv("WANDB_API_KEY", raising=False)
