@@ -51,3 +51,9 @@ def test_schema_names_are_the_implemented_names(key, section, name, registry):
 
 def test_the_prediction_layer_keeps_no_list_of_its_own():
     assert PREDICTOR_MODELS is GRAPH_MODELS and set(MODEL_NAMES) == set(GRAPH_MODELS)
+
+
+def test_actor_updates():
+    from marl_gn.control.losses import ACTOR_UPDATES
+
+    assert allowed(ControlConfig, "actor_update") == set(ACTOR_UPDATES)

@@ -35,6 +35,9 @@ LOCAL_OBS_TASKS = ("simple_spread",)
 """Tasks whose policies may read the local observation (``control.policy_obs: local``)."""
 PREDICTION_TASKS = ("simple_spread",)
 """Tasks with prediction data (node states, the greedy expert)."""
+TRAINING_SEEDS = 2**40
+"""Training episodes are seeded at or above this (``seed * 2**32 + frame``-like offsets on top);
+evaluation seeds stay below it, so the two sets of start states are disjoint by construction."""
 
 
 def recipe_command(config: RecipeConfig) -> Command:
@@ -74,6 +77,14 @@ def check_control(cfg: RecipeConfig) -> None:
     if c.algorithm == "gn_maddpg" and c.embedding.mode != "joint" and not c.embedding.checkpoint:
         problems.append(
             ("control.embedding.checkpoint", f"mode {c.embedding.mode!r} needs a checkpoint")
+        )
+    if c.eval.seed + c.eval.episodes > TRAINING_SEEDS:
+        problems.append(
+            (
+                "control.eval.seed",
+                f"must be at most 2**40 - control.eval.episodes = "
+                f"{TRAINING_SEEDS - c.eval.episodes} (seeds above are training's)",
+            )
         )
     if c.replay.size < c.batch_size:
         problems.append(("control.replay.size", f"must be at least batch_size = {c.batch_size}"))

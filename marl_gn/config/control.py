@@ -124,6 +124,12 @@ class ControlConfig:
     algorithm: Literal["ddpg", "maddpg", "gn_maddpg"] = "maddpg"
     """What agent i's critic sees: ``ddpg`` (o_i, a_i), ``maddpg`` (every o and a), ``gn_maddpg``
     (o_i, a_i, E_i)."""
+    actor_update: Literal["own", "joint"] = "own"
+    """Which actions agent i's policy loss ``-Q_i`` is evaluated at: ``own``, a_i from the current
+    policy and every other agent's action replayed (openai/maddpg, whose details the paper
+    adopts); ``joint``, every agent's action of the group from the current actors (TorchRL's
+    ``DDPGLoss`` and BenchMARL's MADDPG), so Q_i's gradient also reaches the other agents'
+    actors. The same for ``ddpg`` and a node-state embedding, whose Q_i reads a_i alone."""
     policy_sees_embedding: bool = True
     """``gn_maddpg``: the policy reads (o_i, E_i) as in the paper; false for o_i alone
     (decentralized execution)."""

@@ -25,6 +25,7 @@ from torchrl.objectives import DDPGLoss, SoftUpdate, ValueEstimators
 
 from marl_gn import keys
 from marl_gn.config import RecipeConfig
+from marl_gn.control.losses import OwnActionDDPGLoss
 from marl_gn.modules import (
     GNEmbedding,
     LocalObservation,
@@ -193,13 +194,15 @@ def build_algorithm(recipe: RecipeConfig, env) -> MultiAgentDDPG:
             **net,
         )
         # reduction="none": the loop reduces, with importance weights under prioritized replay
-        loss = DDPGLoss(
+        own = {"group": g} if cfg.actor_update == "own" else {}
+        loss = (OwnActionDDPGLoss if own else DDPGLoss)(
             actor_net,
             critic,
             delay_actor=True,
             delay_value=True,
             reduction="none",
             use_prioritized_weights=False,
+            **own,
         )
         loss.set_keys(
             state_action_value=keys.group_key(g, mkeys.STATE_ACTION_VALUE),

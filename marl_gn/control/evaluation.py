@@ -26,6 +26,7 @@ from marl_gn import keys
 from marl_gn.config import RecipeConfig
 from marl_gn.control.builders import build_env
 from marl_gn.envs import GreedySpreadPolicy, RandomPolicy, episode_metrics, normalized_score
+from marl_gn.runs.seeding import preserved_random_state
 
 
 class Evaluator:
@@ -64,7 +65,7 @@ class Evaluator:
         self.reference: dict[str, float] = {}
         if cfg.env.task == "simple_spread":
             base = self.env.base_env
-            with torch.random.fork_rng(devices=[]):  # the same random actions in every run
+            with preserved_random_state():  # the same random actions in every run
                 torch.manual_seed(self.seed)
                 random_return = self._return(self._rollout(RandomPolicy(base.action_spec)))
             self.reference = {
@@ -73,9 +74,12 @@ class Evaluator:
             }
 
     def _rollout(self, policy):
-        self.env.set_seed(self.seed)
-        with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
-            return self.env.rollout(self.max_steps, policy, break_when_any_done=False)
+        """The K episodes from the evaluation seeds, leaving training's random streams as they
+        were (VMAS reseeds the global generators at a seeded reset)."""
+        with preserved_random_state():
+            self.env.set_seed(self.seed)
+            with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+                return self.env.rollout(self.max_steps, policy, break_when_any_done=False)
 
     def _group_returns(self, td) -> dict[str, float]:
         last = td[..., -1].get(keys.NEXT)

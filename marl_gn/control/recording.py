@@ -25,6 +25,7 @@ from torchrl.envs.utils import ExplorationType, set_exploration_type, step_mdp
 
 from marl_gn.config import RecipeConfig
 from marl_gn.control.builders import build_env
+from marl_gn.runs.seeding import preserved_random_state
 
 
 class EpisodeRecorder:
@@ -76,7 +77,11 @@ class EpisodeRecorder:
             - output: ``[K * (max_steps + 1), H, W, 3]``
         """
         frames: list[np.ndarray] = []
-        with torch.no_grad(), set_exploration_type(ExplorationType.DETERMINISTIC):
+        with (
+            preserved_random_state(),  # training's random streams stay as they were
+            torch.no_grad(),
+            set_exploration_type(ExplorationType.DETERMINISTIC),
+        ):
             for k in range(self.episodes):
                 self.env.set_seed(self.seed + k)
                 td = self.env.reset()

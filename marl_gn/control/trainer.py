@@ -41,6 +41,7 @@ from torchrl.envs import TransformedEnv
 
 from marl_gn import keys
 from marl_gn.config import RecipeConfig, check_control, recipe_to_dict
+from marl_gn.config.checks import TRAINING_SEEDS
 from marl_gn.control.algorithm import MultiAgentDDPG, build_algorithm
 from marl_gn.control.builders import build_env, build_optimizers, build_replay_buffer
 from marl_gn.control.checkpoint import (
@@ -234,7 +235,13 @@ def train(
 
 
 def _batch_seed(seed: int, batch_index: int, num_envs: int) -> int:
-    return (seed * 1_000_003 + batch_index * num_envs) % 2**31
+    """Seed of environment 0 of a training batch (environment k gets it + k).
+
+    Every (run seed, batch, environment) has its own seed, all at or above
+    :data:`~marl_gn.config.checks.TRAINING_SEEDS`, where no evaluation seed is (``eval.seed +
+    eval.episodes`` is checked to stay below it): training never replays an evaluation start.
+    """
+    return TRAINING_SEEDS + seed * 2**32 + batch_index * num_envs
 
 
 def _crossed(run: Training, batch: TensorDictBase, every: int) -> bool:

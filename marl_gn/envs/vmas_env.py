@@ -4,6 +4,11 @@ VMAS is an optional dependency (``pip install 'marl-gn[vmas]'``). Its tasks are 
 copies: observations, action form, rewards and collisions differ (see ``docs/envs.md``). The
 TensorDict layout is the same as the PettingZoo backend's.
 
+VMAS keeps one random state for all its environments (``vmas.Environment.vmas_random_state``, a
+class attribute); each :class:`VmasMPEEnv` swaps in a state of its own around every call into
+the simulator, so that the episodes of one environment (training's) do not depend on what another
+(the evaluator's, reseeded at every evaluation) drew.
+
 Example:
     >>> from marl_gn.envs.vmas_env import VmasMPEEnv
     >>> env = VmasMPEEnv("simple_spread", num_agents=3, num_envs=8, seed=0)
@@ -14,8 +19,10 @@ Example:
 
 from __future__ import annotations
 
+import contextlib
 import importlib
 import warnings
+from collections.abc import Iterator
 
 import numpy as np
 import torch
@@ -24,6 +31,12 @@ from torch import Tensor
 from marl_gn.envs.base import MPEEnvBase
 from marl_gn.envs.render import draw_circles
 from marl_gn.envs.tasks import get_task, group_indices
+
+
+def _shared_random_state(vmas) -> list:
+    """The list that every VMAS environment seeds and draws from (torch, NumPy, Python states)."""
+    return vmas.simulator.environment.Environment.vmas_random_state
+
 
 _RESERVED = ("num_envs", "device", "continuous_actions", "max_steps", "seed", "dict_spaces")
 
@@ -113,6 +126,7 @@ class VmasMPEEnv(MPEEnvBase):
         if unused:
             raise ValueError(f"task_kwargs: {unused[0]}")
         sim = self.sim
+        self._random_state = list(_shared_random_state(vmas))  # this environment's own stream
         groups = group_indices(spec, [a.name for a in sim.agents])
         bounds, obs_dims = {}, {}
         for g, idx in groups.items():
@@ -144,7 +158,23 @@ class VmasMPEEnv(MPEEnvBase):
         index = next((i for i, lm in enumerate(self.sim.world.landmarks) if lm is goal), -1)
         return torch.full((self.num_envs,), index, dtype=torch.long, device=self.sim.device)
 
+    @contextlib.contextmanager
+    def _own_random_state(self) -> Iterator[None]:
+        """Run VMAS with this environment's random state, then hand the shared one back."""
+        shared = _shared_random_state(import_vmas())
+        others = list(shared)
+        shared[:] = self._random_state
+        try:
+            yield
+        finally:
+            self._random_state = list(shared)
+            shared[:] = others
+
     def _sim_reset(self, mask: Tensor) -> None:
+        with self._own_random_state():
+            self._sim_reset_own(mask)
+
+    def _sim_reset_own(self, mask: Tensor) -> None:
         if bool(mask.all()) or not self._last_obs:
             self._last_obs = list(self.sim.reset(seed=self._seed))
             self._seed = None
@@ -157,7 +187,8 @@ class VmasMPEEnv(MPEEnvBase):
 
     def _sim_step(self, actions: dict[str, Tensor]) -> tuple[Tensor, Tensor, Tensor]:
         flat = [a for g in self._slices for a in actions[g].to(self.sim.device).unbind(1)]
-        obs, rews, term, trunc, _ = self.sim.step(flat)
+        with self._own_random_state():
+            obs, rews, term, trunc, _ = self.sim.step(flat)
         self._last_obs = list(obs)
         return torch.stack(rews, dim=1), term.cpu(), trunc.cpu()
 

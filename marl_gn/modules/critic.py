@@ -8,6 +8,11 @@ view            critic of agent ``i`` in group ``g`` sees
 ``gn_maddpg``   :math:`[o_i, a_i, E_i]`, :math:`E` of fixed size ``H``
 ==============  ======================================================
 
+Where the TensorDict also holds ``(g, "policy_action")`` (the actor loss of openai/maddpg, see
+:class:`~marl_gn.control.losses.OwnActionDDPGLoss`), agent ``i``'s input takes its own action
+:math:`a_i` from there and every other agent's from ``(h, "action")``, the replayed ones: then
+:math:`Q_i`'s gradient reaches actor ``i`` only.
+
 The view only builds ``(g, "critic_input")``; the same per-agent MLP head maps it to
 ``(g, "state_action_value")`` in every case. MADDPG's own ``[o_i, a_i]`` in front of the joint
 input makes a critic with shared parameters agent-specific. For ``gn_maddpg`` the critic holds the
@@ -79,21 +84,28 @@ class CriticView(TensorDictModuleBase):
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         obs = tensordict.get(keys.group_key(self.group, keys.OBSERVATION))
-        parts = [obs, tensordict.get(keys.group_key(self.group, keys.ACTION))]
+        own = tensordict.get(keys.group_key(self.group, mkeys.POLICY_ACTION), None)
+        action = tensordict.get(keys.group_key(self.group, keys.ACTION))
+        parts = [obs, action if own is None else own]
         if self.view == "gn_maddpg":
             parts.append(tensordict.get(keys.group_key(self.group, mkeys.EMBEDDING)))
         elif self.view == "maddpg":
-            joint = torch.cat(
-                [
-                    torch.cat(
-                        [tensordict.get((h, keys.OBSERVATION)), tensordict.get((h, keys.ACTION))],
-                        dim=-1,
-                    ).flatten(-2)
-                    for h in self.groups
-                ],
-                dim=-1,
-            )
-            parts.append(joint.unsqueeze(-2).expand(*obs.shape[:-1], joint.shape[-1]))
+            n = obs.shape[-2]
+            blocks = []
+            for h in self.groups:
+                block = torch.cat(
+                    [tensordict.get((h, keys.OBSERVATION)), tensordict.get((h, keys.ACTION))], -1
+                )
+                if h == self.group and own is not None:  # agent i's row: own a_i, replayed a_-i
+                    mine = torch.cat([obs, own], dim=-1)
+                    eye = torch.eye(n, dtype=torch.bool, device=obs.device).unsqueeze(-1)
+                    blocks.append(
+                        torch.where(eye, mine.unsqueeze(-3), block.unsqueeze(-3)).flatten(-2)
+                    )
+                else:
+                    flat = block.flatten(-2)
+                    blocks.append(flat.unsqueeze(-2).expand(*obs.shape[:-1], flat.shape[-1]))
+            parts.append(torch.cat(blocks, dim=-1))
         tensordict.set(self.out_keys[0], torch.cat(parts, dim=-1))
         return tensordict
 

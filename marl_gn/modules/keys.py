@@ -8,6 +8,8 @@ Every entry is a per-agent leaf under its group, ``(group, LEAF)``; build the ke
     ("next", group, "gn_hidden")   float32 [*B, N, H]   hidden graph it wrote at t (read at t+1)
     (group, "local_observation")   float32 [*B, N, D]   local observation (policy_obs: local)
     (group, "actor_param")         float32 [*B, N, act] pre-tanh actor output
+    (group, "policy_action")       float32 [*B, N, act] a_i from the current policy, beside the
+                                                        replayed actions (actor_update: own)
     (group, "critic_input")        float32 [*B, N, D]   what agent i's critic sees (the view)
     (group, "state_action_value")  float32 [*B, N, 1]   Q_i
     (group, "td_error")            float32 [*B, N]      squared TD error of Q_i
@@ -23,6 +25,7 @@ EMBEDDING = "embedding"
 GN_HIDDEN = "gn_hidden"
 LOCAL_OBSERVATION = "local_observation"
 ACTOR_PARAM = "actor_param"
+POLICY_ACTION = "policy_action"
 ACTOR_INPUT = "actor_input"
 CRITIC_INPUT = "critic_input"
 STATE_ACTION_VALUE = "state_action_value"

@@ -1,9 +1,12 @@
-"""One seed for Python, NumPy and torch (environments are seeded by ``make_env``)."""
+"""One seed for Python, NumPy and torch (environments are seeded by ``make_env``), and blocks that
+leave those global streams as they found them."""
 
 from __future__ import annotations
 
+import contextlib
 import os
 import random
+from collections.abc import Iterator
 
 import numpy as np
 import torch
@@ -53,3 +56,31 @@ def setup_runtime(config) -> torch.Generator:
     if config.threads is not None:
         torch.set_num_threads(config.threads)
     return seed_everything(config.seed, deterministic=config.deterministic)
+
+
+@contextlib.contextmanager
+def preserved_random_state() -> Iterator[None]:
+    """Run a block without changing the global random streams that the rest of a run draws from.
+
+    Python's ``random``, NumPy's global state and torch's CPU generator (and the CUDA generators
+    of the devices in use) are saved on entry and restored on exit. Evaluation runs inside it:
+    VMAS seeds these global streams at a seeded reset, so without it every evaluation would reset
+    the training episodes that follow to one sequence.
+
+    Example:
+        >>> _ = seed_everything(0)
+        >>> with preserved_random_state():
+        ...     _ = seed_everything(123), torch.rand(3), random.random(), np.random.rand()
+        >>> a = torch.rand(2)
+        >>> _ = seed_everything(0)
+        >>> torch.equal(a, torch.rand(2))
+        True
+    """
+    py, np_state = random.getstate(), np.random.get_state()
+    devices = list(range(torch.cuda.device_count())) if torch.cuda.is_initialized() else []
+    try:
+        with torch.random.fork_rng(devices=devices):
+            yield
+    finally:
+        random.setstate(py)
+        np.random.set_state(np_state)

@@ -29,3 +29,76 @@ def test_reference_returns_do_not_depend_on_the_random_state(tiny):
     first = Evaluator(tiny()).reference
     torch.manual_seed(2)
     assert Evaluator(tiny()).reference == first
+
+
+def _start_positions(env, seed):
+    env.set_seed(seed)
+    td = env.reset()
+    return [p for p in td["agents", "node_state"][..., 2:4].flatten(1)]
+
+
+def test_training_batches_never_start_from_an_evaluation_episode(tiny):
+    """Training seeds lie above 2**40, evaluation seeds below: disjoint for every seed and batch,
+    checked over many of both, and on the real start states of the case that once collided
+    (run seed 1, 8 environments, batches 0-2 against 20 evaluation episodes)."""
+    from marl_gn.config.checks import TRAINING_SEEDS
+    from marl_gn.control.builders import build_env
+    from marl_gn.control.trainer import _batch_seed
+
+    eval_seeds = set(range(1_000_000, 1_000_000 + 1000))
+    train_seeds = {
+        _batch_seed(seed, batch, num_envs) + k
+        for seed in range(200)
+        for batch in (0, 1, 2, 7, 10_000, 2**20)
+        for num_envs in (1, 8, 32)
+        for k in range(num_envs)
+    }
+    assert not eval_seeds & train_seeds and min(train_seeds) >= TRAINING_SEEDS
+    # distinct (seed, batch, environment) -> distinct seeds
+    seen = {}
+    for seed in range(50):
+        for batch in range(40):
+            for k in range(8):
+                s = _batch_seed(seed, batch, 8) + k
+                assert seen.setdefault(s, (seed, batch, k)) == (seed, batch, k)
+
+    cfg = tiny("seed=1", "env.num_envs=8", "control.frames_per_batch=200")
+    env = build_env(cfg)
+    evaluation = {
+        tuple(p.tolist()) for p in _start_positions(build_env(cfg, num_envs=20), 1_000_000)
+    }
+    for batch in range(3):
+        starts = _start_positions(env, _batch_seed(1, batch, 8))
+        assert not evaluation & {tuple(p.tolist()) for p in starts}
+
+
+def test_an_evaluation_seed_that_reaches_the_training_seeds_is_refused(tiny):
+    from marl_gn.config import RecipeError, check_control
+
+    with pytest.raises(RecipeError, match="control.eval.seed"):
+        check_control(tiny(f"control.eval.seed={2**40 - 1}"))
+
+
+@pytest.mark.skipif(
+    __import__("importlib").util.find_spec("vmas") is None, reason="vmas is not installed"
+)
+def test_evaluating_on_vmas_does_not_change_the_training_episodes_that_follow(tiny):
+    """VMAS seeds torch's global generator at a seeded reset; evaluation must not leak into it."""
+    import torch
+
+    from marl_gn.control.builders import build_env
+    from marl_gn.envs import RandomPolicy
+
+    cfg = tiny("env.backend=vmas", "env.num_envs=4", "control.frames_per_batch=100")
+
+    def training_starts(evaluate: bool) -> torch.Tensor:
+        torch.manual_seed(0)
+        env = build_env(cfg)
+        evaluator = Evaluator(cfg)
+        env.rollout(25, RandomPolicy(env.action_spec), break_when_any_done=False)
+        if evaluate:
+            evaluator.evaluate(RandomPolicy(evaluator.env.action_spec))
+        nxt = env.rollout(25, RandomPolicy(env.action_spec), break_when_any_done=False)
+        return nxt["agents", "node_state"]
+
+    assert torch.equal(training_starts(False), training_starts(True))
