@@ -17,8 +17,13 @@ torch.set_num_threads(1)
 
 
 import logging  # noqa: E402
+import subprocess  # noqa: E402
+from pathlib import Path  # noqa: E402
 
 import pytest  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+from commandline import COMMAND  # noqa: E402
 
 
 @pytest.fixture(autouse=True)
@@ -29,3 +34,15 @@ def _reset_marl_gn_log():
     for handler in list(log.handlers):
         log.removeHandler(handler)
         handler.close()
+
+
+@pytest.fixture
+def marl_gn():
+    """Run the real ``marl-gn`` command; returns the ``CompletedProcess``."""
+
+    def run(*args, cwd=ROOT, timeout=180, env=None):
+        return subprocess.run(
+            [*COMMAND, *args], capture_output=True, text=True, cwd=cwd, timeout=timeout, env=env
+        )
+
+    return run

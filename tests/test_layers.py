@@ -30,13 +30,15 @@ LAYERS: dict[str, set[str]] = {
         "marl_gn.envs",
         "marl_gn.modules",
     },
-    "marl_gn.prediction": {
+    "marl_gn.prediction": {  # the expert of action prediction is a trained control policy
         "marl_gn.config",
         "marl_gn.runs",
         "marl_gn.graph",
         "marl_gn.envs",
         "marl_gn.modules",
+        "marl_gn.control",
     },
+    "marl_gn.pipeline": {"marl_gn.config", "marl_gn.runs", "marl_gn.control", "marl_gn.prediction"},
     "marl_gn.analysis": {"marl_gn.config", "marl_gn.runs", "marl_gn.prediction"},
     "marl_gn.sweep": {
         "marl_gn.config",
@@ -44,6 +46,7 @@ LAYERS: dict[str, set[str]] = {
         "marl_gn.analysis",
         "marl_gn.control",
         "marl_gn.prediction",
+        "marl_gn.pipeline",
     },
     "marl_gn.commands": {
         "marl_gn.config",
@@ -53,6 +56,7 @@ LAYERS: dict[str, set[str]] = {
         "marl_gn.modules",
         "marl_gn.control",
         "marl_gn.prediction",
+        "marl_gn.pipeline",
         "marl_gn.analysis",
         "marl_gn.sweep",
     },

@@ -57,3 +57,9 @@ def test_actor_updates():
     from marl_gn.control.losses import ACTOR_UPDATES
 
     assert allowed(ControlConfig, "actor_update") == set(ACTOR_UPDATES)
+
+
+def test_embedding_inputs():
+    from marl_gn.modules.embedding import EMBEDDING_INPUTS
+
+    assert allowed(EmbeddingConfig, "inputs") == set(EMBEDDING_INPUTS)

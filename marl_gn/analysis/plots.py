@@ -27,6 +27,7 @@ from marl_gn.analysis.grouping import load_runs
 from marl_gn.config import RecipeError
 from marl_gn.runs.figures import pyplot
 from marl_gn.runs.metrics import read_metrics
+from marl_gn.runs.run_dir import METRICS_FILE
 
 DEFAULT_OUT = "plot.png"
 """Where :func:`plot_runs` writes the figure unless told otherwise (the current directory)."""
@@ -205,6 +206,8 @@ def plot_learning_curve(run_dir: str | Path) -> Path | None:
         Path | None: ``run_dir/learning_curve.png``, or ``None`` when nothing was evaluated yet.
     """
     run_dir = Path(run_dir)
+    if not (run_dir / METRICS_FILE).is_file():  # stopped in an earlier stage of the recipe
+        return None
     metrics = read_metrics(run_dir)
     curves = [m for m in ("eval/return", "eval/normalized_score") if m in metrics]
     if not curves:

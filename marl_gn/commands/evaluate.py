@@ -25,7 +25,6 @@ from marl_gn.config import RecipeError
 NAME = "evaluate"
 HELP = "evaluate the policy of a training run (K episodes, optionally at another N)"
 
-POLICY_PREFIXES = ("actors.", "embedding.")
 DEFAULT_VIDEO = "eval.gif"  # in RUN_DIR/videos/
 
 
@@ -52,60 +51,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def load_policy(cfg, state: dict, num_agents: int | None = None):
-    """The trained learner with its policy weights from a checkpoint, possibly at another N.
-
-    Args:
-        cfg (RecipeConfig): The run's recipe.
-        state (dict): The training checkpoint (:func:`marl_gn.control.load_checkpoint`).
-        num_agents (int | None): Build for this many agents instead of ``env.num_agents``.
-
-    Returns:
-        MultiAgentDDPG: With the actors' (and GN embedding's) trained weights.
-
-    Raises:
-        RecipeError: The policy's inputs or parameters depend on the number of agents it was
-            trained for.
-    """
-    from marl_gn.control import build_algorithm, build_env, group_dims
-
-    env = build_env(cfg, num_envs=1, num_agents=num_agents)
-    if num_agents is not None and num_agents != cfg.env.num_agents:
-        if not cfg.control.share_params:
-            raise RecipeError(
-                f"the policy has parameters per agent (control.share_params: false) and cannot "
-                f"run at {num_agents} agents",
-                source="--num-agents",
-            )
-        trained = group_dims(build_env(cfg, num_envs=1))
-        for g, (_, obs, _) in group_dims(env).items():
-            if cfg.control.policy_obs == "observation" and obs != trained[g][1]:
-                raise RecipeError(
-                    f"the policy reads o_i, which has {trained[g][1]} numbers per agent in "
-                    f"{cfg.env.task} with {cfg.env.num_agents} agents but {obs} with "
-                    f"{num_agents}; train with control.policy_obs=local for a policy that runs "
-                    "at any N",
-                    source="--num-agents",
-                )
-    algo = build_algorithm(cfg, env)
-    own = algo.state_dict()
-    policy = {k: v for k, v in state["algo"].items() if k.startswith(POLICY_PREFIXES)}
-    wrong = [k for k, v in policy.items() if k not in own or own[k].shape != v.shape]
-    if wrong:
-        raise RecipeError(
-            f"the checkpoint's policy does not fit this recipe (e.g. {wrong[0]})",
-            source="marl-gn evaluate",
-        )
-    algo.load_state_dict(policy, strict=False)
-    return algo
-
-
 def run(args: argparse.Namespace) -> int:
     warnings.filterwarnings(
         "ignore", message=".*torch.jit.script.* is deprecated"
     )  # torchrl import
     from marl_gn.config import load_recipe
     from marl_gn.control import CHECKPOINT_FILE, Evaluator, load_checkpoint
+    from marl_gn.control.policy import load_policy
     from marl_gn.runs.run_dir import RECIPE_FILE
 
     run_dir = Path(args.run_dir)

@@ -41,16 +41,22 @@ def run(args: argparse.Namespace) -> int:
         "ignore", message=".*torch.jit.script.* is deprecated"
     )  # torchrl import
     from marl_gn.analysis.plots import plot_learning_curve
-    from marl_gn.control import CHECKPOINT_FILE, NonFiniteLossError, train
+    from marl_gn.control import CHECKPOINT_FILE, NonFiniteLossError
+    from marl_gn.pipeline import train_recipe
     from marl_gn.runs import create_run_dir
     from marl_gn.runs.run_dir import RECIPE_FILE
 
     if args.resume:
         run_dir = Path(args.resume)
         extra = [args.recipe] if args.recipe else []
-        if not (run_dir / CHECKPOINT_FILE).is_file():
-            raise RecipeError(f"no checkpoint to resume in {run_dir}", source="--resume")
+        if not (run_dir / RECIPE_FILE).is_file():
+            raise RecipeError(
+                f"no checkpoint to resume in {run_dir} (no run there)", source="--resume"
+            )
         cfg = load_recipe(run_dir / RECIPE_FILE, [*extra, *args.overrides], command="train")
+        staged = bool(cfg.control.embedding.pretrain.recipe)  # may stop before a checkpoint
+        if not staged and not (run_dir / CHECKPOINT_FILE).is_file():
+            raise RecipeError(f"no checkpoint to resume in {run_dir}", source="--resume")
         cfg = replace(cfg, run=replace(cfg.run, dir=str(run_dir)))
         create_run_dir(cfg, resume=True)
     else:
@@ -59,7 +65,7 @@ def run(args: argparse.Namespace) -> int:
         cfg = load_recipe(args.recipe, args.overrides, command="train")  # before the run folder
         run_dir = create_run_dir(cfg)
     try:
-        result = train(cfg, run_dir, resume=bool(args.resume), progress=not args.no_progress)
+        result = train_recipe(cfg, run_dir, resume=bool(args.resume), progress=not args.no_progress)
     except NonFiniteLossError as err:
         checkpoint = run_dir / CHECKPOINT_FILE
         where = (

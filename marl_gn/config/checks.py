@@ -74,10 +74,27 @@ def check_control(cfg: RecipeConfig) -> None:
         problems.append(
             ("control.exploration.sigma_end", "must not exceed control.exploration.sigma_init")
         )
-    if c.algorithm == "gn_maddpg" and c.embedding.mode != "joint" and not c.embedding.checkpoint:
+    emb, pre = c.embedding, c.embedding.pretrain
+    if c.algorithm == "gn_maddpg" and emb.mode != "joint" and not emb.checkpoint and not pre.recipe:
         problems.append(
-            ("control.embedding.checkpoint", f"mode {c.embedding.mode!r} needs a checkpoint")
+            (
+                "control.embedding.checkpoint",
+                f"mode {emb.mode!r} needs a checkpoint (or control.embedding.pretrain.recipe)",
+            )
         )
+    if pre.recipe and (c.algorithm != "gn_maddpg" or emb.mode == "joint"):
+        problems.append(
+            (
+                "control.embedding.pretrain.recipe",
+                "pretrains the embedding of gn_maddpg in mode frozen or finetune",
+            )
+        )
+    if pre.recipe and emb.checkpoint:
+        problems.append(
+            ("control.embedding.checkpoint", "is written by the pretraining; set one of the two")
+        )
+    if pre.expert and not pre.recipe:
+        problems.append(("control.embedding.pretrain.expert", "needs pretrain.recipe"))
     if c.eval.seed + c.eval.episodes > TRAINING_SEEDS:
         problems.append(
             (
@@ -124,8 +141,11 @@ def check_predict(cfg: RecipeConfig) -> None:
         raise RecipeError("the MLP baseline has no edges", key="predict.model.edge_features")
     if p.target == "action" and p.policy == "random":
         raise RecipeError(
-            "action prediction needs an expert policy (allowed: greedy)", key="predict.policy"
+            "action prediction needs an expert policy (allowed: greedy, checkpoint)",
+            key="predict.policy",
         )
+    if p.policy == "checkpoint" and not p.expert:
+        raise RecipeError("policy 'checkpoint' needs a training run folder", key="predict.expert")
 
 
 CHECKS: dict[str, Callable[[RecipeConfig], None]] = {

@@ -27,6 +27,28 @@ class NetworkConfig:
 
 
 @dataclass
+class PretrainConfig:
+    """Train the GN module by prediction first, in the same run folder (the paper's pipeline).
+
+    ``marl-gn train`` then runs up to three stages: ``RUN_DIR/expert`` (a control run whose
+    policy is the expert of action prediction, when ``expert`` is set), ``RUN_DIR/pretrain`` (the
+    prediction run, whose ``predictor.pt`` becomes the embedding), then the control run itself,
+    with the embedding ``frozen`` (the paper) or ``finetune``. Each stage gets this recipe's
+    ``seed``, ``env.task`` and ``env.num_agents``."""
+
+    recipe: str | None = None
+    """A prediction recipe (name or file, e.g. ``predict_state_gn``); null for no pretraining."""
+    overrides: list[str] = field(default_factory=list)
+    """``key=value`` overrides of the prediction recipe (``predict.iterations=3000``)."""
+    expert: str | None = None
+    """A control recipe trained first; its policy generates the prediction data
+    (``predict.policy: checkpoint``), as the paper's MADDPG expert. Null: the prediction recipe's
+    own data policy."""
+    expert_overrides: list[str] = field(default_factory=list)
+    """``key=value`` overrides of the expert's recipe (``control.total_frames=150000``)."""
+
+
+@dataclass
 class EmbeddingConfig:
     """The GN embedding E of ``algorithm: gn_maddpg`` (paper section 4.1)."""
 
@@ -37,6 +59,11 @@ class EmbeddingConfig:
     checkpoint: str | None = None
     """Predictor checkpoint (written by ``marl-gn predict``) holding a ``gn`` model on node states,
     for ``frozen`` and ``finetune``."""
+    inputs: Literal["node_state", "node_state_action"] = "node_state"
+    """What a new (``joint``) GN module reads per agent: ``node_state`` ``[vx, vy, x, y]``, or
+    ``node_state_action``, the node state and the agent's action (then E_t carries every agent's
+    action at t, as a next-state predictor's does). A loaded model reads what it was trained on:
+    an action predictor node states, a state predictor node states and actions."""
     hidden_size: int = setting(8, ge=1)
     """Size H of E_i, the GN module's hidden node state, for a new model (paper: 8)."""
     hidden_features: int = setting(8, ge=1)
@@ -47,6 +74,9 @@ class EmbeddingConfig:
     """Adam learning rate of the GN module when it is trained (``joint``, ``finetune``); unset,
     the critics' ``critic_lr``. At the critics' 1e-2 one run in three diverged, at 1e-3 none, but
     the quickstart learnt more slowly (docs/results.md)."""
+    pretrain: PretrainConfig = field(default_factory=PretrainConfig)
+    """Pretraining by prediction in the same run (``frozen`` and ``finetune`` without a
+    ``checkpoint``)."""
     aux_weight: float = setting(0.0, ge=0)
     """Weight of an auxiliary one-step state-prediction loss on replay data (the GN decoder
     predicts the change of every node state), added to the critic loss; 0 turns it off."""
@@ -132,7 +162,9 @@ class ControlConfig:
     actors. The same for ``ddpg`` and a node-state embedding, whose Q_i reads a_i alone."""
     policy_sees_embedding: bool = True
     """``gn_maddpg``: the policy reads (o_i, E_i) as in the paper; false for o_i alone
-    (decentralized execution)."""
+    (decentralized execution). With an embedding on actions (a state predictor's, or
+    ``embedding.inputs: node_state_action``) the policy reads the hidden graph of t - 1, h_i^{t-1}:
+    E_t needs the agent's own action at t."""
     policy_obs: Literal["observation", "local"] = "observation"
     """What the policy reads of agent i's own view: ``observation``, MPE's o_i (its size grows
     with N); ``local``, agent i's velocity and position and the relative positions of its

@@ -38,9 +38,13 @@ class PredictConfig:
     observation of each agent (which also holds the landmarks)."""
     model: PredictModelConfig = field(default_factory=PredictModelConfig)
     """The model."""
-    policy: Literal["random", "greedy"] = "random"
-    """Policy that generates the trajectories: ``random``, or the scripted ``greedy`` expert (the
-    expert of action prediction)."""
+    policy: Literal["random", "greedy", "checkpoint"] = "random"
+    """Policy that generates the trajectories: ``random``; the scripted ``greedy`` expert; or
+    ``checkpoint``, the deterministic policy of the trained control run in ``expert`` (the
+    paper's expert of action prediction is a MADDPG policy)."""
+    expert: str | None = None
+    """A ``marl-gn train`` run folder (``ddpg`` or ``maddpg``, same task and N), for
+    ``policy: checkpoint``."""
     iterations: int = setting(100_000, ge=1)
     """Gradient steps (paper: 100,000)."""
     batch_size: int = setting(200, ge=1)

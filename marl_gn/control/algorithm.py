@@ -76,9 +76,18 @@ class MultiAgentDDPG(nn.Module):
         self.explorations = nn.ModuleDict(explorations)
         self.embedding = embedding
         self.updaters = {g: SoftUpdate(loss, tau=tau) for g, loss in losses.items()}
-        first = [embedding] if embedding is not None else []
-        self.policy = TensorDictSequential(*first, *actors.values())
-        self.collector_policy = TensorDictSequential(self.policy, *explorations.values())
+        # E_t from node states comes before the actors; from node states and the executed
+        # actions (noise included), after them
+        with_action = embedding is not None and embedding.with_action
+        first = [embedding] if embedding is not None and not with_action else []
+        last = [embedding] if with_action else []
+        self.policy = TensorDictSequential(*first, *actors.values(), *last)
+        if with_action:
+            self.collector_policy = TensorDictSequential(
+                *actors.values(), *explorations.values(), *last
+            )
+        else:
+            self.collector_policy = TensorDictSequential(self.policy, *explorations.values())
 
     def embedding_parameters(self) -> list[nn.Parameter]:
         """Trainable parameters of the GN embedding (empty without one, or when frozen)."""
@@ -151,15 +160,22 @@ def build_algorithm(recipe: RecipeConfig, env) -> MultiAgentDDPG:
     embedding = None
     if gn:
         e = cfg.embedding
+        act_dims = {a for _, _, a in dims.values()}
+        if len(act_dims) > 1 and e.inputs == "node_state_action":
+            raise ValueError(f"embedding.inputs: the groups' action sizes differ ({act_dims})")
         model = build_gn_model(
             e.mode,
             checkpoint=e.checkpoint,
+            inputs=e.inputs,
+            action_dim=max(act_dims),
             hidden_size=e.hidden_size,
             hidden_features=e.hidden_features,
             num_steps=e.num_steps,
         )
         embedding = GNEmbedding(model, groups)
     sees_e = gn and cfg.policy_sees_embedding
+    # an embedding on actions is computed after them: the policy reads h^{t-1} instead of E_t
+    after = embedding is not None and embedding.with_action
     net = {"num_cells": cfg.network.num_cells, "depth": cfg.network.depth}
     actors, losses, noise = {}, {}, {}
     for g, (n, obs_dim, _) in dims.items():
@@ -177,11 +193,12 @@ def build_algorithm(recipe: RecipeConfig, env) -> MultiAgentDDPG:
             n_agents=n,
             share_params=cfg.share_params,
             embedding_dim=embedding.hidden_size if sees_e else 0,
+            embedding_key=mkeys.GN_HIDDEN if after else mkeys.EMBEDDING,
             **net,
         )
         actors[g] = TensorDictSequential(local, actor) if local is not None else actor
         actor_net = actors[g]
-        if sees_e:
+        if sees_e and not after:
             emb = keys.group_key(g, mkeys.EMBEDDING)
             detach = TensorDictModule(Detach(), in_keys=[emb], out_keys=[emb])
             actor_net = TensorDictSequential(embedding, detach, actors[g])

@@ -96,6 +96,7 @@ def make_actor(
     n_agents: int,
     share_params: bool,
     embedding_dim: int = 0,
+    embedding_key: str = mkeys.EMBEDDING,
     obs_key: str | None = None,
     num_cells: int = 64,
     depth: int = 2,
@@ -108,8 +109,11 @@ def make_actor(
         action_spec (Bounded): The group's action leaf spec (``env.action_spec[group, "action"]``).
         n_agents (int): Agents in the group.
         share_params (bool): One policy network for every agent of the group.
-        embedding_dim (int, default 0): Size of ``E_i`` read from ``(group, "embedding")``; ``0``
-            for a policy on ``o_i`` alone.
+        embedding_dim (int, default 0): Size of ``E_i`` read from ``(group, embedding_key)``;
+            ``0`` for a policy on ``o_i`` alone.
+        embedding_key (str, default "embedding"): The leaf of the embedding the policy reads;
+            ``"gn_hidden"`` for the hidden graph of ``t - 1`` (the policy of an embedding on
+            actions, which cannot read ``E_t``: that needs its own action).
         obs_key (str, optional): The per-agent leaf the policy reads under ``group``; default
             ``"observation"`` (``"local_observation"`` for :class:`LocalObservation`).
         num_cells (int, default 64): Hidden width.
@@ -137,7 +141,7 @@ def make_actor(
     steps: list[TensorDictModule] = []
     if embedding_dim:
         input_key = keys.group_key(group, mkeys.ACTOR_INPUT)
-        in_keys = [obs_key, keys.group_key(group, mkeys.EMBEDDING)]
+        in_keys = [obs_key, keys.group_key(group, embedding_key)]
         steps.append(TensorDictModule(Concat(), in_keys=in_keys, out_keys=[input_key]))
         obs_key = input_key
     steps.append(TensorDictModule(net, in_keys=[obs_key], out_keys=[param_key]))

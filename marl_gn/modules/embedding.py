@@ -1,10 +1,22 @@
 """The GN embedding E as a TensorDict module: the recurrent GN module of Fig. 2 over all agents.
 
-Every agent of every group is a node of one fully connected graph; its node state is
-``(group, "node_state")`` = ``[vx, vy, x, y]``. One call is one time step of the GN module:
+Every agent of every group is a node of one fully connected graph. One call is one time step of
+the GN module:
 
 .. math::
     (y^t, h^t) = \\mathrm{GN}(x^t, h^{t-1}), \\qquad E_i^t = h_i^t
+
+Two kinds, as in the paper, told apart by the model's input size:
+
+- **node states**, :math:`x_i^t` = ``(group, "node_state")`` = ``[vx, vy, x, y]`` (a model
+  trained to predict an expert's action, or a new one trained with the critic);
+- **node states and actions**, :math:`x_i^t = [s_i^t, a_i^t]` (a model trained to predict the
+  next state, the paper's first task): :math:`E^t` then depends on every agent's action at
+  :math:`t`, the joint-action information MADDPG's critic gets from the concatenation, at a fixed
+  size. In the actor loss of openai/maddpg (``(group, "policy_action")`` present, see
+  :class:`~marl_gn.control.losses.OwnActionDDPGLoss`) agent ``i``'s :math:`E_i` is computed with
+  its own action from the policy and every other agent's replayed one: one batched pass over
+  ``N`` copies of the graph, copy ``i`` differing at node ``i``.
 
 The hidden graph is carried in the TensorDict the way TorchRL carries RNN states: the module reads
 ``(group, "gn_hidden")`` (:math:`h^{t-1}`) and writes ``("next", group, "gn_hidden")``
@@ -44,19 +56,24 @@ from marl_gn.graph.checkpoint import load_predictor
 from marl_gn.modules import keys as mkeys
 
 EMBEDDING_MODES = ("joint", "frozen", "finetune")
+EMBEDDING_INPUTS = ("node_state", "node_state_action")
+"""What a new (``joint``) GN module reads per agent; a loaded one reads what it was trained on."""
 
 
 class GNEmbedding(TensorDictModuleBase):
     """Per-agent GN embedding ``E`` from every agent's node state, recurrent over time.
 
     Args:
-        model (GNModule): The GN module; called ``out, hidden = model(x, hidden)``.
+        model (GNModule): The GN module; called ``out, hidden = model(x, hidden)``. Its
+            ``in_features`` is 4 (node states) or 4 plus the action size (node states and
+            actions, :attr:`with_action`).
         groups (Mapping[str, int]): Group name to number of agents, in node order (all groups
             form one graph).
 
     Shapes:
         - reads ``(group, "node_state")``: ``[*B, N_g, 4]``; ``(group, "gn_hidden")``:
-          ``[*B, N_g, H]``
+          ``[*B, N_g, H]``; with actions ``(group, "action")`` ``[*B, N_g, act]`` (and
+          ``(group, "policy_action")`` where present)
         - writes ``(group, "embedding")`` and ``("next", group, "gn_hidden")``: ``[*B, N_g, H]``
     """
 
@@ -69,10 +86,13 @@ class GNEmbedding(TensorDictModuleBase):
         self.model = model
         self.groups = dict(groups)
         self.hidden_size = model.hidden_size
+        self.with_action = model.in_features != keys.NODE_STATE_DIM
         g = list(self.groups)
         self.in_keys = [keys.group_key(x, keys.NODE_STATE) for x in g] + [
             keys.group_key(x, mkeys.GN_HIDDEN) for x in g
         ]
+        if self.with_action:
+            self.in_keys += [keys.group_key(x, keys.ACTION) for x in g]
         self.out_keys = [keys.group_key(x, mkeys.EMBEDDING) for x in g] + [
             (keys.NEXT, x, mkeys.GN_HIDDEN) for x in g
         ]
@@ -83,16 +103,44 @@ class GNEmbedding(TensorDictModuleBase):
         Returns:
             (Tensor, Tensor): Decoded outputs ``[*B, N_all, F_out]`` and hidden ``[*B, N_all, H]``.
         """
+        return self.model(self._inputs(tensordict), self._hidden(tensordict))
+
+    def _hidden(self, tensordict: TensorDictBase) -> torch.Tensor:
+        g = list(self.groups)
+        return torch.cat([tensordict.get(keys.group_key(k, mkeys.GN_HIDDEN)) for k in g], dim=-2)
+
+    def _inputs(self, tensordict: TensorDictBase) -> torch.Tensor:
         g = list(self.groups)
         x = torch.cat([tensordict.get(keys.group_key(k, keys.NODE_STATE)) for k in g], dim=-2)
-        h = torch.cat([tensordict.get(keys.group_key(k, mkeys.GN_HIDDEN)) for k in g], dim=-2)
-        return self.model(x, h)
+        if not self.with_action:
+            return x
+        a = torch.cat([tensordict.get(keys.group_key(k, keys.ACTION)) for k in g], dim=-2)
+        return torch.cat([x, a], dim=-1)
+
+    def _own_embedding(self, tensordict: TensorDictBase, group: str) -> torch.Tensor:
+        """``E_i`` of ``group``'s agents, each with its policy action and the others' replayed."""
+        x, h = self._inputs(tensordict), self._hidden(tensordict)
+        names = list(self.groups)
+        offset = sum(self.groups[g] for g in names[: names.index(group)])
+        n = self.groups[group]
+        own = tensordict.get(keys.group_key(group, mkeys.POLICY_ACTION))
+        node = torch.arange(n, device=x.device)
+        copies = x.unsqueeze(-3).expand(*x.shape[:-2], n, *x.shape[-2:]).clone()  # [*B, n, N, F]
+        state = copies[..., node, offset + node, : keys.NODE_STATE_DIM]
+        copies[..., node, offset + node, :] = torch.cat([state, own], dim=-1)
+        hidden = h.unsqueeze(-3).expand(*h.shape[:-2], n, *h.shape[-2:])
+        _, out = self.model(copies, hidden)
+        return out[..., node, offset + node, :]
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         _, hidden = self.step(tensordict)
         parts = hidden.split(list(self.groups.values()), dim=-2)
         for group, part in zip(self.groups, parts, strict=True):
-            tensordict.set(keys.group_key(group, mkeys.EMBEDDING), part)
+            own = tensordict.get(keys.group_key(group, mkeys.POLICY_ACTION), None)
+            embedding = part
+            if self.with_action and own is not None:  # the actor loss of actor_update: own
+                embedding = self._own_embedding(tensordict, group)
+            tensordict.set(keys.group_key(group, mkeys.EMBEDDING), embedding)
             tensordict.set((keys.NEXT, group, mkeys.GN_HIDDEN), part)
         return tensordict
 
@@ -126,6 +174,8 @@ def build_gn_model(
     mode: str,
     *,
     checkpoint: str | Path | None = None,
+    inputs: str = "node_state",
+    action_dim: int = 5,
     hidden_size: int = 8,
     hidden_features: int = 8,
     num_steps: int = 1,
@@ -136,7 +186,12 @@ def build_gn_model(
         mode (str): ``"joint"`` (new model, trained through the critic loss), ``"frozen"`` (loaded,
             parameters fixed) or ``"finetune"`` (loaded, trained through the critic loss).
         checkpoint (str | Path | None): Predictor checkpoint (``marl_gn.graph.checkpoint``)
-            for ``frozen`` and ``finetune``; must hold a ``gn`` model on 4-number node states.
+            for ``frozen`` and ``finetune``; must hold a ``gn`` model on node states (4 numbers:
+            an action predictor) or on node states and actions (``4 + action_dim``: a
+            next-state predictor).
+        inputs (str, default "node_state"): What a new model reads: ``node_state`` or
+            ``node_state_action`` (:data:`EMBEDDING_INPUTS`).
+        action_dim (int, default 5): The agents' action size (MPE: 5).
         hidden_size (int, default 8): ``H`` for a new model (the paper's 8).
         hidden_features (int, default 8): MLP width for a new model.
         num_steps (int, default 1): Message-passing steps for a new model.
@@ -149,9 +204,15 @@ def build_gn_model(
     """
     if mode not in EMBEDDING_MODES:
         raise ValueError(f"embedding.mode: unknown mode {mode!r}; choose one of {EMBEDDING_MODES}")
+    if inputs not in EMBEDDING_INPUTS:
+        raise ValueError(f"embedding.inputs: unknown {inputs!r}; choose one of {EMBEDDING_INPUTS}")
+    sizes = {
+        "node_state": keys.NODE_STATE_DIM,
+        "node_state_action": keys.NODE_STATE_DIM + action_dim,
+    }
     if mode == "joint":
         model = GNModule(
-            keys.NODE_STATE_DIM,
+            sizes[inputs],
             keys.NODE_STATE_DIM,
             hidden_size=hidden_size,
             hidden_features=hidden_features,
@@ -163,13 +224,14 @@ def build_gn_model(
     model, info = load_predictor(checkpoint)
     if (
         not isinstance(model, GNModule)
-        or model.in_features != keys.NODE_STATE_DIM
+        or model.in_features not in sizes.values()
         or model.core.edge_in_features
     ):
         raise ValueError(
             f"embedding.checkpoint: {checkpoint} holds a {info['model_name']!r} model with "
             f"kwargs {info['model_kwargs']}; the embedding needs a 'gn' model on node states "
-            f"of {keys.NODE_STATE_DIM} numbers, without edge features"
+            f"({keys.NODE_STATE_DIM} numbers) or on node states and actions "
+            f"({keys.NODE_STATE_DIM} + {action_dim}), without edge features"
         )
     model.train()
     model.requires_grad_(mode == "finetune")

@@ -10,13 +10,16 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 
 import torch
 from torch import Tensor
 
 from marl_gn import keys
 
-POLICIES = ("random", "greedy")
+POLICIES = ("random", "greedy", "checkpoint")
+"""Data policies: uniform random actions, the scripted greedy expert, or a trained control
+policy from a run folder (the paper's expert: a MADDPG policy)."""
 
 
 @dataclass
@@ -78,15 +81,47 @@ class Trajectories:
         )
 
 
-def make_data_policy(name: str, env) -> Callable:
-    """The TensorDict policy named ``name`` (``random`` or ``greedy``) for ``env``."""
+def make_data_policy(name: str, env, *, expert: str | Path | None = None) -> Callable:
+    """The TensorDict policy named ``name`` (one of :data:`POLICIES`) for ``env``.
+
+    Args:
+        name (str): ``random``, ``greedy``, or ``checkpoint``: the deterministic policy of the
+            training run in ``expert``.
+        env: The environment the policy acts in.
+        expert (str | Path | None): A ``marl-gn train`` run folder, for ``checkpoint``. Its
+            policy must act on what ``env`` observes (same task and number of agents) and
+            read no GN embedding (the data environments carry no hidden graph).
+
+    Raises:
+        ValueError: An unknown name, or an expert that does not fit ``env``.
+    """
     from marl_gn.envs import GreedySpreadPolicy, RandomPolicy
 
     if name == "random":
         return RandomPolicy(env.action_spec)
     if name == "greedy":
         return GreedySpreadPolicy.for_env(env)
+    if name == "checkpoint":
+        return _expert_policy(expert, env)
     raise ValueError(f"policy: unknown data policy {name!r} (allowed: {', '.join(POLICIES)})")
+
+
+def _expert_policy(expert: str | Path | None, env) -> Callable:
+    from marl_gn.control.policy import load_run_policy
+
+    if expert is None:
+        raise ValueError("predict.expert: the checkpoint policy needs a training run folder")
+    algo = load_run_policy(expert)
+    if algo.embedding is not None:
+        raise ValueError(
+            f"predict.expert: {expert} is a gn_maddpg run; the expert must be a ddpg or maddpg "
+            "policy (its input needs no GN hidden graph)"
+        )
+    n = {g: len(i) for g, i in env.group_map.items()}
+    if n != algo.groups:
+        raise ValueError(f"predict.expert: {expert} acts for {algo.groups} agents, not {n}")
+    algo.requires_grad_(False)
+    return algo.policy
 
 
 def collect_trajectories(env, policy: Callable, *, num_steps: int | None = None) -> Trajectories:

@@ -163,8 +163,8 @@ def _train(cfg: RecipeConfig, run_dir: Path, logger: MetricLogger, progress: boo
     p = cfg.predict
     start = time.perf_counter()
     train_env, eval_env = _make_envs(cfg)
-    policy = make_data_policy(p.policy, train_env)
-    eval_policy = make_data_policy(p.policy, eval_env)
+    policy = make_data_policy(p.policy, train_env, expert=p.expert)
+    eval_policy = make_data_policy(p.policy, eval_env, expert=p.expert)
     data = collect_trajectories(train_env, policy)
     eval_data = collect_trajectories(eval_env, eval_policy, num_steps=p.horizon)
     n, obs_dim, act_dim = data.num_agents, data.observation.shape[-1], data.action.shape[-1]

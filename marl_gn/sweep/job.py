@@ -1,7 +1,7 @@
 """One job of a sweep: the recipe's command, run in this process into its own run folder.
 
 A job does what ``marl-gn train`` or ``marl-gn predict`` does with the same recipe and
-overrides, through the same entry points of the learning layer (:func:`marl_gn.control.train`,
+overrides, through the same entry points (:func:`marl_gn.pipeline.train_recipe`,
 :func:`marl_gn.prediction.train_predictor`), and writes what the command would print to
 ``stdout.txt`` in the run folder.
 """
@@ -14,7 +14,7 @@ from pathlib import Path
 
 from marl_gn.analysis.plots import plot_learning_curve
 from marl_gn.config import load_recipe
-from marl_gn.control.trainer import train
+from marl_gn.pipeline.stages import train_recipe
 from marl_gn.prediction.train import train_predictor
 from marl_gn.runs.run_dir import create_run_dir
 from marl_gn.sweep.plan import SweepPlan
@@ -48,7 +48,7 @@ def run_job(plan: SweepPlan, overrides: Sequence[str], run_dir: str | Path) -> i
         if plan.command == "predict":
             print("\n".join(train_predictor(cfg, run_dir, progress=False).report()))
             return 0
-        result = train(cfg, run_dir)
+        result = train_recipe(cfg, run_dir)
         plot = plot_learning_curve(run_dir)
         print("\n".join(result.report()))
         if plot is not None:

@@ -1,6 +1,5 @@
 """Running ``marl-gn`` in a subprocess, and tiny overrides that make any recipe train in seconds."""
 
-import subprocess
 import sys
 from pathlib import Path
 
@@ -30,15 +29,3 @@ TINY = [
 def tiny_overrides():
     """Overrides that make any control recipe train 200 frames (3 updates) in seconds."""
     return list(TINY)
-
-
-@pytest.fixture
-def marl_gn():
-    """Run the real ``marl-gn`` command; returns the ``CompletedProcess``."""
-
-    def run(*args, cwd=ROOT, timeout=180, env=None):
-        return subprocess.run(
-            [*COMMAND, *args], capture_output=True, text=True, cwd=cwd, timeout=timeout, env=env
-        )
-
-    return run

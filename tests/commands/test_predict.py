@@ -78,7 +78,7 @@ def test_incompatible_settings_exit_2_before_any_work(tmp_path):
     assert not run_dir.exists()
 
 
-def test_an_action_predictor_loads_as_the_control_embedding(tmp_path):
+def test_an_action_and_a_state_predictor_load_as_the_control_embedding(tmp_path, tiny_overrides):
     import torch
 
     from marl_gn.modules.embedding import build_gn_model
@@ -90,5 +90,20 @@ def test_an_action_predictor_loads_as_the_control_embedding(tmp_path):
     assert out.shape == (5, 3, 5)  # the expert action it was trained to predict
     assert hidden.shape == (5, 3, 8) and not any(p.requires_grad for p in model.parameters())
     assert main(["predict", "predict_state_gn", *TINY, f"run.dir={state_dir}"]) == 0
-    with pytest.raises(ValueError, match="the embedding needs a 'gn' model on node states"):
-        build_gn_model("frozen", checkpoint=state_dir / "predictor.pt")
+    state_model = build_gn_model("frozen", checkpoint=state_dir / "predictor.pt")
+    assert state_model.in_features == 9  # [node state, action]: an embedding on actions
+    # ... and trains GN-MADDPG frozen end to end
+    run_dir = tmp_path / "control"
+    args = [
+        "train",
+        "quickstart",
+        *tiny_overrides,
+        "control.embedding.mode=frozen",
+        f"control.embedding.checkpoint={state_dir / 'predictor.pt'}",
+        f"run.dir={run_dir}",
+        "--no-progress",
+    ]
+    assert main(args) == 0
+    trained = torch.load(run_dir / "checkpoint.pt", weights_only=True)["algo"]
+    for name, value in state_model.state_dict().items():
+        assert torch.equal(trained[f"embedding.model.{name}"], value), name

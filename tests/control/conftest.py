@@ -46,7 +46,8 @@ def random_batch(cfg, algo, frames=100):
     if algo.embedding is not None:
         from tensordict.nn import TensorDictSequential
 
-        policy = TensorDictSequential(algo.embedding, policy)
+        steps = (policy, algo.embedding) if algo.embedding.with_action else (algo.embedding, policy)
+        policy = TensorDictSequential(*steps)  # an embedding on actions runs after them
     with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):
         td = env.rollout(frames // 2, policy, break_when_any_done=False)
     return td.reshape(-1)

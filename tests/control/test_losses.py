@@ -13,11 +13,22 @@ def _agent_grads(params) -> torch.Tensor:
     return torch.stack(norms).sum(0)
 
 
+VIEWS = {
+    "maddpg": ("maddpg",),
+    "gn_on_actions": ("gn_maddpg", "control.embedding.inputs=node_state_action"),
+}
+
+
+@pytest.mark.parametrize("view", VIEWS)
 @pytest.mark.parametrize(("update", "reaches_others"), [("own", False), ("joint", True)])
-def test_q_i_trains_actor_i_only_with_own_actions(built, update, reaches_others):
+def test_q_i_trains_actor_i_only_with_own_actions(built, view, update, reaches_others):
     """openai/maddpg: Q_i at (a_i from the policy, a_-i replayed) trains actor i alone; TorchRL's
-    joint recomputation also sends it to the other agents' actors."""
-    _, algo, batch = built("maddpg", "control.share_params=false", f"control.actor_update={update}")
+    joint recomputation also sends it to the other agents' actors. With a GN embedding on
+    actions, the joint actions reach Q_i through E_i."""
+    algorithm, *extra = VIEWS[view]
+    _, algo, batch = built(
+        algorithm, *extra, "control.share_params=false", f"control.actor_update={update}"
+    )
     loss = algo.losses[keys.AGENTS]
     loss_actor, _ = loss.loss_actor(batch.clone())  # [B, N]: -Q_i per agent
     assert loss_actor.shape[-1] == 3

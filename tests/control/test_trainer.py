@@ -143,3 +143,20 @@ def test_wandb_offline_run_stores_labels_config_summary_and_videos(tiny, tmp_pat
         with Image.open(kept) as gif:
             assert gif.size == (700, 700)
     assert "eval/video" not in read_metrics(run_dir)  # the CSV keeps scalars only
+
+
+@pytest.mark.parametrize(("mode", "changes"), [("frozen", False), ("finetune", True)])
+def test_a_frozen_gn_stays_as_loaded_and_a_finetuned_one_learns(tiny, tmp_path, mode, changes):
+    from marl_gn.graph import GNModule
+    from marl_gn.graph.checkpoint import save_predictor
+
+    kwargs = {"in_features": 4, "out_features": 4, "hidden_size": 8}
+    torch.manual_seed(3)
+    saved = GNModule(**kwargs)
+    path = save_predictor(tmp_path / "gn.pt", saved, model_name="gn", model_kwargs=kwargs)
+    cfg = tiny(f"control.embedding.mode={mode}", f"control.embedding.checkpoint={path}")
+    result = train(cfg, tmp_path / "run")
+    assert result.updates > 0
+    trained = load_checkpoint(tmp_path / "run" / CHECKPOINT_FILE)["algo"]
+    same = [torch.equal(trained[f"embedding.model.{k}"], v) for k, v in saved.state_dict().items()]
+    assert all(same) if not changes else not all(same)

@@ -91,3 +91,64 @@ def test_checkpoint_of_another_model_or_missing_is_an_error(tmp_path):
         build_gn_model("finetune")
     with pytest.raises(ValueError, match="unknown mode 'fixed'"):
         build_gn_model("fixed")
+
+
+def _state_action_td(n=3, batch=4, act=5):
+    torch.manual_seed(0)
+    return TensorDict(
+        {
+            (G, keys.NODE_STATE): torch.randn(batch, n, 4),
+            (G, keys.ACTION): torch.rand(batch, n, act),
+            HID: torch.randn(batch, n, 8),
+        },
+        [batch],
+    )
+
+
+def test_an_embedding_on_actions_reads_every_agents_action():
+    model = GNModule(9, 4, num_steps=2)
+    gn = GNEmbedding(model, {G: 3})
+    assert gn.with_action and (G, keys.ACTION) in gn.in_keys
+    td = _state_action_td()
+    e = gn(td.clone())[G, mkeys.EMBEDDING]
+    x = torch.cat([td[G, keys.NODE_STATE], td[G, keys.ACTION]], -1)
+    assert torch.equal(e, model(x, td[HID])[1])
+    moved = td.clone()
+    moved[G, keys.ACTION][:, 0] += 1.0  # agent 0's action changes every agent's E (messages)
+    changed = gn(moved)[G, mkeys.EMBEDDING]
+    assert bool(((changed - e).abs().flatten(2).amax(-1) > 0).all())
+
+
+def test_own_embedding_takes_agent_is_action_from_the_policy_and_the_others_replayed():
+    """E_i in the actor loss of openai/maddpg: one batched pass equals N separate ones."""
+    model = GNModule(9, 4, num_steps=2)
+    gn = GNEmbedding(model, {G: 3})
+    td = _state_action_td()
+    policy = torch.rand(4, 3, 5, requires_grad=True)
+    own = gn(td.clone().set((G, mkeys.POLICY_ACTION), policy))
+    e_own = own[G, mkeys.EMBEDDING]
+    for i in range(3):
+        mixed = td.clone()
+        action = mixed[G, keys.ACTION].clone()
+        action[:, i] = policy[:, i]
+        mixed[G, keys.ACTION] = action
+        expected = gn(mixed)[G, mkeys.EMBEDDING][:, i]
+        torch.testing.assert_close(e_own[:, i], expected)
+    # the hidden graph carried to t + 1 stays the one of the replayed actions
+    assert torch.equal(own[NEXT_HID], gn(td.clone())[NEXT_HID])
+    # E_i's gradient reaches agent i's policy action only
+    e_own[:, 1].sum().backward()
+    per_agent = policy.grad.abs().sum((0, 2))
+    assert per_agent[1] > 0 and per_agent[0] == 0 and per_agent[2] == 0
+
+
+def test_a_state_predictor_loads_as_an_embedding_on_actions(tmp_path):
+    kwargs = {"in_features": 9, "out_features": 4, "hidden_size": 6}
+    saved = GNModule(**kwargs)
+    path = save_predictor(tmp_path / "gn.pt", saved, model_name="gn", model_kwargs=kwargs)
+    model = build_gn_model("frozen", checkpoint=path)
+    assert GNEmbedding(model, {G: 3}).with_action
+    with pytest.raises(ValueError, match=r"node states and actions \(4 \+ 2\)"):
+        build_gn_model("frozen", checkpoint=path, action_dim=2)
+    new = build_gn_model("joint", inputs="node_state_action")
+    assert new.in_features == 9 and GNEmbedding(new, {G: 3}).with_action

@@ -1,0 +1,81 @@
+"""A trained policy from a training run: its recipe and checkpoint, possibly at another N.
+
+:func:`load_policy` rebuilds the learner of a run and loads the policy's weights (actors and GN
+embedding); :func:`load_run_policy` does it from a run folder. ``marl-gn evaluate`` and the
+prediction layer's expert (``predict.policy: checkpoint``) use them.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from marl_gn.config import RecipeError, load_recipe
+from marl_gn.control.algorithm import MultiAgentDDPG, build_algorithm, group_dims
+from marl_gn.control.builders import build_env
+from marl_gn.control.checkpoint import CHECKPOINT_FILE, load_checkpoint
+from marl_gn.runs.run_dir import RECIPE_FILE
+
+POLICY_PREFIXES = ("actors.", "embedding.")
+"""The ``state_dict`` entries of a policy (the rest are critics, targets and noise)."""
+
+
+def load_policy(cfg, state: dict, num_agents: int | None = None):
+    """The trained learner with its policy weights from a checkpoint, possibly at another N.
+
+    Args:
+        cfg (RecipeConfig): The run's recipe.
+        state (dict): The training checkpoint (:func:`marl_gn.control.load_checkpoint`).
+        num_agents (int | None): Build for this many agents instead of ``env.num_agents``.
+
+    Returns:
+        MultiAgentDDPG: With the actors' (and GN embedding's) trained weights.
+
+    Raises:
+        RecipeError: The policy's inputs or parameters depend on the number of agents it was
+            trained for.
+    """
+    env = build_env(cfg, num_envs=1, num_agents=num_agents)
+    if num_agents is not None and num_agents != cfg.env.num_agents:
+        if not cfg.control.share_params:
+            raise RecipeError(
+                f"the policy has parameters per agent (control.share_params: false) and cannot "
+                f"run at {num_agents} agents",
+                source="--num-agents",
+            )
+        trained = group_dims(build_env(cfg, num_envs=1))
+        for g, (_, obs, _) in group_dims(env).items():
+            if cfg.control.policy_obs == "observation" and obs != trained[g][1]:
+                raise RecipeError(
+                    f"the policy reads o_i, which has {trained[g][1]} numbers per agent in "
+                    f"{cfg.env.task} with {cfg.env.num_agents} agents but {obs} with "
+                    f"{num_agents}; train with control.policy_obs=local for a policy that runs "
+                    "at any N",
+                    source="--num-agents",
+                )
+    algo = build_algorithm(cfg, env)
+    own = algo.state_dict()
+    policy = {k: v for k, v in state["algo"].items() if k.startswith(POLICY_PREFIXES)}
+    wrong = [k for k, v in policy.items() if k not in own or own[k].shape != v.shape]
+    if wrong:
+        raise RecipeError(
+            f"the checkpoint's policy does not fit this recipe (e.g. {wrong[0]})",
+            source="checkpoint",
+        )
+    algo.load_state_dict(policy, strict=False)
+    return algo
+
+
+def load_run_policy(run_dir: str | Path, num_agents: int | None = None) -> MultiAgentDDPG:
+    """The trained learner of the training run in ``run_dir`` (its ``recipe.yaml`` and
+    ``checkpoint.pt``), with the policy's weights.
+
+    Raises:
+        RecipeError: ``run_dir`` holds no training run, or the policy does not fit.
+    """
+    run_dir = Path(run_dir)
+    if not (run_dir / RECIPE_FILE).is_file() or not (run_dir / CHECKPOINT_FILE).is_file():
+        raise RecipeError(
+            f"holds no training run ({RECIPE_FILE} and {CHECKPOINT_FILE})", source=str(run_dir)
+        )
+    cfg = load_recipe(run_dir / RECIPE_FILE, command="train")
+    return load_policy(cfg, load_checkpoint(run_dir / CHECKPOINT_FILE), num_agents=num_agents)

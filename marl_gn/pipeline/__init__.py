@@ -1,0 +1,18 @@
+"""A training recipe from start to end: the paper's pipeline of prediction, then control.
+
+:func:`~marl_gn.pipeline.stages.train_recipe` is what ``marl-gn train`` and a sweep's job run:
+with ``control.embedding.pretrain`` set it trains, in one run folder, an expert (optional), a
+GN predictor, then GN-MADDPG with the predictor's embedding; otherwise it is
+:func:`marl_gn.control.train`. It sits above both learning layers, which import neither it nor
+each other's stages.
+"""
+
+from marl_gn.pipeline.stages import (
+    EXPERT_DIR,
+    PRETRAIN_DIR,
+    STAGE_FILE,
+    stage_recipes,
+    train_recipe,
+)
+
+__all__ = ["EXPERT_DIR", "PRETRAIN_DIR", "STAGE_FILE", "stage_recipes", "train_recipe"]

@@ -1,0 +1,188 @@
+"""The stages of a training recipe in one run folder: expert, prediction, control.
+
+With ``control.embedding.pretrain.recipe`` set, :func:`train_recipe` runs::
+
+    RUN_DIR/expert/     a control run (pretrain.expert), whose policy is the expert of
+                        action prediction (predict.policy: checkpoint)      [optional]
+    RUN_DIR/pretrain/   the prediction run; its predictor.pt is the embedding
+    RUN_DIR/            GN-MADDPG with that embedding, frozen or finetune
+
+Each stage folder is a run folder of its own (``recipe.yaml``, ``metrics.csv``, ``log.txt``) and
+gets ``stage.yaml`` (``status: done``) when it finishes, so that ``marl-gn train --resume
+RUN_DIR`` continues where the run stopped: a finished stage is skipped, an interrupted control
+stage (the expert, or the final one) resumes from its checkpoint, and an interrupted prediction
+stage starts again (it has no optimizer checkpoint; it takes minutes). The final metrics of the
+prediction stage are also logged into ``RUN_DIR/metrics.csv`` at step 0, as
+``train/pretrain/<metric>``. The recipe saved in ``RUN_DIR`` is the one given; the embedding
+checkpoint of the control stage is derived from the folder, never written back.
+"""
+
+from __future__ import annotations
+
+import logging
+import shutil
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from marl_gn import control  # control.train is looked up at each call (tests replace it)
+from marl_gn.config import LoggerConfig, RecipeConfig, load_recipe
+from marl_gn.config.control import PretrainConfig
+from marl_gn.control.checkpoint import CHECKPOINT_FILE
+from marl_gn.control.trainer import TrainResult
+from marl_gn.prediction.train import PREDICTOR_FILE, train_predictor
+from marl_gn.runs.metrics import MetricLogger
+from marl_gn.runs.run_dir import LOG_FILE, METRICS_FILE, create_run_dir, setup_logging
+
+EXPERT_DIR = "expert"
+PRETRAIN_DIR = "pretrain"
+STAGE_FILE = "stage.yaml"
+"""In a finished stage folder: ``status: done`` (and the prediction stage's final metrics)."""
+
+log = logging.getLogger("marl_gn")
+
+
+@dataclass(frozen=True)
+class StageRecipes:
+    """The resolved recipe of every stage of a training recipe.
+
+    Attributes:
+        expert (RecipeConfig | None): The expert's control recipe, run in ``RUN_DIR/expert``.
+        pretrain (RecipeConfig | None): The prediction recipe, run in ``RUN_DIR/pretrain``.
+        control (RecipeConfig): The control recipe; with pretraining, its embedding checkpoint
+            is ``RUN_DIR/pretrain/predictor.pt``.
+    """
+
+    expert: RecipeConfig | None
+    pretrain: RecipeConfig | None
+    control: RecipeConfig
+
+
+def stage_recipes(cfg: RecipeConfig, run_dir: str | Path) -> StageRecipes:
+    """Resolve the stages of ``cfg`` for the run folder ``run_dir``.
+
+    The expert and prediction recipes get ``cfg``'s ``seed``, ``env.task``, ``env.num_agents``
+    and ``env.backend`` (then their own overrides win nothing over these), their run folder, and
+    the prediction recipe the expert's folder as ``predict.expert``.
+
+    Raises:
+        RecipeError: A stage's recipe does not load or does not fit (named by its file).
+    """
+    pre, run_dir = cfg.control.embedding.pretrain, Path(run_dir)
+    if not pre.recipe:
+        return StageRecipes(None, None, cfg)
+    n = "null" if cfg.env.num_agents is None else cfg.env.num_agents
+    common = [
+        f"seed={cfg.seed}",
+        f"env.task={cfg.env.task}",
+        f"env.num_agents={n}",
+        f"env.backend={cfg.env.backend}",
+        f"logger.console={str(cfg.logger.console).lower()}",
+    ]
+    expert = None
+    data = []
+    if pre.expert:
+        expert_dir = run_dir / EXPERT_DIR
+        expert = load_recipe(
+            pre.expert,
+            [*pre.expert_overrides, *common, f"run.dir={expert_dir}"],
+            command="train",
+        )
+        data = ["predict.policy=checkpoint", f"predict.expert={expert_dir}"]
+    pretrain = load_recipe(
+        pre.recipe,
+        [*pre.overrides, *common, *data, f"run.dir={run_dir / PRETRAIN_DIR}"],
+        command="predict",
+    )
+    emb = replace(  # the control stage proper: the pretrained embedding, no stages of its own
+        cfg.control.embedding,
+        checkpoint=str(run_dir / PRETRAIN_DIR / PREDICTOR_FILE),
+        pretrain=PretrainConfig(),
+    )
+    control = replace(cfg, control=replace(cfg.control, embedding=emb))
+    return StageRecipes(expert, pretrain, control)
+
+
+def is_done(stage_dir: str | Path) -> bool:
+    """Whether the stage in ``stage_dir`` finished (its ``stage.yaml`` says ``done``)."""
+    path = Path(stage_dir) / STAGE_FILE
+    return path.is_file() and (yaml.safe_load(path.read_text()) or {}).get("status") == "done"
+
+
+def _mark_done(stage_dir: Path, **extra: Any) -> None:
+    tmp = stage_dir / (STAGE_FILE + ".tmp")
+    tmp.write_text(yaml.safe_dump({"status": "done", **extra}, sort_keys=False))
+    tmp.replace(stage_dir / STAGE_FILE)
+
+
+def _fresh(stage_dir: Path) -> None:
+    """An unfinished stage that cannot resume starts again in an empty folder."""
+    if stage_dir.exists():
+        log.info("%s: restarting the unfinished stage", stage_dir)
+        shutil.rmtree(stage_dir)
+
+
+def train_recipe(
+    cfg: RecipeConfig,
+    run_dir: str | Path,
+    *,
+    resume: bool = False,
+    progress: bool = False,
+    on_batch=None,
+) -> TrainResult:
+    """Train a control recipe with its stages (see the module docstring) into ``run_dir``.
+
+    Without ``control.embedding.pretrain`` this is :func:`marl_gn.control.train`.
+
+    Args:
+        cfg (RecipeConfig): The resolved recipe (saved in ``run_dir`` already).
+        run_dir (str | Path): The run folder.
+        resume (bool, default False): Continue an earlier call on this folder.
+        progress (bool, default False): Show each stage's progress bar.
+        on_batch (Callable[[int], None] | None): As :func:`marl_gn.control.train`, for the
+            final control stage.
+
+    Returns:
+        TrainResult: Of the control stage; of the expert stage when that was interrupted.
+    """
+    run_dir = Path(run_dir)
+    stages = stage_recipes(cfg, run_dir)
+    if stages.expert is not None and not is_done(run_dir / EXPERT_DIR):
+        expert_dir = run_dir / EXPERT_DIR
+        again = (expert_dir / CHECKPOINT_FILE).is_file()
+        if not again:
+            _fresh(expert_dir)
+        log.info("stage expert: %s -> %s", cfg.control.embedding.pretrain.expert, expert_dir)
+        create_run_dir(stages.expert, resume=again)
+        result = control.train(stages.expert, expert_dir, resume=again, progress=progress)
+        if result.interrupted:
+            return result
+        _mark_done(expert_dir)
+    if stages.pretrain is not None and not is_done(run_dir / PRETRAIN_DIR):
+        pretrain_dir = run_dir / PRETRAIN_DIR
+        _fresh(pretrain_dir)
+        log.info("stage pretrain: %s -> %s", cfg.control.embedding.pretrain.recipe, pretrain_dir)
+        create_run_dir(stages.pretrain)
+        predicted = train_predictor(stages.pretrain, pretrain_dir, progress=progress)
+        _mark_done(pretrain_dir, metrics=predicted.metrics)
+    again = resume and (run_dir / CHECKPOINT_FILE).is_file()
+    setup_logging(run_dir / LOG_FILE)
+    if stages.pretrain is not None and not again:
+        _log_pretraining(run_dir)
+    return control.train(
+        stages.control, run_dir, resume=again, progress=progress, on_batch=on_batch
+    )
+
+
+def _log_pretraining(run_dir: Path) -> None:
+    """The prediction stage's final metrics as ``train/pretrain/*`` at step 0 of the run."""
+    (run_dir / METRICS_FILE).unlink(missing_ok=True)  # a control stage that never checkpointed
+    done = yaml.safe_load((run_dir / PRETRAIN_DIR / STAGE_FILE).read_text())
+    metrics = {
+        "train/pretrain/" + k.removeprefix("predict/"): float(v)
+        for k, v in done.get("metrics", {}).items()
+    }
+    with MetricLogger(run_dir, LoggerConfig(console=False), name="pretrain") as logger:
+        logger.log(metrics, step=0)

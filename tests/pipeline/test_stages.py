@@ -1,0 +1,134 @@
+"""The paper's pipeline in one run folder: expert, prediction, control; resume in any stage."""
+
+import signal
+import subprocess
+import time
+
+import pytest
+import torch
+import yaml
+
+from commandline import COMMAND
+from marl_gn.config import load_recipe
+from marl_gn.graph.checkpoint import load_predictor
+from marl_gn.pipeline import EXPERT_DIR, PRETRAIN_DIR, STAGE_FILE, stage_recipes
+from marl_gn.runs import read_metrics
+
+TINY_CONTROL = [
+    "env.num_envs=2",
+    "control.total_frames=200",
+    "control.frames_per_batch=50",
+    "control.warmup_frames=100",
+    "control.batch_size=32",
+    "control.replay.size=1000",
+    "control.network.num_cells=16",
+    "control.eval.every_frames=100",
+    "control.eval.episodes=2",
+    "control.checkpoint.every_frames=100",
+    "logger.console=false",
+]
+TINY_PREDICT = (
+    "[predict.iterations=30,predict.eval_every=10,predict.eval_episodes=4,"
+    "predict.episodes_per_refresh=4]"
+)
+TINY_EXPERT = "[control.algorithm=maddpg," + ",".join(TINY_CONTROL[:-1]) + "]"
+STAGES = {
+    "gn_maddpg_pretrained_state": [f"control.embedding.pretrain.overrides={TINY_PREDICT}"],
+    "gn_maddpg_pretrained_action": [
+        f"control.embedding.pretrain.overrides={TINY_PREDICT}",
+        f"control.embedding.pretrain.expert_overrides={TINY_EXPERT}",
+    ],
+}
+
+
+def test_stage_recipes_share_seed_task_and_n_and_chain_their_folders(tmp_path):
+    cfg = load_recipe(
+        "gn_maddpg_pretrained_action", ["seed=7", "env.num_agents=4"], command="train"
+    )
+    stages = stage_recipes(cfg, tmp_path)
+    for stage in (stages.expert, stages.pretrain):
+        assert (stage.seed, stage.env.num_agents, stage.env.task) == (7, 4, "simple_spread")
+    assert stages.expert.control.algorithm == "maddpg"
+    assert stages.expert.run.dir == str(tmp_path / EXPERT_DIR)
+    p = stages.pretrain.predict
+    assert (p.target, p.policy, p.expert) == ("action", "checkpoint", str(tmp_path / EXPERT_DIR))
+    emb = stages.control.control.embedding
+    assert emb.checkpoint == str(tmp_path / PRETRAIN_DIR / "predictor.pt")
+    assert emb.pretrain.recipe is None and emb.mode == "frozen"
+    plain = load_recipe("quickstart", command="train")
+    assert stage_recipes(plain, tmp_path).control is plain
+
+
+@pytest.mark.parametrize("recipe", STAGES)
+def test_a_pretrained_recipe_runs_from_marl_gn_train_alone(recipe, tmp_path, marl_gn):
+    run_dir = tmp_path / "run"
+    out = marl_gn(
+        "train", recipe, *TINY_CONTROL, *STAGES[recipe], f"run.dir={run_dir}", "--no-progress"
+    )
+    assert out.returncode == 0, out.stderr
+    assert "normalized score" in out.stdout
+    stages = [PRETRAIN_DIR] + ([EXPERT_DIR] if "expert" in recipe or "action" in recipe else [])
+    for stage in stages:
+        assert yaml.safe_load((run_dir / stage / STAGE_FILE).read_text())["status"] == "done"
+    model, info = load_predictor(run_dir / PRETRAIN_DIR / "predictor.pt")
+    target = "state" if "state" in recipe else "action"
+    assert info["meta"]["target"] == target
+    assert model.in_features == (9 if target == "state" else 4)
+    metrics = read_metrics(run_dir)
+    assert any(name.startswith("train/pretrain/") for name in metrics)
+    assert "eval/normalized_score" in metrics
+    # the embedding stayed frozen: the control run's GN weights are the predictor's
+    state = torch.load(run_dir / "checkpoint.pt", weights_only=True)["algo"]
+    for name, value in model.state_dict().items():
+        assert torch.equal(state[f"embedding.model.{name}"], value), name
+
+
+def test_resume_continues_in_the_stage_where_the_run_stopped(tmp_path, marl_gn):
+    """Interrupted in the expert stage, then resumed: the expert continues from its checkpoint,
+    the other stages run; a prediction stage that did not finish starts again."""
+    run_dir = tmp_path / "run"
+    long_expert = TINY_EXPERT.replace("control.total_frames=200", "control.total_frames=100000")
+    args = [
+        "train",
+        "gn_maddpg_pretrained_action",
+        *TINY_CONTROL,
+        f"control.embedding.pretrain.overrides={TINY_PREDICT}",
+        f"control.embedding.pretrain.expert_overrides={long_expert}",
+        f"run.dir={run_dir}",
+        "--no-progress",
+    ]
+    proc = subprocess.Popen(
+        [*COMMAND, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
+    expert_metrics = run_dir / EXPERT_DIR / "metrics.csv"
+    deadline = time.time() + 120
+    while time.time() < deadline and not (
+        expert_metrics.exists() and "train/loss_value" in expert_metrics.read_text()
+    ):
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert (run_dir / EXPERT_DIR / "checkpoint.pt").is_file()
+    assert not (run_dir / EXPERT_DIR / STAGE_FILE).exists()
+    assert not (run_dir / PRETRAIN_DIR).exists()
+    stopped_at = max(s for s, _ in read_metrics(run_dir / EXPERT_DIR)["train/loss_value"])
+
+    short = f"control.embedding.pretrain.expert_overrides={TINY_EXPERT}"  # finish it soon
+    out = marl_gn("train", "--resume", str(run_dir), short, "--no-progress")
+    assert out.returncode == 0, out.stderr
+    steps = [s for s, _ in read_metrics(run_dir / EXPERT_DIR)["train/loss_value"]]
+    assert steps == sorted(set(steps)) and steps[-1] >= stopped_at  # continued, no duplicates
+    for stage in (EXPERT_DIR, PRETRAIN_DIR):
+        assert yaml.safe_load((run_dir / stage / STAGE_FILE).read_text())["status"] == "done"
+    assert "eval/normalized_score" in read_metrics(run_dir)
+
+    # a prediction stage without its stage.yaml did not finish: resume trains it again
+    (run_dir / PRETRAIN_DIR / STAGE_FILE).unlink()
+    (run_dir / "checkpoint.pt").unlink()
+    expert_mtime = (run_dir / EXPERT_DIR / "checkpoint.pt").stat().st_mtime
+    out = marl_gn("train", "--resume", str(run_dir), short, "--no-progress")
+    assert out.returncode == 0, out.stderr
+    assert (run_dir / PRETRAIN_DIR / STAGE_FILE).is_file()
+    assert (run_dir / EXPERT_DIR / "checkpoint.pt").stat().st_mtime == expert_mtime
+    assert (run_dir / "checkpoint.pt").is_file()
