@@ -9,9 +9,9 @@ from pathlib import Path
 import pytest
 import torch
 
-from marl_gn.control.policy import load_policy
 from marl_gn.config import RecipeError, load_recipe
 from marl_gn.control import CHECKPOINT_FILE, load_checkpoint, train
+from marl_gn.control.policy import load_policy
 from marl_gn.runs import read_metrics
 
 ROOT = Path(__file__).resolve().parents[2]
