@@ -3,7 +3,9 @@
 # `marl-gn train` run folder per (setting, seed) under runs/results/. The same grids run with
 # `marl-gn sweep` (see docs/results.md); this script is the sequential loop that was measured.
 #
-# Usage: bash benchmarks/paper_figures.sh [fig6_n3|fig4|fig6_n10 ...]   (default: all three)
+# Usage: bash benchmarks/paper_figures.sh [fig6_n3|fig4|fig6_n10|fig6_pipeline ...]
+#        (default: fig6_n3 fig4 fig6_n10; fig6_pipeline is the paper's method, issue 12: openai's
+#        MADDPG actor update, clean seeds, and the two pretrained embeddings, two runs at a time)
 set -euo pipefail
 MARL_GN=${MARL_GN:-.venv/bin/marl-gn}
 ROOT=${ROOT:-runs/results}
@@ -43,12 +45,36 @@ fig4() {
   done
 }
 
+fig6_pipeline() {  # the N = 3 comparison with the pretrained embeddings, 2 runs at a time
+  local frames=150000 dir=$ROOT/fig6_pipeline
+  local common=("env.num_agents=3" "control.total_frames=$frames" "control.eval.every_frames=10000"
+    "control.exploration.annealing_frames=$(( frames * 6 / 10 ))" "control.checkpoint.every_frames=$frames"
+    "threads=1" "logger.console=false")
+  for seed in $SEEDS; do
+    for algo in ddpg maddpg gn_maddpg; do
+      train "$dir/$algo/seed$seed" quickstart "control.algorithm=$algo" "seed=$seed" "${common[@]}" &
+      (( $(jobs -rp | wc -l) < 2 )) || wait -n
+    done
+    train "$dir/gn_state/seed$seed" gn_maddpg_pretrained_state "seed=$seed" "${common[@]}" &
+    (( $(jobs -rp | wc -l) < 2 )) || wait -n
+  done
+  wait
+  for seed in $SEEDS; do  # the expert of action prediction: the MADDPG run of the same seed
+    train "$dir/gn_action/seed$seed" gn_maddpg_pretrained_action "seed=$seed" "${common[@]}" \
+      "control.embedding.pretrain.expert=null" \
+      "control.embedding.pretrain.overrides=[predict.policy=checkpoint,predict.expert=$dir/maddpg/seed$seed]" &
+    (( $(jobs -rp | wc -l) < 2 )) || wait -n
+  done
+  wait
+}
+
 for what in "${@:-fig6_n3 fig4 fig6_n10}"; do
   for w in $what; do
     case $w in
       fig6_n3) fig6 3 150000 10000 ;;
       fig6_n10) fig6 10 100000 10000 ;;
       fig4) fig4 ;;
+      fig6_pipeline) fig6_pipeline ;;
       *) echo "unknown: $w" >&2; exit 2 ;;
     esac
   done

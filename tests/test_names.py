@@ -63,3 +63,9 @@ def test_embedding_inputs():
     from marl_gn.modules.embedding import EMBEDDING_INPUTS
 
     assert allowed(EmbeddingConfig, "inputs") == set(EMBEDDING_INPUTS)
+
+
+def test_action_forms():
+    from marl_gn.modules.actor import ACTION_FORMS
+
+    assert allowed(ControlConfig, "action") == set(ACTION_FORMS)

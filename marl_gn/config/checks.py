@@ -103,6 +103,13 @@ def check_control(cfg: RecipeConfig) -> None:
                 f"{TRAINING_SEEDS - c.eval.episodes} (seeds above are training's)",
             )
         )
+    if c.action == "gumbel_softmax" and c.exploration.kind != "none":
+        problems.append(
+            (
+                "control.exploration.kind",
+                "must be 'none' with control.action: gumbel_softmax (its sample explores)",
+            )
+        )
     if c.replay.size < c.batch_size:
         problems.append(("control.replay.size", f"must be at least batch_size = {c.batch_size}"))
     if c.policy_obs == "local" and e.task not in LOCAL_OBS_TASKS:

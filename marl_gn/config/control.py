@@ -154,6 +154,12 @@ class ControlConfig:
     algorithm: Literal["ddpg", "maddpg", "gn_maddpg"] = "maddpg"
     """What agent i's critic sees: ``ddpg`` (o_i, a_i), ``maddpg`` (every o and a), ``gn_maddpg``
     (o_i, a_i, E_i)."""
+    action: Literal["tanh", "gumbel_softmax"] = "tanh"
+    """How the actor's output becomes an action: ``tanh``, a deterministic action mapped onto the
+    action box, explored with ``exploration`` noise; or ``gumbel_softmax`` (openai/maddpg on MPE),
+    a Gumbel-softmax sample over the 5 logits, drawn while collecting and in the losses, with
+    ``softmax(logits)`` in evaluation; it is its own exploration (``exploration.kind: none``) and
+    needs the mpe2 action box [0, 1]^5. ``actor_reg`` then weighs the logits, as openai's."""
     actor_update: Literal["own", "joint"] = "own"
     """Which actions agent i's policy loss ``-Q_i`` is evaluated at: ``own``, a_i from the current
     policy and every other agent's action replayed (openai/maddpg, whose details the paper

@@ -194,6 +194,7 @@ def build_algorithm(recipe: RecipeConfig, env) -> MultiAgentDDPG:
             share_params=cfg.share_params,
             embedding_dim=embedding.hidden_size if sees_e else 0,
             embedding_key=mkeys.GN_HIDDEN if after else mkeys.EMBEDDING,
+            action=cfg.action,
             **net,
         )
         actors[g] = TensorDictSequential(local, actor) if local is not None else actor

@@ -1,8 +1,15 @@
-"""Deterministic per-agent actors mapped to the action bounds, and the per-agent MLP they use.
+"""Per-agent actors mapped to the action bounds, and the per-agent MLP they use.
 
 The actor of agent ``i`` is :math:`\\mu_i(o_i)` or, when the policy sees the GN embedding,
-:math:`\\mu_i(o_i, E_i)`; its output goes through TorchRL's ``TanhDelta``, which maps
-:math:`\\tanh` onto the action box ``[low, high]`` (``[0, 1]^5`` for mpe2).
+:math:`\\mu_i(o_i, E_i)`. Two action forms (``control.action``):
+
+- ``tanh`` (default): TorchRL's ``TanhDelta`` maps :math:`\\tanh` onto the action box
+  ``[low, high]`` (``[0, 1]^5`` for mpe2); exploration adds noise to it;
+- ``gumbel_softmax`` (openai/maddpg): the network's 5 outputs are logits and the action is the
+  Gumbel-softmax sample :math:`\\mathrm{softmax}(u - \\log(-\\log \\epsilon))`,
+  :math:`\\epsilon \\sim U(0, 1)`, a soft one-hot vector, drawn while collecting and in the
+  losses (reparameterized, as openai's ``act_pd.sample()``); evaluation (deterministic) takes
+  :math:`\\mathrm{softmax}(u)`.
 
 Example:
     >>> import torch
@@ -25,6 +32,34 @@ from torchrl.modules import MLP, MultiAgentMLP, ProbabilisticActor, TanhDelta
 
 from marl_gn import keys
 from marl_gn.modules import keys as mkeys
+
+ACTION_FORMS = ("tanh", "gumbel_softmax")
+"""``control.action``: how the network's output becomes an action."""
+
+
+class GumbelSoftmax(nn.Module):
+    """Logits to a soft one-hot action: a Gumbel-softmax sample (temperature 1), or the softmax.
+
+    It samples under TorchRL's exploration types ``RANDOM`` and unset (collection, losses), as
+    TorchRL's noise modules act, and returns ``softmax(logits)`` under ``DETERMINISTIC``.
+
+    Example:
+        >>> from torchrl.envs.utils import ExplorationType, set_exploration_type
+        >>> logits = torch.zeros(2, 5)
+        >>> with set_exploration_type(ExplorationType.DETERMINISTIC):
+        ...     GumbelSoftmax()(logits)[0]
+        tensor([0.2000, 0.2000, 0.2000, 0.2000, 0.2000])
+        >>> torch.allclose(GumbelSoftmax()(logits).sum(-1), torch.ones(2))
+        True
+    """
+
+    def forward(self, logits: Tensor) -> Tensor:
+        from torchrl.envs.utils import ExplorationType, exploration_type
+
+        if exploration_type() == ExplorationType.DETERMINISTIC:
+            return logits.softmax(-1)
+        u = torch.rand_like(logits).clamp(1e-10, 1 - 1e-7)
+        return (logits - torch.log(-torch.log(u))).softmax(-1)
 
 
 class Concat(nn.Module):
@@ -98,6 +133,7 @@ def make_actor(
     embedding_dim: int = 0,
     embedding_key: str = mkeys.EMBEDDING,
     obs_key: str | None = None,
+    action: str = "tanh",
     num_cells: int = 64,
     depth: int = 2,
 ) -> TensorDictSequential:
@@ -116,6 +152,8 @@ def make_actor(
             actions, which cannot read ``E_t``: that needs its own action).
         obs_key (str, optional): The per-agent leaf the policy reads under ``group``; default
             ``"observation"`` (``"local_observation"`` for :class:`LocalObservation`).
+        action (str, default "tanh"): ``tanh`` or ``gumbel_softmax`` (:data:`ACTION_FORMS`);
+            ``gumbel_softmax`` needs the action box ``[0, 1]`` (mpe2).
         num_cells (int, default 64): Hidden width.
         depth (int, default 2): Hidden layers.
 
@@ -145,6 +183,18 @@ def make_actor(
         steps.append(TensorDictModule(Concat(), in_keys=in_keys, out_keys=[input_key]))
         obs_key = input_key
     steps.append(TensorDictModule(net, in_keys=[obs_key], out_keys=[param_key]))
+    if action not in ACTION_FORMS:
+        raise ValueError(f"action: unknown {action!r}; choose one of {ACTION_FORMS}")
+    if action == "gumbel_softmax":
+        if not (bool((low == 0).all()) and bool((high == 1).all())):
+            raise ValueError(
+                f"action: gumbel_softmax gives soft one-hot actions in [0, 1]; this action box "
+                f"is [{low.tolist()}, {high.tolist()}]"
+            )
+        out = keys.group_key(group, keys.ACTION)
+        return TensorDictSequential(
+            *steps, TensorDictModule(GumbelSoftmax(), in_keys=[param_key], out_keys=[out])
+        )
     head = ProbabilisticActor(
         TensorDictModule(nn.Identity(), in_keys=[param_key], out_keys=[param_key]),
         in_keys={"param": param_key},

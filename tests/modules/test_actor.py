@@ -77,3 +77,38 @@ def test_gaussian_sigma_anneals_to_its_end_value_and_is_saved():
 def test_unknown_kind_is_named():
     with pytest.raises(ValueError, match="unknown kind 'uniform'"):
         make_exploration("uniform", _spec(), G)
+
+
+def test_gumbel_softmax_actions_are_soft_one_hot_samples_and_softmax_in_evaluation():
+    from torchrl.data import Bounded
+    from torchrl.envs.utils import ExplorationType, set_exploration_type
+
+    spec = Bounded(torch.zeros(5), torch.ones(5), (5,))
+    actor = make_actor(
+        "agents",
+        obs_dim=6,
+        action_spec=spec,
+        n_agents=3,
+        share_params=True,
+        action="gumbel_softmax",
+    )
+    td = TensorDict({("agents", "observation"): torch.randn(64, 3, 6)}, [64])
+    a = actor(td.clone())["agents", "action"]
+    assert bool(((a >= 0) & (a <= 1)).all()) and torch.allclose(a.sum(-1), torch.ones(64, 3))
+    b = actor(td.clone())["agents", "action"]
+    assert not torch.equal(a, b)  # a fresh Gumbel sample each call
+    with set_exploration_type(ExplorationType.DETERMINISTIC):
+        out = actor(td.clone())
+    torch.testing.assert_close(out["agents", "action"], out["agents", "actor_param"].softmax(-1))
+    # reparameterized: the sample carries the gradient back to the network
+    actor(td.clone())["agents", "action"][..., 0].sum().backward()
+    assert all(p.grad is not None and p.grad.abs().sum() > 0 for p in actor.parameters())
+    with pytest.raises(ValueError, match="gumbel_softmax gives soft one-hot actions in"):
+        make_actor(
+            "agents",
+            obs_dim=6,
+            action_spec=Bounded(-torch.ones(2), torch.ones(2), (2,)),
+            n_agents=3,
+            share_params=True,
+            action="gumbel_softmax",
+        )
