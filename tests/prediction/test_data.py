@@ -38,3 +38,59 @@ def test_bad_policy_and_too_many_steps():
         make_data_policy("expert", env)
     with pytest.raises(ValueError, match="exceeds the episode length"):
         collect_trajectories(env, make_data_policy("random", env), num_steps=6)
+
+
+TINY_CONTROL = [
+    "env.num_envs=2",
+    "control.total_frames=100",
+    "control.frames_per_batch=50",
+    "control.warmup_frames=50",
+    "control.batch_size=32",
+    "control.replay.size=1000",
+    "control.network.num_cells=16",
+    "control.eval.episodes=2",
+    "logger.console=false",
+]
+
+
+def _trained(tmp_path, algorithm, *overrides):
+    from marl_gn.config import load_recipe
+    from marl_gn.control import train
+    from marl_gn.runs import create_run_dir
+
+    cfg = load_recipe(
+        "quickstart",
+        [*TINY_CONTROL, f"control.algorithm={algorithm}", f"run.dir={tmp_path / algorithm}"],
+        command="train",
+    )
+    run_dir = create_run_dir(cfg)
+    train(cfg, run_dir)
+    return run_dir
+
+
+def test_a_trained_control_policy_is_the_expert_of_the_data(tmp_path):
+    """predict.policy: checkpoint: the data's actions are the run's deterministic policy's."""
+    from marl_gn.control.policy import load_run_policy
+
+    run_dir = _trained(tmp_path, "maddpg")
+    env = make_env("simple_spread", num_agents=3, num_envs=2, max_steps=5, seed=0)
+    expert = make_data_policy("checkpoint", env, expert=run_dir)
+    data = collect_trajectories(env, expert)
+    reference = load_run_policy(run_dir).policy
+    env.set_seed(0)
+    td = env.reset()
+    with torch.no_grad():
+        first = reference(td)["agents", "action"]
+    torch.testing.assert_close(data.action[:, 0], first)
+    assert data.action.std() > 0  # not a constant
+    with pytest.raises(ValueError, match="acts for .* agents, not"):
+        make_data_policy("checkpoint", make_env("simple_spread", num_agents=4), expert=run_dir)
+    with pytest.raises(ValueError, match="needs a training run folder"):
+        make_data_policy("checkpoint", env)
+
+
+def test_an_expert_with_a_gn_embedding_is_refused(tmp_path):
+    run_dir = _trained(tmp_path, "gn_maddpg")
+    env = make_env("simple_spread", num_agents=3, num_envs=1, max_steps=5, seed=0)
+    with pytest.raises(ValueError, match="is a gn_maddpg run"):
+        make_data_policy("checkpoint", env, expert=run_dir)
