@@ -71,10 +71,12 @@ def resolve_recipe_path(recipe: str | Path, relative_to: Path | None = None) -> 
         RecipeError: when nothing is found; the message lists the available recipes.
     """
     name = str(recipe)
-    candidates = [Path(name), Path(name + ".yaml")]
-    if relative_to is not None:
-        candidates = [relative_to / c for c in candidates] + candidates
-    candidates += [d / c.name for d in recipe_dirs() for c in candidates[:2] if not c.parent.name]
+    given = [Path(name), Path(name + ".yaml")]
+    candidates = [relative_to / c for c in given] if relative_to is not None else []
+    candidates += given
+    # a bare name is also looked up in the recipe folders, from anywhere (a copied recipe may
+    # `extends: base`)
+    candidates += [d / c.name for d in recipe_dirs() for c in given if not c.parent.name]
     for path in candidates:
         if path.is_file():
             return path
@@ -82,9 +84,41 @@ def resolve_recipe_path(recipe: str | Path, relative_to: Path | None = None) -> 
     raise RecipeError(f"recipe not found (available: {allowed})", source=name)
 
 
+MAX_VALUES = 100_000
+"""The most values a recipe may hold once YAML aliases are expanded (a 2 KB file of nested
+aliases can otherwise stand for billions)."""
+
+
+def _expanded_size(data: Any, limit: int = MAX_VALUES) -> int:
+    """Number of values in ``data`` with every alias expanded, counted up to just past ``limit``."""
+    sizes: dict[int, int] = {}
+
+    def size(node: Any) -> int:
+        if not isinstance(node, dict | list):
+            return 1
+        if id(node) not in sizes:  # an alias is the same object: count its size once, use it often
+            sizes[id(node)] = 0  # a recursive alias counts as one
+            children = node.values() if isinstance(node, dict) else node
+            total = 1
+            for child in children:
+                total += size(child)
+                if total > limit:
+                    break
+            sizes[id(node)] = total
+        return sizes[id(node)]
+
+    return size(data)
+
+
 def _read_yaml(path: Path) -> dict[str, Any]:
     try:
-        data = parse_yaml(path.read_text())
+        data = parse_yaml(path.read_text(encoding="utf-8"))
+    except UnicodeDecodeError as err:
+        raise RecipeError(
+            f"not UTF-8 text (byte {err.start}): a recipe is a YAML text file", source=str(path)
+        ) from None
+    except OSError as err:
+        raise RecipeError(f"cannot read: {err.strerror}", source=str(path)) from None
     except yaml.YAMLError as err:
         mark = getattr(err, "problem_mark", None)
         where = f" at line {mark.line + 1}" if mark else ""
@@ -95,6 +129,10 @@ def _read_yaml(path: Path) -> dict[str, Any]:
     if not isinstance(data, dict):
         raise RecipeError(
             f"a recipe must be a mapping, got {type(data).__name__}", source=str(path)
+        )
+    if _expanded_size(data) > MAX_VALUES:
+        raise RecipeError(
+            f"its YAML aliases expand to more than {MAX_VALUES:,} values", source=str(path)
         )
     return data
 
@@ -118,6 +156,12 @@ def _load_chain(path: Path, origin: dict[str, str], seen: tuple[Path, ...]) -> d
     data = _read_yaml(path)
     merged: dict = {}
     bases = data.pop(EXTENDS, [])
+    if not isinstance(bases, str | list):
+        raise RecipeError(
+            f"expected a recipe name or a list of them, got {bases!r}",
+            source=str(path),
+            key=EXTENDS,
+        )
     for base in [bases] if isinstance(bases, str) else bases:
         if not isinstance(base, str):
             raise RecipeError(

@@ -154,3 +154,45 @@ def test_integers_and_strings_stay_what_they_are():
     from marl_gn.config.loader import parse_yaml
 
     assert parse_yaml("1000") == 1000 and parse_yaml("e5") == "e5" and parse_yaml("1e") == "1e"
+
+
+def test_a_recipe_copied_out_of_the_repository_still_extends_the_shipped_ones(tmp_path):
+    shipped = Path(__file__).resolve().parents[2] / "recipes" / "quickstart.yaml"
+    copy = write(tmp_path / "mine.yaml", shipped.read_text())  # `extends: base`
+    cfg = load_recipe(copy, ["seed=5"])
+    assert cfg.name == "mine" and cfg.seed == 5
+    assert cfg.control.algorithm == load_recipe("quickstart").control.algorithm
+    # a recipe beside it still wins over a shipped one of the same name
+    write(tmp_path / "base.yaml", "seed: 9\n")
+    assert load_recipe(copy).seed == 9
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("extends: 3\n", "extends: expected a recipe name or a list of them, got 3"),
+        ("extends: {a: 1}\n", "extends: expected a recipe name or a list of them"),
+    ],
+)
+def test_extends_of_another_type_is_a_recipe_error(tmp_path, text, message):
+    with pytest.raises(RecipeError, match=message):
+        load_recipe(write(tmp_path / "r.yaml", text))
+
+
+def test_a_recipe_that_is_not_utf8_text_is_a_recipe_error(tmp_path):
+    path = tmp_path / "r.yaml"
+    path.write_bytes(b"seed: 1\n\xff\xfe\n")
+    with pytest.raises(RecipeError, match=r"r.yaml: not UTF-8 text \(byte 8\)"):
+        load_recipe(path)
+
+
+def test_nested_yaml_aliases_are_refused_before_they_expand(tmp_path):
+    lines = ["a0: &a0 [1, 2, 3, 4, 5, 6, 7, 8, 9, 10]"]
+    lines += [f"a{i}: &a{i} [{', '.join([f'*a{i - 1}'] * 10)}]" for i in range(1, 9)]
+    text = "env:\n  task_kwargs:\n" + "".join(f"    {line}\n" for line in lines)
+    path = write(tmp_path / "lol.yaml", text)  # 1e9 values once expanded
+    assert path.stat().st_size < 2048
+    with pytest.raises(RecipeError, match="aliases expand to more than 100,000 values"):
+        load_recipe(path)  # counted on the shared nodes, never expanded
+    small = write(tmp_path / "ok.yaml", "env:\n  task_kwargs:\n    a: &a [1, 2]\n    b: *a\n")
+    assert load_recipe(small).env.task_kwargs == {"a": [1, 2], "b": [1, 2]}
