@@ -109,3 +109,13 @@ def test_make_train_runs_the_train_command_on_the_recipe():
     )
     assert out.returncode == 0, out.stderr
     assert "marl-gn train recipes/ddpg_spread.yaml" in out.stdout
+
+
+def test_overrides_may_follow_the_options():
+    from marl_gn.cli import build_parser
+
+    args = build_parser().parse_args(["train", "quickstart", "--no-progress", "seed=1", "a.b=2"])
+    assert args.recipe == "quickstart" and args.overrides == ["seed=1", "a.b=2"]
+    assert args.no_progress
+    args = build_parser().parse_args(["predict", "predict_state_gn", "seed=1"])
+    assert args.overrides == ["seed=1"]

@@ -15,31 +15,16 @@ from __future__ import annotations
 import argparse
 import sys
 
+from marl_gn.commands.common import IntermixedParser
+
 NAME = "sweep"
 HELP = "run a recipe over a grid of overrides and seeds (Hydra launchers) and summarize it"
 
 EXIT_FAILED = 1
 
 
-class _IntermixedParser(argparse.ArgumentParser):
-    """Lets ``KEY=V1,V2`` overrides stand before and after the options, as in
-    ``marl-gn sweep RECIPE --seeds 0-4 KEY=V1,V2``: a plain parser (Python < 3.13) takes the
-    positionals of the first run only, and calls the rest unrecognized."""
-
-    _parsing = False
-
-    def parse_known_args(self, args=None, namespace=None):
-        if self._parsing:  # parse_known_intermixed_args calls back here
-            return super().parse_known_args(args, namespace)
-        self._parsing = True
-        try:
-            return self.parse_known_intermixed_args(args, namespace)
-        finally:
-            self._parsing = False
-
-
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.__class__ = _IntermixedParser  # a subclass that changes parsing only
+    parser.__class__ = IntermixedParser  # a subclass that changes parsing only
     parser.add_argument(
         "recipe", nargs="?", help="recipe file, or a name from recipes/ (see `marl-gn recipes`)"
     )

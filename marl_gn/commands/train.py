@@ -14,6 +14,7 @@ import warnings
 from dataclasses import replace
 from pathlib import Path
 
+from marl_gn.commands.common import IntermixedParser
 from marl_gn.config import RecipeError, load_recipe
 
 NAME = "train"
@@ -24,6 +25,7 @@ EXIT_INTERRUPTED = 130
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.__class__ = IntermixedParser  # overrides may stand after the options too
     parser.add_argument(
         "recipe", nargs="?", help="recipe file, or a name from recipes/ (see `marl-gn recipes`)"
     )

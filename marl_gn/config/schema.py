@@ -29,9 +29,18 @@ def _check_device(value: str) -> str | None:
     return None
 
 
+MAX_NAME = 100
+"""The longest recipe name: it names a folder (file systems allow 255 bytes per name)."""
+
+
 def _check_name(value: str) -> str | None:
-    if not re.fullmatch(r"[A-Za-z0-9_.-]+", value):
-        return f"invalid name {value!r} (allowed: letters, digits, '_', '.', '-')"
+    if not re.fullmatch(r"[A-Za-z0-9_.-]+", value) or set(value) == {"."}:
+        return (
+            f"invalid name {value!r} (allowed: letters, digits, '_', '.', '-', not only dots: "
+            "it names the run's folder)"
+        )
+    if len(value) > MAX_NAME:
+        return f"a name of {len(value)} characters (allowed: at most {MAX_NAME})"
     return None
 
 

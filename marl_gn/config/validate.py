@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import math
 import types
 import typing
 from collections.abc import Callable, Mapping
@@ -102,6 +103,8 @@ def _convert(tp: Any, value: Any, key: str, source_of: SourceOf) -> Any:
         return out
     if tp is float:
         if isinstance(value, int | float) and not isinstance(value, bool):
+            if not math.isfinite(value):
+                raise _Mismatch(f"expected a finite number, got {value!r}", key)
             return float(value)
     elif tp in (int, str, bool):
         if isinstance(value, tp) and not (tp is int and isinstance(value, bool)):

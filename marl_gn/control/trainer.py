@@ -162,6 +162,13 @@ def build_training(cfg: RecipeConfig, run_dir: str | Path) -> Training:
     The order is fixed (each part draws from the seeded random streams as it is built).
     """
     c = cfg.control
+    if c.warmup_frames > c.total_frames:
+        log.warning(
+            "control.warmup_frames (%d) > control.total_frames (%d): this run collects and "
+            "evaluates but makes no update",
+            c.warmup_frames,
+            c.total_frames,
+        )
     setup_runtime(cfg)  # seed, deterministic, threads
     env = build_env(cfg, init_tracker=c.exploration.kind == "ou")
     algo = build_algorithm(cfg, env)

@@ -87,13 +87,13 @@ def stage_recipes(cfg: RecipeConfig, run_dir: str | Path) -> StageRecipes:
         expert_dir = run_dir / EXPERT_DIR
         expert = load_recipe(
             pre.expert,
-            [*pre.expert_overrides, *common, f"run.dir={expert_dir}"],
+            _last_wins(pre.expert_overrides, common, [f"run.dir={expert_dir}"]),
             command="train",
         )
         data = ["predict.policy=checkpoint", f"predict.expert={expert_dir}"]
     pretrain = load_recipe(
         pre.recipe,
-        [*pre.overrides, *common, *data, f"run.dir={run_dir / PRETRAIN_DIR}"],
+        _last_wins(pre.overrides, common, data, [f"run.dir={run_dir / PRETRAIN_DIR}"]),
         command="predict",
     )
     emb = replace(  # the control stage proper: the pretrained embedding, no stages of its own
@@ -103,6 +103,16 @@ def stage_recipes(cfg: RecipeConfig, run_dir: str | Path) -> StageRecipes:
     )
     control = replace(cfg, control=replace(cfg.control, embedding=emb))
     return StageRecipes(expert, pretrain, control)
+
+
+def _last_wins(*groups: list[str]) -> list[str]:
+    """The overrides of ``groups`` in order, a key given again replacing the earlier one (the
+    stage's seed, task and N are the run's, whatever the stage overrides say)."""
+    merged: dict[str, str] = {}
+    for group in groups:
+        for override in group:
+            merged[override.partition("=")[0].strip()] = override
+    return list(merged.values())
 
 
 def is_done(stage_dir: str | Path) -> bool:

@@ -139,7 +139,18 @@ def parse_grid(overrides: Sequence[str]) -> tuple[dict[str, tuple[str, ...]], tu
         elif not override.is_discrete_sweep():
             raise RecipeError("only lists of values, range() and choice() sweep", source=source)
         else:
-            grid[key] = tuple(override.sweep_string_iterator())
+            values = tuple(override.sweep_string_iterator())
+            if not values:
+                raise RecipeError("sweeps no value: the grid would have no point", source=source)
+            for value in values:  # each point's overrides name its run folder
+                if "/" in value or "\\" in value or value in (".", "..") or "\0" in value:
+                    raise RecipeError(
+                        f"the value {value!r} would make a run folder outside the sweep's "
+                        "(no '/', '\\', '.' or '..' in swept values)",
+                        source=source,
+                        key=key,
+                    )
+            grid[key] = values
     for a in grid:
         for b in grid:
             if b.startswith(a + "."):

@@ -196,3 +196,18 @@ def test_nested_yaml_aliases_are_refused_before_they_expand(tmp_path):
         load_recipe(path)  # counted on the shared nodes, never expanded
     small = write(tmp_path / "ok.yaml", "env:\n  task_kwargs:\n    a: &a [1, 2]\n    b: *a\n")
     assert load_recipe(small).env.task_kwargs == {"a": [1, 2], "b": [1, 2]}
+
+
+@pytest.mark.parametrize(
+    ("override", "message"),
+    [
+        ("name=..", "invalid name '..'"),
+        ("name=.", "invalid name '.'"),
+        ("name=" + "x" * 300, "a name of 300 characters"),
+        ("control.actor_lr=.inf", "control.actor_lr: expected a finite number, got inf"),
+        ("control.critic_lr=.nan", "control.critic_lr: expected a finite number, got nan"),
+    ],
+)
+def test_names_that_leave_their_folder_and_non_finite_numbers_are_refused(override, message):
+    with pytest.raises(RecipeError, match=message):
+        load_recipe({}, [override])

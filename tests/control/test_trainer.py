@@ -160,3 +160,13 @@ def test_a_frozen_gn_stays_as_loaded_and_a_finetuned_one_learns(tiny, tmp_path, 
     trained = load_checkpoint(tmp_path / "run" / CHECKPOINT_FILE)["algo"]
     same = [torch.equal(trained[f"embedding.model.{k}"], v) for k, v in saved.state_dict().items()]
     assert all(same) if not changes else not all(same)
+
+
+def test_a_warmup_longer_than_the_run_says_so(tiny, tmp_path, caplog):
+    import logging
+
+    cfg = tiny("control.total_frames=100", "control.warmup_frames=150")
+    with caplog.at_level(logging.WARNING, logger="marl_gn"):
+        result = train(cfg, tmp_path)
+    assert result.updates == 0
+    assert "makes no update" in caplog.text

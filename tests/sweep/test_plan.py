@@ -151,3 +151,17 @@ def test_default_folder_and_a_folder_that_holds_a_sweep(tmp_path):
     with pytest.raises(RecipeError, match="already holds a sweep"):
         run_sweep(plan, tmp_path)  # before Hydra starts: nothing else is written
     assert sorted(p.name for p in tmp_path.iterdir()) == [SWEEP_FILE]
+
+
+@pytest.mark.parametrize(
+    ("override", "message"),
+    [
+        ("logger.wandb.group=../../../x,y", "would make a run folder outside the sweep's"),
+        ("name=a/b,c", "would make a run folder outside the sweep's"),
+        ("seed_like=..,a", "would make a run folder outside the sweep's"),
+        ("env.num_agents=range(5,3)", "sweeps no value: the grid would have no point"),
+    ],
+)
+def test_sweep_values_that_escape_the_folder_or_sweep_nothing_are_refused(override, message):
+    with pytest.raises(RecipeError, match=message):
+        parse_grid([override])
