@@ -39,7 +39,7 @@ def final(run: Path, metric: str, frames: int | None) -> float | None:
 def cell(values: list[float], digits: int) -> str:
     if not values:
         return ""
-    mean, low, high = (float(x) for x in bootstrap_ci(np.asarray(values)[:, None], axis=0))
+    mean, low, high = (float(np.asarray(x).reshape(-1)[0]) for x in bootstrap_ci(values))
     return f"{mean:.{digits}f} [{low:.{digits}f}, {high:.{digits}f}]"
 
 
