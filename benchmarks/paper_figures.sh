@@ -52,10 +52,14 @@ fig6_pipeline() {  # the N = 3 comparison with the pretrained embeddings, 2 runs
     "threads=1" "logger.console=false")
   for seed in $SEEDS; do
     for algo in ddpg maddpg gn_maddpg; do
-      train "$dir/$algo/seed$seed" quickstart "control.algorithm=$algo" "seed=$seed" "${common[@]}" &
+      train "$dir/$algo/seed$seed" quickstart "control.algorithm=$algo" "seed=$seed" "${common[@]}" \
+        "control.embedding.lr=null" &
       (( $(jobs -rp | wc -l) < 2 )) || wait -n
     done
     train "$dir/gn_state/seed$seed" gn_maddpg_pretrained_state "seed=$seed" "${common[@]}" &
+    (( $(jobs -rp | wc -l) < 2 )) || wait -n
+    train "$dir/gn_maddpg_lr1e-3/seed$seed" quickstart "control.algorithm=gn_maddpg" "seed=$seed" \
+      "${common[@]}" "control.embedding.lr=0.001" &
     (( $(jobs -rp | wc -l) < 2 )) || wait -n
   done
   wait

@@ -11,7 +11,8 @@ control:
   algorithm: gn_maddpg
   share_params: true
   policy_sees_embedding: true
-  embedding: {mode: joint, hidden_size: 8}
+  # lr 1e-3 for the GN module: at the critics' 1e-2 it diverged on this machine (docs/results.md)
+  embedding: {mode: joint, hidden_size: 8, lr: 0.001}
   total_frames: 260000
   frames_per_batch: 200
   updates_per_batch: 8
