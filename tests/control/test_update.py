@@ -87,7 +87,8 @@ def test_actor_regularization_pulls_the_pre_tanh_outputs_towards_zero(built):
 
 
 @pytest.mark.parametrize(
-    ("setting", "expected"), [([], 0.01), (["control.embedding.lr=0.0005"], 5e-4)]
+    ("setting", "expected"),
+    [(["control.embedding.lr=null"], 0.01), (["control.embedding.lr=0.0005"], 5e-4)],
 )
 def test_the_gn_module_learns_at_its_own_rate_when_set(built, setting, expected):
     cfg, algo, _ = built("gn_maddpg", "control.critic_lr=0.01", *setting)
