@@ -23,9 +23,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     config = load_recipe(args.recipe, args.overrides, command="predict")
+    from marl_gn.commands.train import _create_run_dir
     from marl_gn.prediction.train import train_predictor
-    from marl_gn.runs import create_run_dir
+    from marl_gn.runs.lock import RunLock
 
-    run_dir = create_run_dir(config)
-    print("\n".join(train_predictor(config, run_dir).report()))
+    run_dir = _create_run_dir(config)
+    with RunLock(run_dir):
+        print("\n".join(train_predictor(config, run_dir).report()))
     return 0

@@ -42,30 +42,40 @@ def run(args: argparse.Namespace) -> int:
     warnings.filterwarnings(
         "ignore", message=".*torch.jit.script.* is deprecated"
     )  # torchrl import
-    from marl_gn.analysis.plots import plot_learning_curve
-    from marl_gn.control import CHECKPOINT_FILE, NonFiniteLossError
-    from marl_gn.pipeline import train_recipe
-    from marl_gn.runs import create_run_dir
+    from marl_gn.runs.lock import RunLock
+
+    cfg, run_dir = _recipe_and_run_dir(args)
+    with RunLock(run_dir):  # one process per run folder (released however this one ends)
+        if args.resume:
+            _create_run_dir(cfg, resume=True)
+        return _train(cfg, run_dir, args)
+
+
+def _recipe_and_run_dir(args: argparse.Namespace):
+    from marl_gn.control import CHECKPOINT_FILE
     from marl_gn.runs.run_dir import RECIPE_FILE
 
-    if args.resume:
-        run_dir = Path(args.resume)
-        extra = [args.recipe] if args.recipe else []
-        if not (run_dir / RECIPE_FILE).is_file():
-            raise RecipeError(
-                f"no checkpoint to resume in {run_dir} (no run there)", source="--resume"
-            )
-        cfg = load_recipe(run_dir / RECIPE_FILE, [*extra, *args.overrides], command="train")
-        staged = bool(cfg.control.embedding.pretrain.recipe)  # may stop before a checkpoint
-        if not staged and not (run_dir / CHECKPOINT_FILE).is_file():
-            raise RecipeError(f"no checkpoint to resume in {run_dir}", source="--resume")
-        cfg = replace(cfg, run=replace(cfg.run, dir=str(run_dir)))
-        create_run_dir(cfg, resume=True)
-    else:
+    if not args.resume:
         if not args.recipe:
             raise RecipeError("give a RECIPE, or --resume RUN_DIR", source="marl-gn train")
         cfg = load_recipe(args.recipe, args.overrides, command="train")  # before the run folder
-        run_dir = create_run_dir(cfg)
+        return cfg, _create_run_dir(cfg)
+    run_dir = Path(args.resume)
+    extra = [args.recipe] if args.recipe else []
+    if not (run_dir / RECIPE_FILE).is_file():
+        raise RecipeError(f"no checkpoint to resume in {run_dir} (no run there)", source="--resume")
+    cfg = load_recipe(run_dir / RECIPE_FILE, [*extra, *args.overrides], command="train")
+    staged = bool(cfg.control.embedding.pretrain.recipe)  # may stop before a checkpoint
+    if not staged and not (run_dir / CHECKPOINT_FILE).is_file():
+        raise RecipeError(f"no checkpoint to resume in {run_dir}", source="--resume")
+    return replace(cfg, run=replace(cfg.run, dir=str(run_dir))), run_dir
+
+
+def _train(cfg, run_dir: Path, args: argparse.Namespace) -> int:
+    from marl_gn.analysis.plots import plot_learning_curve
+    from marl_gn.control import CHECKPOINT_FILE, NonFiniteLossError
+    from marl_gn.pipeline import train_recipe
+
     try:
         result = train_recipe(cfg, run_dir, resume=bool(args.resume), progress=not args.no_progress)
     except NonFiniteLossError as err:
@@ -86,3 +96,13 @@ def run(args: argparse.Namespace) -> int:
         print(f"interrupted; continue with: marl-gn train --resume {run_dir}", file=sys.stderr)
         return EXIT_INTERRUPTED
     return 0
+
+
+def _create_run_dir(cfg, *, resume: bool = False):
+    """:func:`marl_gn.runs.create_run_dir`, its refusals as one-line errors."""
+    from marl_gn.runs import create_run_dir
+
+    try:
+        return create_run_dir(cfg, resume=resume)
+    except FileExistsError as err:
+        raise RecipeError(str(err), source="run.dir") from None

@@ -60,11 +60,18 @@ def create_run_dir(config: RecipeConfig, *, resume: bool = False) -> Path:
         The run folder.
 
     Raises:
-        FileExistsError: ``run.dir`` holds another run and ``resume`` is False.
+        FileExistsError: ``run.dir`` holds another run and ``resume`` is False, or files of a
+            run (``metrics.csv``, ``checkpoint.pt``) without its ``recipe.yaml``.
     """
     path = run_dir_for(config)
     if (path / RECIPE_FILE).exists() and not resume:
         raise FileExistsError(f"{path} already holds a run; choose another run.dir or resume it")
+    stray = [f for f in (METRICS_FILE, "checkpoint.pt") if (path / f).exists()]
+    if stray and not (path / RECIPE_FILE).exists():
+        raise FileExistsError(
+            f"{path} holds {', '.join(stray)} but no {RECIPE_FILE}: not a run to continue nor an "
+            "empty folder; choose another run.dir"
+        )
     path.mkdir(parents=True, exist_ok=True)
     if not resume:
         save_recipe(config, path / RECIPE_FILE)

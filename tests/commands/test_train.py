@@ -163,3 +163,47 @@ def test_a_non_finite_loss_says_which_checkpoint_is_left(
         assert f"the last good checkpoint is {tmp_path / 'run' / CHECKPOINT_FILE}" in err
     else:
         assert "no checkpoint was written before it" in err
+
+
+def test_a_run_folder_in_use_is_refused_and_free_again_when_its_process_ends(
+    tiny_overrides, tmp_path, marl_gn
+):
+    run_dir = tmp_path / "run"
+    args = [
+        "train",
+        "maddpg_spread",
+        *tiny_overrides,
+        "control.total_frames=100000",
+        "control.checkpoint.every_frames=100",
+        f"run.dir={run_dir}",
+        "--no-progress",
+    ]
+    proc = subprocess.Popen(
+        [*COMMAND, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
+    deadline = time.time() + 120
+    while time.time() < deadline and not (run_dir / CHECKPOINT_FILE).exists():
+        time.sleep(0.2)
+    second = marl_gn("train", "--resume", str(run_dir), "--no-progress")
+    assert second.returncode == 2
+    (line,) = [x for x in second.stderr.splitlines() if x.startswith("marl-gn:")]
+    assert f"is in use by process {proc.pid}" in line and "Traceback" not in second.stderr
+    again = marl_gn("train", "maddpg_spread", *tiny_overrides, f"run.dir={run_dir}")
+    assert again.returncode == 2 and "already holds a run" in again.stderr
+    proc.send_signal(signal.SIGINT)
+    proc.communicate(timeout=60)
+    assert proc.returncode == 130
+    resumed = marl_gn(
+        "train", "--resume", str(run_dir), "control.total_frames=300", "--no-progress"
+    )
+    assert resumed.returncode == 0, resumed.stderr
+
+
+def test_a_run_dir_with_run_files_but_no_recipe_is_refused(tiny_overrides, tmp_path, marl_gn):
+    run_dir = tmp_path / "stray"
+    run_dir.mkdir()
+    (run_dir / "metrics.csv").write_text("step,metric,value,wall_time\n")
+    out = marl_gn("train", "quickstart", *tiny_overrides, f"run.dir={run_dir}", "--no-progress")
+    assert out.returncode == 2 and "Traceback" not in out.stderr
+    assert "holds metrics.csv but no recipe.yaml" in out.stderr
+    assert sorted(p.name for p in run_dir.iterdir()) == ["metrics.csv"]  # left as it was
