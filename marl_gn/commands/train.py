@@ -15,7 +15,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from marl_gn.commands.common import IntermixedParser
-from marl_gn.config import RecipeError, load_recipe
+from marl_gn.config import RecipeError, check_resume, load_recipe
 
 NAME = "train"
 HELP = "train a control recipe (DDPG, MADDPG, GN-MADDPG); --resume RUN_DIR continues a run"
@@ -48,6 +48,8 @@ def run(args: argparse.Namespace) -> int:
     with RunLock(run_dir):  # one process per run folder (released however this one ends)
         if args.resume:
             _create_run_dir(cfg, resume=True)
+            if args.changes:
+                _record_changes(cfg, run_dir, args.changes)
         return _train(cfg, run_dir, args)
 
 
@@ -64,11 +66,32 @@ def _recipe_and_run_dir(args: argparse.Namespace):
     extra = [args.recipe] if args.recipe else []
     if not (run_dir / RECIPE_FILE).is_file():
         raise RecipeError(f"no checkpoint to resume in {run_dir} (no run there)", source="--resume")
+    saved = load_recipe(run_dir / RECIPE_FILE, command="train")
     cfg = load_recipe(run_dir / RECIPE_FILE, [*extra, *args.overrides], command="train")
+    args.changes = check_resume(saved, cfg)  # refuses what the checkpoint cannot honour
     staged = bool(cfg.control.embedding.pretrain.recipe)  # may stop before a checkpoint
     if not staged and not (run_dir / CHECKPOINT_FILE).is_file():
         raise RecipeError(f"no checkpoint to resume in {run_dir}", source="--resume")
     return replace(cfg, run=replace(cfg.run, dir=str(run_dir))), run_dir
+
+
+def _record_changes(cfg, run_dir: Path, changes) -> None:
+    """Write the resumed run's recipe, with a comment line per change and the frame it took."""
+    import torch
+
+    from marl_gn.config import save_recipe
+    from marl_gn.control import CHECKPOINT_FILE
+    from marl_gn.runs.run_dir import RECIPE_FILE
+
+    frame = 0
+    if (run_dir / CHECKPOINT_FILE).is_file():  # mmap: the counters without reading the buffer
+        state = torch.load(run_dir / CHECKPOINT_FILE, weights_only=True, mmap=True)
+        frame = int(state["counters"]["frames"])
+    path = run_dir / RECIPE_FILE
+    notes = [line for line in path.read_text().splitlines() if line.startswith("# resumed")]
+    notes += [f"# resumed at frame {frame}: {k}: {a!r} -> {b!r}" for k, a, b in changes]
+    save_recipe(cfg, path)
+    path.write_text("\n".join(notes) + "\n" + path.read_text())
 
 
 def _train(cfg, run_dir: Path, args: argparse.Namespace) -> int:

@@ -11,6 +11,8 @@ from marl_gn.config.checks import (
     check_control,
     check_predict,
     check_recipe,
+    check_resume,
+    recipe_changes,
     recipe_command,
 )
 from marl_gn.config.errors import RecipeError
@@ -38,9 +40,11 @@ __all__ = [
     "check_control",
     "check_predict",
     "check_recipe",
+    "check_resume",
     "field_docs",
     "from_dict",
     "load_recipe",
+    "recipe_changes",
     "recipe_command",
     "recipe_to_dict",
     "resolve_recipe_path",

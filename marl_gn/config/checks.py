@@ -23,7 +23,7 @@ env.num_envs * env.max_steps = 25 (every batch holds whole episodes), got 30
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Literal
+from typing import Any, Literal
 
 from marl_gn.config.errors import RecipeError
 from marl_gn.config.predict import PredictConfig
@@ -172,3 +172,69 @@ def check_recipe(cfg: RecipeConfig, command: Command | None = None) -> None:
     if command not in CHECKS:
         raise RecipeError(f"unknown command {command!r} (allowed: {', '.join(CHECKS)})")
     CHECKS[command](cfg)
+
+
+RESUMABLE = (
+    "control.total_frames",
+    "control.eval.",
+    "control.checkpoint.every_frames",
+    "control.log_every_frames",
+    "control.actor_lr",
+    "control.critic_lr",
+    "control.embedding.lr",
+    "control.embedding.pretrain.overrides",
+    "control.embedding.pretrain.expert_overrides",
+    "logger.",
+    "threads",
+)
+"""Settings a resumed run may change: how long it runs, what it evaluates and logs, its learning
+rates, and the overrides of stages not run yet. Everything else would change the model, the task
+or the data that the checkpoint holds."""
+
+
+def recipe_changes(before: RecipeConfig, after: RecipeConfig) -> list[tuple[str, Any, Any]]:
+    """``(dotted key, before, after)`` of every setting that differs, in schema order.
+
+    Example:
+        >>> from marl_gn.config import load_recipe
+        >>> recipe_changes(load_recipe({}), load_recipe({}, ["seed=3", "control.actor_lr=0.5"]))
+        [('seed', 0, 3), ('control.actor_lr', 0.01, 0.5)]
+    """
+    from marl_gn.config.loader import recipe_to_dict
+
+    def flat(data: dict, prefix: str = "") -> dict[str, Any]:
+        out: dict[str, Any] = {}
+        for key, value in data.items():
+            if isinstance(value, dict) and value and key != "task_kwargs":
+                out.update(flat(value, f"{prefix}{key}."))
+            else:
+                out[f"{prefix}{key}"] = value
+        return out
+
+    a, b = flat(recipe_to_dict(before)), flat(recipe_to_dict(after))
+    return [(k, a.get(k), b.get(k)) for k in dict.fromkeys([*a, *b]) if a.get(k) != b.get(k)]
+
+
+def check_resume(before: RecipeConfig, after: RecipeConfig) -> list[tuple[str, Any, Any]]:
+    """The changes of a resumed run's recipe, refusing those it cannot honour.
+
+    Returns:
+        The allowed changes (:data:`RESUMABLE`), to apply and record.
+
+    Raises:
+        RecipeError: Listing every change that would alter the model, the task or the data.
+    """
+    changes = recipe_changes(before, after)
+    refused = [c for c in changes if not any(_resumable(c[0], p) for p in RESUMABLE)]
+    if refused:
+        listed = ", ".join(f"{k} ({a!r} -> {b!r})" for k, a, b in refused)
+        raise RecipeError(
+            f"a resumed run cannot change {listed}: the checkpoint holds a model, task and data "
+            "made with the saved values; start a new run for these",
+            source="--resume",
+        )
+    return changes
+
+
+def _resumable(key: str, allowed: str) -> bool:
+    return key.startswith(allowed) if allowed.endswith(".") else key == allowed

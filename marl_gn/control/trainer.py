@@ -133,6 +133,10 @@ class Training:
         self.counters, self.wandb_id, rng = restore_training(
             self.checkpoint_path, algo=self.algo, optimizers=self.optimizers, buffer=self.buffer
         )
+        fresh = build_optimizers(self.cfg, self.algo)  # the recipe's rates, not the saved ones
+        for name, opt in self.optimizers.items():
+            for group, new in zip(opt.param_groups, fresh[name].param_groups, strict=True):
+                group["lr"] = new["lr"]
         log.info("resuming %s at frame %d", self.run_dir, self.counters["frames"])
         return rng
 

@@ -207,3 +207,43 @@ def test_a_run_dir_with_run_files_but_no_recipe_is_refused(tiny_overrides, tmp_p
     assert out.returncode == 2 and "Traceback" not in out.stderr
     assert "holds metrics.csv but no recipe.yaml" in out.stderr
     assert sorted(p.name for p in run_dir.iterdir()) == ["metrics.csv"]  # left as it was
+
+
+def test_resume_refuses_changes_it_cannot_honour_and_records_those_it_applies(
+    tiny_overrides, tmp_path, marl_gn
+):
+    run_dir = tmp_path / "run"
+    first = marl_gn(
+        "train", "maddpg_spread", *tiny_overrides, f"run.dir={run_dir}", "--no-progress"
+    )
+    assert first.returncode == 0, first.stderr
+    before = (run_dir / "recipe.yaml").read_text()
+    for bad, listed in [
+        (["env.num_agents=5"], "env.num_agents (3 -> 5)"),
+        (
+            ["seed=7", "control.replay.size=2000"],
+            "seed (0 -> 7), control.replay.size (1000 -> 2000)",
+        ),
+        (["control.algorithm=ddpg"], "control.algorithm ('maddpg' -> 'ddpg')"),
+    ]:
+        out = marl_gn("train", "--resume", str(run_dir), *bad, "--no-progress")
+        assert out.returncode == 2 and "Traceback" not in out.stderr
+        assert f"a resumed run cannot change {listed}" in out.stderr
+        assert (run_dir / "recipe.yaml").read_text() == before  # nothing written
+    out = marl_gn(
+        "train",
+        "--resume",
+        str(run_dir),
+        "control.total_frames=300",
+        "control.actor_lr=0.5",
+        "--no-progress",
+    )
+    assert out.returncode == 0, out.stderr
+    state = load_checkpoint(run_dir / CHECKPOINT_FILE)
+    assert state["counters"]["frames"] == 300
+    assert all(g["lr"] == 0.5 for g in state["optimizers"]["actor"]["param_groups"])
+    recipe = (run_dir / "recipe.yaml").read_text()
+    assert "# resumed at frame 200: control.actor_lr: 0.01 -> 0.5" in recipe
+    assert "# resumed at frame 200: control.total_frames: 200 -> 300" in recipe
+    cfg = load_recipe(run_dir / "recipe.yaml")
+    assert (cfg.control.total_frames, cfg.control.actor_lr) == (300, 0.5)
