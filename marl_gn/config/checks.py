@@ -22,6 +22,7 @@ env.num_envs * env.max_steps = 25 (every batch holds whole episodes), got 30
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from typing import Any, Literal
 
@@ -200,7 +201,6 @@ def recipe_changes(before: RecipeConfig, after: RecipeConfig) -> list[tuple[str,
         >>> recipe_changes(load_recipe({}), load_recipe({}, ["seed=3", "control.actor_lr=0.5"]))
         [('seed', 0, 3), ('control.actor_lr', 0.01, 0.5)]
     """
-    from marl_gn.config.loader import recipe_to_dict
 
     def flat(data: dict, prefix: str = "") -> dict[str, Any]:
         out: dict[str, Any] = {}
@@ -211,7 +211,7 @@ def recipe_changes(before: RecipeConfig, after: RecipeConfig) -> list[tuple[str,
                 out[f"{prefix}{key}"] = value
         return out
 
-    a, b = flat(recipe_to_dict(before)), flat(recipe_to_dict(after))
+    a, b = flat(dataclasses.asdict(before)), flat(dataclasses.asdict(after))
     return [(k, a.get(k), b.get(k)) for k in dict.fromkeys([*a, *b]) if a.get(k) != b.get(k)]
 
 
