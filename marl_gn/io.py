@@ -36,3 +36,27 @@ def atomic_save(obj: Any, path: str | Path) -> Path:
         Path(tmp).unlink(missing_ok=True)
         raise
     return path
+
+
+def remove_stale_temporaries(path: str | Path) -> list[Path]:
+    """Remove the temporary files that :func:`atomic_save` left for ``path`` when its process was
+    killed while writing (``.NAME.*.tmp`` beside it).
+
+    Call it only while no other process can be writing ``path`` (a ``marl-gn`` command holds the
+    run folder's lock).
+
+    Returns:
+        list of Path: The files removed.
+
+    Example:
+        >>> import tempfile
+        >>> with tempfile.TemporaryDirectory() as d:
+        ...     _ = (Path(d) / ".checkpoint.pt.abc123.tmp").write_bytes(b"torn")
+        ...     [p.name for p in remove_stale_temporaries(Path(d) / "checkpoint.pt")]
+        ['.checkpoint.pt.abc123.tmp']
+    """
+    path = Path(path)
+    stale = sorted(path.parent.glob(f".{path.name}.*.tmp")) if path.parent.is_dir() else []
+    for tmp in stale:
+        tmp.unlink(missing_ok=True)
+    return stale

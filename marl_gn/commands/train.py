@@ -9,6 +9,7 @@ and exits with code 130; ``--resume RUN_DIR`` continues the run and its metrics 
 from __future__ import annotations
 
 import argparse
+import logging
 import sys
 import warnings
 from dataclasses import replace
@@ -46,6 +47,11 @@ def run(args: argparse.Namespace) -> int:
 
     cfg, run_dir = _recipe_and_run_dir(args)
     with RunLock(run_dir):  # one process per run folder (released however this one ends)
+        from marl_gn.control import CHECKPOINT_FILE
+        from marl_gn.io import remove_stale_temporaries
+
+        for stale in remove_stale_temporaries(run_dir / CHECKPOINT_FILE):  # a killed write's
+            logging.getLogger("marl_gn").info("removed %s, left by a killed write", stale)
         if args.resume:
             _create_run_dir(cfg, resume=True)
             if args.changes:
