@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any, Literal
 
 from marl_gn.config.errors import RecipeError
@@ -90,6 +91,16 @@ def check_control(cfg: RecipeConfig) -> None:
                 "pretrains the embedding of gn_maddpg in mode frozen or finetune",
             )
         )
+    if emb.checkpoint and c.algorithm == "gn_maddpg" and emb.mode != "joint":
+        path = Path(emb.checkpoint)
+        if not path.is_file():
+            what = "is a folder" if path.is_dir() else "does not exist"
+            problems.append(
+                (
+                    "control.embedding.checkpoint",
+                    f"{path} {what}; give the predictor.pt that `marl-gn predict` wrote",
+                )
+            )
     if pre.recipe and emb.checkpoint:
         problems.append(
             ("control.embedding.checkpoint", "is written by the pretraining; set one of the two")
@@ -123,9 +134,19 @@ def check_control(cfg: RecipeConfig) -> None:
         )
     if c.policy_obs == "local" and c.local_obs.landmarks + c.local_obs.agents == 0:
         problems.append(("control.local_obs", "keeps no landmark and no teammate"))
+    if cfg.device.startswith("cuda") and not _cuda_available():
+        problems.append(
+            ("device", f"{cfg.device!r}, but CUDA is not available on this machine; use cpu")
+        )
     if problems:
         key, message = problems[0]
         raise RecipeError(message, source="recipe", key=key)
+
+
+def _cuda_available() -> bool:
+    import torch  # here, not at import: `marl-gn --help` loads no torch
+
+    return torch.cuda.is_available()
 
 
 def check_predict(cfg: RecipeConfig) -> None:

@@ -81,7 +81,13 @@ def load_predictor(
     Raises:
         ValueError: the file is not a predictor checkpoint, or names an unknown model.
     """
-    payload = torch.load(path, map_location=map_location, weights_only=True)
+    try:
+        payload = torch.load(path, map_location=map_location, weights_only=True)
+    except (OSError, RuntimeError, EOFError, ValueError) as err:  # truncated, random bytes
+        problem = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+        raise ValueError(f"{path} is not a readable checkpoint ({problem})") from None
+    except Exception as err:  # the unpickler's own errors (a file of another kind)
+        raise ValueError(f"{path} is not a readable checkpoint ({type(err).__name__})") from None
     if not isinstance(payload, dict) or payload.get("format") != FORMAT:
         raise ValueError(f"{path} is not a marl_gn predictor checkpoint (format {FORMAT})")
     model = build_model(payload["model_name"], payload["model_kwargs"])

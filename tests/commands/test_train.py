@@ -247,3 +247,29 @@ def test_resume_refuses_changes_it_cannot_honour_and_records_those_it_applies(
     assert "# resumed at frame 200: control.total_frames: 200 -> 300" in recipe
     cfg = load_recipe(run_dir / "recipe.yaml")
     assert (cfg.control.total_frames, cfg.control.actor_lr) == (300, 0.5)
+
+
+@pytest.mark.parametrize(
+    ("override", "message"),
+    [
+        ("device=cuda", "device: 'cuda', but CUDA is not available on this machine"),
+        ("control.embedding.checkpoint={missing}", "does not exist; give the predictor.pt"),
+        ("control.embedding.checkpoint={folder}", "is a folder; give the predictor.pt"),
+    ],
+)
+def test_an_unusable_device_or_embedding_file_is_one_line_and_leaves_no_run_folder(
+    tiny_overrides, tmp_path, marl_gn, override, message
+):
+    import torch
+
+    if override.startswith("device") and torch.cuda.is_available():
+        pytest.skip("this machine has CUDA")
+    root = tmp_path / "runs"
+    override = override.format(missing=tmp_path / "none.pt", folder=tmp_path)
+    frozen = [] if override.startswith("device") else ["control.embedding.mode=frozen"]
+    args = ["train", "quickstart", *tiny_overrides, *frozen, override]
+    out = marl_gn(*args, f"run.root={root}", "--no-progress")
+    assert out.returncode == 2 and "Traceback" not in out.stderr, out.stderr
+    (line,) = [x for x in out.stderr.splitlines() if x.startswith("marl-gn:")]
+    assert message in line
+    assert not root.exists()

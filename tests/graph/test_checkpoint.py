@@ -38,3 +38,11 @@ def test_every_model_class_rebuilds_by_name():
         assert isinstance(build_model(name, kwargs[name]), cls)
     with pytest.raises(ValueError, match=r"unknown model 'cnn' \(allowed: gn, in, mlp\)"):
         build_model("cnn", {})
+
+
+@pytest.mark.parametrize("content", [b"", b"\x00\x01random bytes" * 10, b"PK\x03\x04truncated"])
+def test_an_unreadable_file_is_a_value_error_naming_it(tmp_path, content):
+    path = tmp_path / "predictor.pt"
+    path.write_bytes(content)
+    with pytest.raises(ValueError, match=r"predictor.pt is not a readable checkpoint"):
+        load_predictor(path)
