@@ -19,20 +19,12 @@ def test_atomic_save_leaves_the_old_file_when_writing_fails(tmp_path):
 
 def test_a_resume_removes_the_temporary_file_of_a_killed_write(tmp_path, marl_gn):
     run_dir = tmp_path / "run"
-    tiny = [
-        "env.num_envs=2",
-        "control.total_frames=100",
-        "control.frames_per_batch=50",
-        "control.warmup_frames=50",
-        "control.batch_size=32",
-        "control.replay.size=1000",
-        "control.eval.episodes=2",
-        "logger.console=false",
-    ]
-    out = marl_gn("train", "maddpg_spread", *tiny, f"run.dir={run_dir}", "--no-progress")
+    from commandline import TINY
+
+    out = marl_gn("train", "maddpg_spread", *TINY, f"run.dir={run_dir}", "--no-progress")
     assert out.returncode == 0, out.stderr
     stale = run_dir / ".checkpoint.pt.k1ll3d.tmp"  # what a SIGKILL during atomic_save leaves
     stale.write_bytes(b"\0" * 1000)
-    out = marl_gn("train", "--resume", str(run_dir), "control.total_frames=150", "--no-progress")
+    out = marl_gn("train", "--resume", str(run_dir), "control.total_frames=250", "--no-progress")
     assert out.returncode == 0, out.stderr
     assert not stale.exists() and (run_dir / "checkpoint.pt").is_file()

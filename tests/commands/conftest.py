@@ -1,28 +1,8 @@
-"""Running ``marl-gn`` in a subprocess, and tiny overrides that make any recipe train in seconds."""
-
-import sys
-from pathlib import Path
+"""The tiny overrides that make any recipe train in seconds, as a fixture."""
 
 import pytest
 
-ROOT = Path(__file__).resolve().parents[2]
-SCRIPT = Path(sys.executable).with_name("marl-gn")
-COMMAND = [str(SCRIPT)] if SCRIPT.exists() else [sys.executable, "-m", "marl_gn.cli"]
-
-TINY = [
-    "env.num_envs=2",
-    "control.total_frames=200",
-    "control.frames_per_batch=50",
-    "control.warmup_frames=100",
-    "control.batch_size=32",
-    "control.replay.size=1000",
-    "control.network.num_cells=16",
-    "control.eval.every_frames=100",
-    "control.eval.episodes=2",
-    "control.checkpoint.every_frames=100",
-    "control.log_every_frames=50",
-    "logger.console=false",
-]
+from commandline import TINY
 
 
 @pytest.fixture

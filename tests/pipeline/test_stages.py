@@ -8,25 +8,13 @@ import pytest
 import torch
 import yaml
 
-from commandline import COMMAND
+from commandline import COMMAND, TINY
 from marl_gn.config import load_recipe
 from marl_gn.graph.checkpoint import load_predictor
 from marl_gn.pipeline import EXPERT_DIR, PRETRAIN_DIR, STAGE_FILE, stage_recipes
 from marl_gn.runs import read_metrics
 
-TINY_CONTROL = [
-    "env.num_envs=2",
-    "control.total_frames=200",
-    "control.frames_per_batch=50",
-    "control.warmup_frames=100",
-    "control.batch_size=32",
-    "control.replay.size=1000",
-    "control.network.num_cells=16",
-    "control.eval.every_frames=100",
-    "control.eval.episodes=2",
-    "control.checkpoint.every_frames=100",
-    "logger.console=false",
-]
+TINY_CONTROL = [o for o in TINY if not o.startswith("control.log_every_frames")]
 TINY_PREDICT = (
     "[predict.iterations=30,predict.eval_every=10,predict.eval_episodes=4,"
     "predict.episodes_per_refresh=4]"
