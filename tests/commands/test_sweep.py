@@ -86,14 +86,17 @@ def test_sweep_writes_one_run_per_point_and_seed_and_the_summary(marl_gn, tiny_o
 
 
 def test_a_failed_run_is_marked_and_the_others_kept_with_joblib(marl_gn, tiny_overrides, tmp_path):
+    # it exists (so the recipe passes the checks) but is torn: the job fails when it loads it
+    broken = tmp_path / "broken.pt"
+    broken.write_bytes(b"PK\x03\x04 torn")
     pytest.importorskip("hydra_plugins.hydra_joblib_launcher")
     sweep_dir = tmp_path / "sweep"
     out = marl_gn(
         "sweep",
         "quickstart",
         *tiny_overrides,
-        "control.embedding.mode=joint,frozen",  # frozen loads the (missing) checkpoint, and fails
-        f"control.embedding.checkpoint={tmp_path / 'missing.pt'}",
+        "control.embedding.mode=joint,frozen",  # frozen loads the (torn) checkpoint, and fails
+        f"control.embedding.checkpoint={broken}",
         "--seeds",
         "0",
         "--launcher",
@@ -107,9 +110,9 @@ def test_a_failed_run_is_marked_and_the_others_kept_with_joblib(marl_gn, tiny_ov
     assert out.returncode == 1, out.stderr
     failed = sweep_dir / "control.embedding.mode=frozen" / "seed0"
     assert f"1 of 2 runs not done: {failed}" in out.stderr
-    assert "seed=0: FAILED (FileNotFoundError" in out.stdout
+    assert "seed=0: FAILED (ValueError" in out.stdout
     job = yaml.safe_load((failed / "job.yaml").read_text())
-    assert job["status"] == "failed" and "missing.pt" in job["error"]
+    assert job["status"] == "failed" and "broken.pt is not a readable checkpoint" in job["error"]
     assert "Traceback" in (failed / "log.txt").read_text()
 
     rows = {r["control.embedding.mode"]: r for r in _read_csv(sweep_dir / "summary.csv")}
