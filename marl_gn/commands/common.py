@@ -33,3 +33,14 @@ def add_recipe_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "overrides", nargs="*", metavar="KEY=VALUE", help="dotted overrides, e.g. env.num_agents=10"
     )
+
+
+def create_run_dir_or_error(cfg, *, resume: bool = False):
+    """:func:`marl_gn.runs.create_run_dir`, its refusals as one-line errors."""
+    from marl_gn.config import RecipeError
+    from marl_gn.runs import create_run_dir
+
+    try:
+        return create_run_dir(cfg, resume=resume)
+    except FileExistsError as err:
+        raise RecipeError(str(err), source="run.dir") from None

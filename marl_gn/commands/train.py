@@ -15,7 +15,7 @@ import warnings
 from dataclasses import replace
 from pathlib import Path
 
-from marl_gn.commands.common import IntermixedParser
+from marl_gn.commands.common import IntermixedParser, create_run_dir_or_error
 from marl_gn.config import RecipeError, check_resume, load_recipe
 
 NAME = "train"
@@ -45,7 +45,7 @@ def run(args: argparse.Namespace) -> int:
     )  # torchrl import
     from marl_gn.runs.lock import RunLock
 
-    cfg, run_dir = _recipe_and_run_dir(args)
+    cfg, run_dir, changes = _recipe_and_run_dir(args)
     with RunLock(run_dir):  # one process per run folder (released however this one ends)
         from marl_gn.control import CHECKPOINT_FILE
         from marl_gn.io import remove_stale_temporaries
@@ -53,9 +53,9 @@ def run(args: argparse.Namespace) -> int:
         for stale in remove_stale_temporaries(run_dir / CHECKPOINT_FILE):  # a killed write's
             logging.getLogger("marl_gn").info("removed %s, left by a killed write", stale)
         if args.resume:
-            _create_run_dir(cfg, resume=True)
-            if args.changes:
-                _record_changes(cfg, run_dir, args.changes)
+            create_run_dir_or_error(cfg, resume=True)
+            if changes:
+                _record_changes(cfg, run_dir, changes)
         return _train(cfg, run_dir, args)
 
 
@@ -67,18 +67,18 @@ def _recipe_and_run_dir(args: argparse.Namespace):
         if not args.recipe:
             raise RecipeError("give a RECIPE, or --resume RUN_DIR", source="marl-gn train")
         cfg = load_recipe(args.recipe, args.overrides, command="train")  # before the run folder
-        return cfg, _create_run_dir(cfg)
+        return cfg, create_run_dir_or_error(cfg), []
     run_dir = Path(args.resume)
     extra = [args.recipe] if args.recipe else []
     if not (run_dir / RECIPE_FILE).is_file():
         raise RecipeError(f"no checkpoint to resume in {run_dir} (no run there)", source="--resume")
     saved = load_recipe(run_dir / RECIPE_FILE, command="train")
     cfg = load_recipe(run_dir / RECIPE_FILE, [*extra, *args.overrides], command="train")
-    args.changes = check_resume(saved, cfg)  # refuses what the checkpoint cannot honour
+    changes = check_resume(saved, cfg)  # refuses what the checkpoint cannot honour
     staged = bool(cfg.control.embedding.pretrain.recipe)  # may stop before a checkpoint
     if not staged and not (run_dir / CHECKPOINT_FILE).is_file():
         raise RecipeError(f"no checkpoint to resume in {run_dir}", source="--resume")
-    return replace(cfg, run=replace(cfg.run, dir=str(run_dir))), run_dir
+    return replace(cfg, run=replace(cfg.run, dir=str(run_dir))), run_dir, changes
 
 
 def _record_changes(cfg, run_dir: Path, changes) -> None:
@@ -125,13 +125,3 @@ def _train(cfg, run_dir: Path, args: argparse.Namespace) -> int:
         print(f"interrupted; continue with: marl-gn train --resume {run_dir}", file=sys.stderr)
         return EXIT_INTERRUPTED
     return 0
-
-
-def _create_run_dir(cfg, *, resume: bool = False):
-    """:func:`marl_gn.runs.create_run_dir`, its refusals as one-line errors."""
-    from marl_gn.runs import create_run_dir
-
-    try:
-        return create_run_dir(cfg, resume=resume)
-    except FileExistsError as err:
-        raise RecipeError(str(err), source="run.dir") from None
