@@ -1,8 +1,9 @@
 """The ``marl-gn`` command.
 
 Subcommands live in :mod:`marl_gn.commands`, one module each, and exist only once they work;
-``marl-gn --help`` lists them. Recipe errors print one line and exit with code 2 (add ``--debug``
-for the traceback).
+``marl-gn --help`` lists them. Expected failures (:mod:`marl_gn.errors`: a bad recipe or file,
+not enough disk or memory, a device that is not there, a path that cannot be written) print one
+line and exit with code 2 (add ``--debug`` for the traceback); ``docs/cli.md`` lists the exit codes.
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ from collections.abc import Sequence
 
 from marl_gn import __version__
 from marl_gn.commands import evaluate, plot, predict, recipes, show, sweep, train
-from marl_gn.config import RecipeError
+from marl_gn.errors import MarlGnError, os_error
 
 COMMANDS = (show, recipes, predict, train, evaluate, sweep, plot)
 """The subcommand modules, in the order ``marl-gn --help`` lists them."""
@@ -42,10 +43,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
-    except RecipeError as err:
-        if args.debug:
+    except (MarlGnError, OSError) as err:
+        error = err if isinstance(err, MarlGnError) else os_error(err)
+        if args.debug or error is None:  # an OSError that is not the machine's or the user's
             raise
-        print(f"marl-gn: error: {err}", file=sys.stderr)
+        print(f"marl-gn: error: {error}", file=sys.stderr)
         return EXIT_USAGE
     except KeyboardInterrupt:
         print("marl-gn: interrupted", file=sys.stderr)

@@ -9,6 +9,8 @@ from typing import Any
 
 import torch
 
+from marl_gn.errors import FileFormatError, MissingFileError, first_line
+
 
 def atomic_save(obj: Any, path: str | Path) -> Path:
     """``torch.save`` to a temporary file in the same folder, then rename: never a torn file.
@@ -60,3 +62,55 @@ def remove_stale_temporaries(path: str | Path) -> list[Path]:
     for tmp in stale:
         tmp.unlink(missing_ok=True)
     return stale
+
+
+def load_torch_file(
+    path: str | Path,
+    *,
+    what: str,
+    format: str,
+    map_location: str | torch.device = "cpu",
+    mmap: bool = False,
+) -> dict[str, Any]:
+    """``torch.load(weights_only=True)`` of a marl_gn file, every way it can be bad one error.
+
+    Args:
+        path (str | Path): The file.
+        what (str): What it holds, for the messages (``"a training checkpoint"``).
+        format (str): The ``"format"`` tag the file must carry (removed from the result).
+        map_location (str | torch.device, default "cpu"): Where tensors are loaded.
+        mmap (bool, default False): Map the file instead of reading it (tensors load lazily).
+
+    Returns:
+        dict: The saved dictionary, without its ``"format"`` entry.
+
+    Raises:
+        MissingFileError: No file at ``path`` (or a folder).
+        FileFormatError: An empty, truncated or foreign file, or one of another format.
+
+    Example:
+        >>> import tempfile
+        >>> with tempfile.TemporaryDirectory() as d:
+        ...     _ = Path(d, "x.pt").write_bytes(b"")
+        ...     load_torch_file(Path(d, "x.pt"), what="a checkpoint", format="f/1")
+        Traceback (most recent call last):
+        ...
+        marl_gn.errors.FileFormatError: ...x.pt: is empty, not a checkpoint
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise MissingFileError(path, what)
+    if path.stat().st_size == 0:
+        raise FileFormatError(path, f"is empty, not {what}")
+    try:
+        state = torch.load(path, map_location=map_location, weights_only=True, mmap=mmap)
+    except Exception as err:  # truncated, random bytes, a pickle of other objects
+        raise FileFormatError(
+            path, f"is not {what}: it does not load ({first_line(err)})"
+        ) from None
+    if not isinstance(state, dict) or state.get("format") != format:
+        found = state.get("format") if isinstance(state, dict) else type(state).__name__
+        raise FileFormatError(path, f"is not {what} (format {format}; this file: {found})")
+    state = dict(state)
+    state.pop("format")
+    return state

@@ -3,6 +3,14 @@
 from __future__ import annotations
 
 import argparse
+import logging
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+from marl_gn.errors import MarlGnError, os_error
+
+log = logging.getLogger("marl_gn")
 
 
 class IntermixedParser(argparse.ArgumentParser):
@@ -35,7 +43,7 @@ def add_recipe_arguments(parser: argparse.ArgumentParser) -> None:
     )
 
 
-def create_run_dir_or_error(cfg, *, resume: bool = False):
+def create_run_dir_or_error(cfg, *, resume: bool = False) -> Path:
     """:func:`marl_gn.runs.create_run_dir`, its refusals as one-line errors."""
     from marl_gn.config import RecipeError
     from marl_gn.runs import create_run_dir
@@ -44,3 +52,63 @@ def create_run_dir_or_error(cfg, *, resume: bool = False):
         return create_run_dir(cfg, resume=resume)
     except FileExistsError as err:
         raise RecipeError(str(err), source="run.dir") from None
+    except OSError as err:
+        error = os_error(err, "cannot create the run folder")
+        if error is None:
+            raise
+        source = "run.dir" if cfg.run.dir is not None else "run.root"
+        raise RecipeError(str(error), source=source) from None
+
+
+@contextmanager
+def new_run(cfg) -> Iterator[Path]:
+    """Create the run folder of ``cfg`` and hold its lock for the ``with`` block; a run that ends
+    in an expected error (or Ctrl-C) before it wrote any result leaves no folder behind.
+
+    Unexpected errors keep the folder, with their traceback in its ``log.txt``.
+    """
+    from marl_gn.runs.run_dir import first_missing
+
+    created = first_missing(cfg.run.dir or Path(cfg.run.root) / cfg.name)  # before it exists
+    run_dir = create_run_dir_or_error(cfg)
+    if cfg.run.dir is None and created is None:  # <run.root>/<name> was there: the timestamp
+        created = run_dir
+    with run_in(run_dir, created=created, new=True):
+        yield run_dir
+
+
+@contextmanager
+def run_in(run_dir: Path, *, created: Path | None = None, new: bool = False) -> Iterator[Path]:
+    """Hold the lock of ``run_dir`` for the ``with`` block (refused when another process holds
+    it); an error is logged to the run's ``log.txt`` with its traceback when it is unexpected,
+    and a ``new`` run that has no result when it fails is removed
+    (:func:`marl_gn.runs.run_dir.remove_unstarted_run`)."""
+    from marl_gn.runs.lock import RunInUseError, RunLock
+    from marl_gn.runs.run_dir import remove_unstarted_run
+
+    try:
+        with RunLock(run_dir):
+            yield run_dir
+    except RunInUseError:
+        raise
+    except (MarlGnError, KeyboardInterrupt):
+        if new and remove_unstarted_run(run_dir, created):
+            log.debug("removed %s: the run never started", run_dir)
+        raise
+    except Exception as err:
+        if new and isinstance(err, OSError) and os_error(err) is not None:
+            remove_unstarted_run(run_dir, created)
+        else:
+            log_to_files("unexpected error, the run folder is kept", err)
+        raise
+
+
+def log_to_files(message: str, err: BaseException) -> None:
+    """Write ``message`` and ``err``'s traceback to the ``marl_gn`` log's files only (the
+    command prints the traceback on stderr itself)."""
+    record = log.makeRecord(
+        log.name, logging.ERROR, __file__, 0, message, None, (type(err), err, err.__traceback__)
+    )
+    for handler in log.handlers:
+        if isinstance(handler, logging.FileHandler):
+            handler.handle(record)

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import argparse
 
-from marl_gn.commands.common import add_recipe_arguments, create_run_dir_or_error
+from marl_gn.commands.common import add_recipe_arguments, new_run
 from marl_gn.config import load_recipe
 
 NAME = "predict"
@@ -24,9 +24,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     config = load_recipe(args.recipe, args.overrides, command="predict")
     from marl_gn.prediction.train import train_predictor
-    from marl_gn.runs.lock import RunLock
 
-    run_dir = create_run_dir_or_error(config)
-    with RunLock(run_dir):
+    with new_run(config) as run_dir:
         print("\n".join(train_predictor(config, run_dir).report()))
     return 0

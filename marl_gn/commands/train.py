@@ -15,7 +15,7 @@ import warnings
 from dataclasses import replace
 from pathlib import Path
 
-from marl_gn.commands.common import IntermixedParser, create_run_dir_or_error
+from marl_gn.commands.common import IntermixedParser, create_run_dir_or_error, new_run, run_in
 from marl_gn.config import RecipeError, check_resume, load_recipe
 
 NAME = "train"
@@ -43,31 +43,34 @@ def run(args: argparse.Namespace) -> int:
     warnings.filterwarnings(
         "ignore", message=".*torch.jit.script.* is deprecated"
     )  # torchrl import
-    from marl_gn.runs.lock import RunLock
-
-    cfg, run_dir, changes = _recipe_and_run_dir(args)
-    with RunLock(run_dir):  # one process per run folder (released however this one ends)
-        from marl_gn.control import CHECKPOINT_FILE
-        from marl_gn.io import remove_stale_temporaries
-
-        for stale in remove_stale_temporaries(run_dir / CHECKPOINT_FILE):  # a killed write's
-            logging.getLogger("marl_gn").info("removed %s, left by a killed write", stale)
-        if args.resume:
-            create_run_dir_or_error(cfg, resume=True)
-            if changes:
-                _record_changes(cfg, run_dir, changes)
-        return _train(cfg, run_dir, args)
-
-
-def _recipe_and_run_dir(args: argparse.Namespace):
-    from marl_gn.control import CHECKPOINT_FILE
-    from marl_gn.runs.run_dir import RECIPE_FILE
-
     if not args.resume:
         if not args.recipe:
             raise RecipeError("give a RECIPE, or --resume RUN_DIR", source="marl-gn train")
         cfg = load_recipe(args.recipe, args.overrides, command="train")  # before the run folder
-        return cfg, create_run_dir_or_error(cfg), []
+        with new_run(cfg) as run_dir:
+            _remove_stale_temporaries(run_dir)
+            return _train(cfg, run_dir, args)
+    cfg, run_dir, changes = _resumed_recipe(args)
+    with run_in(run_dir):  # one process per run folder (released however this one ends)
+        _remove_stale_temporaries(run_dir)
+        create_run_dir_or_error(cfg, resume=True)
+        if changes:
+            _record_changes(cfg, run_dir, changes)
+        return _train(cfg, run_dir, args)
+
+
+def _remove_stale_temporaries(run_dir: Path) -> None:
+    from marl_gn.control import CHECKPOINT_FILE
+    from marl_gn.io import remove_stale_temporaries
+
+    for stale in remove_stale_temporaries(run_dir / CHECKPOINT_FILE):  # a killed write's
+        logging.getLogger("marl_gn").info("removed %s, left by a killed write", stale)
+
+
+def _resumed_recipe(args: argparse.Namespace):
+    from marl_gn.control import CHECKPOINT_FILE
+    from marl_gn.runs.run_dir import RECIPE_FILE
+
     run_dir = Path(args.resume)
     extra = [args.recipe] if args.recipe else []
     if not (run_dir / RECIPE_FILE).is_file():
@@ -83,16 +86,13 @@ def _recipe_and_run_dir(args: argparse.Namespace):
 
 def _record_changes(cfg, run_dir: Path, changes) -> None:
     """Write the resumed run's recipe, with a comment line per change and the frame it took."""
-    import torch
-
     from marl_gn.config import save_recipe
-    from marl_gn.control import CHECKPOINT_FILE
+    from marl_gn.control import CHECKPOINT_FILE, load_checkpoint
     from marl_gn.runs.run_dir import RECIPE_FILE
 
     frame = 0
     if (run_dir / CHECKPOINT_FILE).is_file():  # mmap: the counters without reading the buffer
-        state = torch.load(run_dir / CHECKPOINT_FILE, weights_only=True, mmap=True)
-        frame = int(state["counters"]["frames"])
+        frame = int(load_checkpoint(run_dir / CHECKPOINT_FILE, mmap=True)["counters"]["frames"])
     path = run_dir / RECIPE_FILE
     notes = [line for line in path.read_text().splitlines() if line.startswith("# resumed")]
     notes += [f"# resumed at frame {frame}: {k}: {a!r} -> {b!r}" for k, a, b in changes]

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+from marl_gn.errors import MarlGnError
 
-class RecipeError(ValueError):
+
+class RecipeError(MarlGnError, ValueError):
     """A recipe (YAML file or command-line override) is invalid.
 
     The message is a single line naming where the problem is (``source``), which setting

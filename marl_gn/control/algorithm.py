@@ -89,6 +89,16 @@ class MultiAgentDDPG(nn.Module):
         else:
             self.collector_policy = TensorDictSequential(self.policy, *explorations.values())
 
+    def replay_exclude(self) -> list[tuple[str, ...]]:
+        """Keys of a collected step that the replay buffer does not store: what the update
+        recomputes (the policy's outputs other than the action and the next hidden graph) and
+        what it never reads (episode returns, task metrics)."""
+        out = [k for k in self.collector_policy.out_keys if k[0] != keys.NEXT]
+        derived = [k for k in out if k[-1] != keys.ACTION]
+        for g in self.groups:
+            derived += [(g, keys.EPISODE_REWARD), (keys.NEXT, g, keys.EPISODE_REWARD)]
+        return [*derived, (keys.METRICS,), (keys.NEXT, keys.METRICS)]
+
     def embedding_parameters(self) -> list[nn.Parameter]:
         """Trainable parameters of the GN embedding (empty without one, or when frozen)."""
         if self.embedding is None:

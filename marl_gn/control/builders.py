@@ -10,7 +10,7 @@ import torch
 from torchrl.data import LazyTensorStorage, PrioritizedSampler, TensorDictReplayBuffer
 from torchrl.envs import Compose, InitTracker, TransformedEnv
 
-from marl_gn.config import RecipeConfig
+from marl_gn.config import RecipeConfig, RecipeError
 from marl_gn.control.algorithm import MultiAgentDDPG
 from marl_gn.envs import make_env
 from marl_gn.modules import gn_hidden_primer
@@ -37,18 +37,25 @@ def build_env(
 
     Returns:
         TransformedEnv: The environment.
+
+    Raises:
+        RecipeError: The simulator refuses a setting (a size for a task of fixed size, an
+            argument of ``env.task_kwargs`` it does not take).
     """
     e = cfg.env
-    env = make_env(
-        e.task,
-        num_agents=e.num_agents if num_agents is None else num_agents,
-        backend=e.backend,
-        num_envs=e.num_envs if num_envs is None else num_envs,
-        max_steps=e.max_steps,
-        seed=cfg.seed if seed is None else seed,
-        device=cfg.device,
-        **e.task_kwargs,
-    )
+    try:
+        env = make_env(
+            e.task,
+            num_agents=e.num_agents if num_agents is None else num_agents,
+            backend=e.backend,
+            num_envs=e.num_envs if num_envs is None else num_envs,
+            max_steps=e.max_steps,
+            seed=cfg.seed if seed is None else seed,
+            device=cfg.device,
+            **e.task_kwargs,
+        )
+    except ValueError as err:  # a size or task argument the simulator refuses
+        raise RecipeError(str(err), source="env") from None
     transforms = []
     if init_tracker:
         transforms.append(InitTracker())

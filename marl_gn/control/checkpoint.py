@@ -26,9 +26,11 @@ from typing import Any
 
 import numpy as np
 import torch
+from tensordict import TensorDict
 from torchrl.data import PrioritizedSampler, TensorDictReplayBuffer
 
-from marl_gn.io import atomic_save
+from marl_gn.errors import FileFormatError, first_line
+from marl_gn.io import atomic_save, load_torch_file
 
 FORMAT = "marl_gn.train/1"
 CHECKPOINT_FILE = "checkpoint.pt"
@@ -40,21 +42,19 @@ def save_checkpoint(path: str | Path, state: dict[str, Any]) -> Path:
     return atomic_save({"format": FORMAT, **state}, path)
 
 
-def load_checkpoint(path: str | Path) -> dict[str, Any]:
+def load_checkpoint(path: str | Path, *, mmap: bool = False) -> dict[str, Any]:
     """Read a training checkpoint with ``torch.load(weights_only=True)``.
 
+    Args:
+        path (str | Path): The file (``RUN_DIR/checkpoint.pt``).
+        mmap (bool, default False): Map the file (read the counters without the buffer).
+
     Raises:
-        FileNotFoundError: No checkpoint at ``path``.
-        ValueError: The file is not a ``marl_gn`` training checkpoint.
+        MissingFileError: No checkpoint at ``path`` (a ``FileNotFoundError``).
+        FileFormatError: The file is empty, truncated or not a ``marl_gn`` training checkpoint
+            (a ``ValueError``).
     """
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"no training checkpoint at {path}")
-    state = torch.load(path, map_location="cpu", weights_only=True)
-    if not isinstance(state, dict) or state.get("format") != FORMAT:
-        raise ValueError(f"{path} is not a marl_gn training checkpoint (format {FORMAT})")
-    state.pop("format")
-    return state
+    return load_torch_file(path, what="a marl_gn training checkpoint", format=FORMAT, mmap=mmap)
 
 
 def rng_state() -> dict[str, Any]:
@@ -85,11 +85,19 @@ def set_rng_state(state: dict[str, Any]) -> None:
 
 
 def buffer_state(buffer: TensorDictReplayBuffer) -> dict[str, Any]:
-    """The replay buffer's ``state_dict`` with prioritized-sampler trees as plain tensors."""
+    """The replay buffer's ``state_dict``, with only its filled rows and with prioritized-sampler
+    trees as plain tensors.
+
+    TorchRL's ``state_dict`` holds the whole pre-allocated storage (``control.replay.size`` rows
+    from the first write on); a buffer that is not full yet keeps its ``len(buffer)`` rows only,
+    as ``{"rows": nested dict of tensors, "len": n}`` in place of the storage's state.
+    """
     state = buffer.state_dict()
+    n, storage = len(buffer), buffer.storage
+    if 0 < n < storage.max_size:
+        state["_storage"] = {"rows": storage[:n].clone().to_dict(), "len": n}  # not views
     sampler = buffer.sampler
     if isinstance(sampler, PrioritizedSampler):
-        n = len(buffer)
         state["_sampler"] = dict(state["_sampler"])
         for name in _TREES:
             state["_sampler"][name] = torch.as_tensor(
@@ -100,6 +108,11 @@ def buffer_state(buffer: TensorDictReplayBuffer) -> dict[str, Any]:
 
 def load_buffer_state(buffer: TensorDictReplayBuffer, state: dict[str, Any]) -> None:
     """Restore what :func:`buffer_state` returned into a buffer built the same way."""
+    if "rows" in state["_storage"]:  # the filled rows: written into a storage of full size
+        n = state["_storage"]["len"]
+        rows = TensorDict(state["_storage"]["rows"], batch_size=[n])
+        buffer.storage.set(torch.arange(n), rows.to(buffer.storage.device))
+        state = {**state, "_storage": buffer.storage.state_dict()}
     sampler = buffer.sampler
     trees = {}
     if isinstance(sampler, PrioritizedSampler):
@@ -163,12 +176,18 @@ def restore_training(
         ``(counters, wandb_id, rng)``.
 
     Raises:
-        FileNotFoundError, ValueError: As :func:`load_checkpoint`.
+        MissingFileError, FileFormatError: As :func:`load_checkpoint`; also a checkpoint whose
+            contents do not fit the objects built from the recipe.
     """
     state = load_checkpoint(path)
-    algo.load_state_dict(state["algo"])
-    for name, opt in optimizers.items():
-        opt.load_state_dict(state["optimizers"][name])
-    if state["buffer"] is not None:
-        load_buffer_state(buffer, state["buffer"])
-    return state["counters"], state["wandb_id"], state["rng"]
+    try:
+        algo.load_state_dict(state["algo"])
+        for name, opt in optimizers.items():
+            opt.load_state_dict(state["optimizers"][name])
+        if state["buffer"] is not None:
+            load_buffer_state(buffer, state["buffer"])
+        return state["counters"], state["wandb_id"], state["rng"]
+    except (KeyError, TypeError, ValueError, RuntimeError) as err:  # another run's, or damaged
+        raise FileFormatError(
+            path, f"does not fit the run's recipe.yaml ({first_line(err)})"
+        ) from None

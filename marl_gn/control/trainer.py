@@ -304,7 +304,7 @@ def _learn(run: Training, batch: TensorDictBase, started: float) -> dict[str, fl
     c, algo, t0 = run.cfg.control, run.algo, time.perf_counter()
     frames = run.counters["frames"] = run.counters["frames"] + batch.numel()
     run.counters["batches"] += 1
-    run.buffer.extend(batch.reshape(-1).exclude("collector"))
+    run.buffer.extend(batch.reshape(-1).exclude("collector", *algo.replay_exclude()))
     algo.step_exploration()
     metrics: dict[str, float] = {}
     if frames >= c.warmup_frames and len(run.buffer) >= c.batch_size:

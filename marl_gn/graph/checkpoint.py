@@ -23,7 +23,8 @@ from torch import nn
 from marl_gn.graph.block import InteractionNetwork
 from marl_gn.graph.mlp import MLPModel
 from marl_gn.graph.module import GNModule
-from marl_gn.io import atomic_save
+from marl_gn.errors import FileFormatError, first_line
+from marl_gn.io import atomic_save, load_torch_file
 
 FORMAT = "marl_gn.predictor/1"
 
@@ -79,19 +80,18 @@ def load_predictor(
         ``model_kwargs`` and ``meta``.
 
     Raises:
-        ValueError: the file is not a predictor checkpoint, or names an unknown model.
+        MissingFileError: No file at ``path`` (a ``FileNotFoundError``).
+        FileFormatError: The file is empty, truncated, not a predictor checkpoint, names an
+            unknown model or holds weights that do not fit it (a ``ValueError``).
     """
+    payload = load_torch_file(
+        path, what="a marl_gn predictor checkpoint", format=FORMAT, map_location=map_location
+    )
     try:
-        payload = torch.load(path, map_location=map_location, weights_only=True)
-    except (OSError, RuntimeError, EOFError, ValueError) as err:  # truncated, random bytes
-        problem = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
-        raise ValueError(f"{path} is not a readable checkpoint ({problem})") from None
-    except Exception as err:  # the unpickler's own errors (a file of another kind)
-        raise ValueError(f"{path} is not a readable checkpoint ({type(err).__name__})") from None
-    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
-        raise ValueError(f"{path} is not a marl_gn predictor checkpoint (format {FORMAT})")
-    model = build_model(payload["model_name"], payload["model_kwargs"])
-    model.load_state_dict(payload["state_dict"])
+        model = build_model(payload["model_name"], payload["model_kwargs"])
+        model.load_state_dict(payload["state_dict"])
+    except (KeyError, TypeError, ValueError, RuntimeError) as err:
+        raise FileFormatError(path, f"does not hold a usable model ({first_line(err)})") from None
     model.eval()
     info = {k: payload[k] for k in ("model_name", "model_kwargs", "meta")}
     return model, info

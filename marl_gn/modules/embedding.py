@@ -52,6 +52,7 @@ from torchrl.envs import TensorDictPrimer
 
 from marl_gn import keys
 from marl_gn.graph import GNModule
+from marl_gn.errors import FileFormatError
 from marl_gn.graph.checkpoint import load_predictor
 from marl_gn.modules import keys as mkeys
 
@@ -200,7 +201,9 @@ def build_gn_model(
         GNModule: In train mode, with ``requires_grad`` off in ``frozen`` mode.
 
     Raises:
-        ValueError: Unknown mode, a missing checkpoint, or a checkpoint of another model.
+        ValueError: Unknown mode, or no checkpoint for ``frozen``/``finetune``.
+        MissingFileError, FileFormatError: The checkpoint is not there, does not load, or holds
+            another model (:func:`~marl_gn.graph.load_predictor`).
     """
     if mode not in EMBEDDING_MODES:
         raise ValueError(f"embedding.mode: unknown mode {mode!r}; choose one of {EMBEDDING_MODES}")
@@ -227,11 +230,12 @@ def build_gn_model(
         or model.in_features not in sizes.values()
         or model.core.edge_in_features
     ):
-        raise ValueError(
-            f"embedding.checkpoint: {checkpoint} holds a {info['model_name']!r} model with "
-            f"kwargs {info['model_kwargs']}; the embedding needs a 'gn' model on node states "
+        raise FileFormatError(
+            checkpoint,
+            f"holds a {info['model_name']!r} model with kwargs {info['model_kwargs']}; "
+            f"control.embedding.checkpoint needs a 'gn' model on node states "
             f"({keys.NODE_STATE_DIM} numbers) or on node states and actions "
-            f"({keys.NODE_STATE_DIM} + {action_dim}), without edge features"
+            f"({keys.NODE_STATE_DIM} + {action_dim}), without edge features",
         )
     model.train()
     model.requires_grad_(mode == "finetune")

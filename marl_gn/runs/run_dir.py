@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+import shutil
 import sys
 from datetime import datetime
 from pathlib import Path
@@ -78,6 +79,56 @@ def create_run_dir(config: RecipeConfig, *, resume: bool = False) -> Path:
     setup_logging(path / LOG_FILE)
     log.info("run folder: %s", path)
     return path
+
+
+def first_missing(path: str | Path) -> Path | None:
+    """The outermost folder of ``path`` (itself included) that does not exist yet: what creating
+    ``path`` will create. ``None`` when ``path`` exists."""
+    path = Path(path).absolute()
+    missing = None
+    while not path.exists():
+        missing, path = path, path.parent
+    return missing
+
+
+def run_has_results(path: str | Path) -> bool:
+    """Whether the run in ``path`` produced something to keep: a ``.pt`` file (checkpoint,
+    predictor) or a row of ``metrics.csv``, in the folder or a stage's folder below it."""
+    path = Path(path)
+    if any(path.rglob("*.pt")):
+        return True
+    for metrics in path.rglob(METRICS_FILE):
+        with open(metrics, "rb") as f:
+            if sum(1 for _ in f) > 1:  # a header and at least one row
+                return True
+    return False
+
+
+def remove_unstarted_run(path: str | Path, created: Path | None) -> bool:
+    """Remove what a run that never started left: the whole folder when this process created it
+    (``created``, from :func:`first_missing` before :func:`create_run_dir`), else only the files
+    :func:`create_run_dir` writes. Nothing is removed when the run has results.
+
+    Returns:
+        bool: Whether something was removed.
+    """
+    path = Path(path)
+    if not path.is_dir() or run_has_results(path):
+        return False
+    setup_logging(None)  # close log.txt
+    if created is None:  # the folder was there before (an empty run.dir): leave it as it was
+        for name in (RECIPE_FILE, LOG_FILE, ".lock"):
+            (path / name).unlink(missing_ok=True)
+        return True
+    shutil.rmtree(path, ignore_errors=True)
+    parent = path.absolute().parent  # folders made on the way (<run.root>/<name>), when empty
+    while parent == created or created in parent.parents:
+        try:
+            parent.rmdir()
+        except OSError:  # another run is in it
+            break
+        parent = parent.parent
+    return True
 
 
 class _StderrHandler(logging.StreamHandler):

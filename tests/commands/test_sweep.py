@@ -110,9 +110,12 @@ def test_a_failed_run_is_marked_and_the_others_kept_with_joblib(marl_gn, tiny_ov
     assert out.returncode == 1, out.stderr
     failed = sweep_dir / "control.embedding.mode=frozen" / "seed0"
     assert f"1 of 2 runs not done: {failed}" in out.stderr
-    assert "seed=0: FAILED (ValueError" in out.stdout
+    assert "seed=0: FAILED (FileFormatError" in out.stdout
     job = yaml.safe_load((failed / "job.yaml").read_text())
-    assert job["status"] == "failed" and "broken.pt is not a readable checkpoint" in job["error"]
+    assert (
+        job["status"] == "failed"
+        and "broken.pt: is not a marl_gn predictor checkpoint" in job["error"]
+    )
     assert "Traceback" in (failed / "log.txt").read_text()
 
     rows = {r["control.embedding.mode"]: r for r in _read_csv(sweep_dir / "summary.csv")}

@@ -115,3 +115,44 @@ def test_without_the_buffer_the_restored_buffer_stays_empty(tmp_path, tiny):
     fresh = build_training(cfg, tmp_path)
     fresh.restore()
     assert len(fresh.buffer) == 0
+
+
+def _empty(size):
+    from marl_gn.config import load_recipe
+
+    return build_replay_buffer(load_recipe({}, [f"control.replay.size={size}"]))
+
+
+def _filled(size, rows):
+    buffer = _empty(size)
+    buffer.extend(
+        TensorDict({"x": torch.arange(float(rows)), ("n", "y"): torch.ones(rows, 3)}, [rows])
+    )
+    return buffer
+
+
+def test_a_buffer_that_is_not_full_saves_its_rows_only_and_fills_on_after_a_restore(tmp_path):
+    buffer = _filled(size=100_000, rows=30)
+    path = save_checkpoint(tmp_path / "c.pt", {"buffer": buffer_state(buffer)})
+    assert path.stat().st_size < 20_000  # 30 rows, not 100,000 pre-allocated ones (2 MB)
+    again = _empty(size=100_000)
+    load_buffer_state(again, load_checkpoint(path)["buffer"])
+    assert len(again) == 30 and again.storage.max_size == 100_000
+    assert torch.equal(again.storage[:30]["x"], buffer.storage[:30]["x"])
+    more = TensorDict({"x": torch.full((5,), -1.0), ("n", "y"): torch.zeros(5, 3)}, [5])
+    buffer.extend(more)
+    again.extend(more.clone())  # the writer goes on where it was
+    assert len(again) == 35
+    assert torch.equal(again.storage[:35]["x"], buffer.storage[:35]["x"])
+
+
+def test_a_full_buffer_round_trips_whole(tmp_path):
+    buffer = _filled(size=20, rows=50)  # wrapped around: the cursor is in the middle
+    path = save_checkpoint(tmp_path / "c.pt", {"buffer": buffer_state(buffer)})
+    again = _empty(size=20)
+    load_buffer_state(again, load_checkpoint(path)["buffer"])
+    assert len(again) == 20 and torch.equal(again.storage[:]["x"], buffer.storage[:]["x"])
+    more = TensorDict({"x": torch.full((3,), -1.0), ("n", "y"): torch.zeros(3, 3)}, [3])
+    buffer.extend(more)
+    again.extend(more.clone())
+    assert torch.equal(again.storage[:]["x"], buffer.storage[:]["x"])
