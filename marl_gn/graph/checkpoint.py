@@ -20,10 +20,10 @@ from typing import Any
 import torch
 from torch import nn
 
+from marl_gn.errors import FileFormatError, first_line
 from marl_gn.graph.block import InteractionNetwork
 from marl_gn.graph.mlp import MLPModel
 from marl_gn.graph.module import GNModule
-from marl_gn.errors import FileFormatError, first_line
 from marl_gn.io import atomic_save, load_torch_file
 
 FORMAT = "marl_gn.predictor/1"

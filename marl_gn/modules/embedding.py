@@ -51,8 +51,8 @@ from torchrl.data import Composite, Unbounded
 from torchrl.envs import TensorDictPrimer
 
 from marl_gn import keys
-from marl_gn.graph import GNModule
 from marl_gn.errors import FileFormatError
+from marl_gn.graph import GNModule
 from marl_gn.graph.checkpoint import load_predictor
 from marl_gn.modules import keys as mkeys
 

@@ -27,7 +27,8 @@ def test_not_a_predictor(tmp_path):
     torch.save({"a": torch.ones(1)}, tmp_path / "x.pt")
     with pytest.raises(
         ValueError,
-        match=r"x.pt: is not a marl_gn predictor checkpoint \(format marl_gn.predictor/1; this file: None\)",
+        match=r"x.pt: is not a marl_gn predictor checkpoint \(format marl_gn.predictor/1; "
+        r"this file: None\)",
     ):
         load_predictor(tmp_path / "x.pt")
 
