@@ -40,6 +40,23 @@ def atomic_save(obj: Any, path: str | Path) -> Path:
     return path
 
 
+def tensor_bytes(obj: Any) -> int:
+    """Bytes of the tensors in ``obj`` (nested dicts, lists and tuples): about what
+    :func:`atomic_save` writes for it.
+
+    Example:
+        >>> tensor_bytes({"a": torch.zeros(10), "b": [torch.zeros(2, dtype=torch.int64), 3]})
+        56
+    """
+    if isinstance(obj, torch.Tensor):
+        return obj.numel() * obj.element_size()
+    if isinstance(obj, dict):
+        return sum(tensor_bytes(v) for v in obj.values())
+    if isinstance(obj, (list, tuple)):
+        return sum(tensor_bytes(v) for v in obj)
+    return 0
+
+
 def remove_stale_temporaries(path: str | Path) -> list[Path]:
     """Remove the temporary files that :func:`atomic_save` left for ``path`` when its process was
     killed while writing (``.NAME.*.tmp`` beside it).

@@ -21,3 +21,13 @@ TINY = [
     "logger.console=false",
 ]
 """Overrides that make any control recipe train 200 frames (3 updates) in seconds."""
+
+
+def overridden(*lists):
+    """Overrides joined with each key once, a later list's value replacing an earlier one's
+    (``marl-gn`` refuses a key given twice)."""
+    merged: dict[str, str] = {}
+    for overrides in lists:
+        for override in overrides:
+            merged[override.partition("=")[0]] = override
+    return list(merged.values())

@@ -200,6 +200,7 @@ RESUMABLE = (
     "control.total_frames",
     "control.eval.",
     "control.checkpoint.every_frames",
+    "control.checkpoint.keep_free_mb",
     "control.log_every_frames",
     "control.actor_lr",
     "control.critic_lr",

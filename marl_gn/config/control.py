@@ -145,6 +145,10 @@ class CheckpointConfig:
     """Write a checkpoint after every this many frames (and at the end, and on Ctrl-C)."""
     save_buffer: bool = True
     """Include the replay buffer, so that a resumed run continues exactly (larger files)."""
+    keep_free_mb: float = setting(100.0, ge=0)
+    """Disk space (MB) a checkpoint must leave free: one that would leave less is not written,
+    and the run stops with a one-line error and its last checkpoint (free space, then
+    ``--resume``)."""
 
 
 @dataclass

@@ -242,7 +242,8 @@ def load_recipe(
         recipe (str, Path or mapping): a YAML file, a recipe name from :func:`recipe_dirs`, or
             already-parsed data.
         overrides (sequence of str): ``dotted.key=value`` strings; values are parsed as YAML
-            (``3``, ``true``, ``null``, ``[a, b]``); ``key.0=v`` sets an item of a list.
+            (``3``, ``true``, ``null``, ``[a, b]``); ``key.0=v`` sets an item of a list. A key
+            given twice is an error.
         command (str, optional): ``"train"`` or ``"predict"``: also apply that command's
             relation checks; ``"auto"``: the command of :func:`~marl_gn.config.recipe_command`.
         schema (type): the dataclass to build (default :class:`RecipeConfig`).
@@ -272,7 +273,16 @@ def load_recipe(
         _merge(data, _load_chain(path, origin, ()), {}, "")
         if "name" not in origin and "name" in data:
             data["name"] = path.stem
+    given: dict[str, str] = {}
     for override in overrides:
+        key = override.partition("=")[0].strip()
+        if key in given:  # the last would win silently
+            raise RecipeError(
+                f"is given twice ({given[key]!r} and {override!r}); give it once",
+                source="overrides",
+                key=key,
+            )
+        given[key] = override
         _apply_override(data, override, origin)
 
     def source_of(key: str) -> str | None:

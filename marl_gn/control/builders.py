@@ -6,13 +6,17 @@ their relations (:mod:`marl_gn.config.checks`).
 
 from __future__ import annotations
 
+import os
+
 import torch
 from torchrl.data import LazyTensorStorage, PrioritizedSampler, TensorDictReplayBuffer
 from torchrl.envs import Compose, InitTracker, TransformedEnv
 
+from marl_gn import keys
 from marl_gn.config import RecipeConfig, RecipeError
 from marl_gn.control.algorithm import MultiAgentDDPG
 from marl_gn.envs import make_env
+from marl_gn.errors import ResourceError
 from marl_gn.modules import gn_hidden_primer
 
 
@@ -63,6 +67,59 @@ def build_env(
         groups = {g: len(idx) for g, idx in env.group_map.items()}
         transforms.append(gn_hidden_primer(groups, hidden_size, env.num_envs))
     return TransformedEnv(env, Compose(*transforms))
+
+
+def replay_row_bytes(cfg: RecipeConfig, env: TransformedEnv) -> int:
+    """Bytes of one stored transition of ``env`` (what the replay buffer keeps of it: no
+    episode returns, no task metrics; the GN hidden graphs of ``gn_maddpg`` included)."""
+    row = env.fake_tensordict()[0]
+    skip = (keys.EPISODE_REWARD, keys.METRICS)
+    size = sum(
+        v.numel() * v.element_size()
+        for k, v in row.items(True, True)
+        if not any(part in skip for part in (k if isinstance(k, tuple) else (k,)))
+    )
+    if cfg.control.algorithm == "gn_maddpg":  # h^{t-1} and h^t of every agent, float32
+        agents = sum(len(idx) for idx in env.base_env.group_map.values())
+        size += 2 * agents * cfg.control.embedding.hidden_size * 4
+    return size + 8  # the buffer's own index
+
+
+def available_memory(device: str) -> int | None:
+    """Bytes of memory available now on ``device`` (``None`` where it cannot be read)."""
+    if device.startswith("cuda"):
+        return torch.cuda.mem_get_info(torch.device(device))[0]
+    try:
+        with open("/proc/meminfo") as f:
+            info = dict(line.split(":", 1) for line in f)
+        return int(info["MemAvailable"].split()[0]) * 1024
+    except (OSError, KeyError, ValueError):
+        try:
+            return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+        except (ValueError, OSError, AttributeError):
+            return None
+
+
+def check_memory(cfg: RecipeConfig, env: TransformedEnv) -> int:
+    """Refuse a replay buffer that cannot fit in the memory available (it is allocated whole at
+    the first write); returns its estimated size in bytes.
+
+    Raises:
+        ResourceError: The estimate exceeds the memory available on ``cfg.device``; the
+            message gives both.
+    """
+    row = replay_row_bytes(cfg, env)
+    need = cfg.control.replay.size * row
+    have = available_memory(cfg.device)
+    if have is not None and need > have:
+        n = sum(len(idx) for idx in env.base_env.group_map.values())
+        raise ResourceError(
+            f"control.replay.size: the replay buffer needs about {need / 2**30:.1f} GiB "
+            f"({cfg.control.replay.size} transitions of {row / 2**10:.1f} KiB with {n} agents) "
+            f"and {cfg.device} has {have / 2**30:.1f} GiB available; lower control.replay.size "
+            "or env.num_agents"
+        )
+    return need
 
 
 def build_replay_buffer(cfg: RecipeConfig) -> TensorDictReplayBuffer:

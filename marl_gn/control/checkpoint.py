@@ -21,6 +21,7 @@ Example:
 from __future__ import annotations
 
 import random
+import shutil
 from pathlib import Path
 from typing import Any
 
@@ -29,8 +30,8 @@ import torch
 from tensordict import TensorDict
 from torchrl.data import PrioritizedSampler, TensorDictReplayBuffer
 
-from marl_gn.errors import FileFormatError, first_line
-from marl_gn.io import atomic_save, load_torch_file
+from marl_gn.errors import FileFormatError, ResourceError, first_line, os_error
+from marl_gn.io import atomic_save, load_torch_file, tensor_bytes
 
 FORMAT = "marl_gn.train/1"
 CHECKPOINT_FILE = "checkpoint.pt"
@@ -135,6 +136,7 @@ def save_training(
     counters: dict[str, Any],
     wandb_id: str | None,
     save_buffer: bool = True,
+    keep_free_mb: float = 0.0,
 ) -> Path:
     """Write the whole training state to ``path``: what :func:`restore_training` reads back.
 
@@ -146,18 +148,49 @@ def save_training(
         counters (dict): ``frames``, ``updates``, ``batches``, ``elapsed_s``.
         wandb_id (str | None): The W&B run to continue on resume.
         save_buffer (bool, default True): Include the replay buffer (exact resume).
+        keep_free_mb (float, default 0.0): Disk space the new file must leave free.
+
+    Raises:
+        ResourceError: The disk cannot hold the checkpoint and ``keep_free_mb`` besides (checked
+            before writing), or filled up while writing; the previous checkpoint is left whole.
     """
-    return save_checkpoint(
-        path,
-        {
-            "algo": algo.state_dict(),
-            "optimizers": {k: o.state_dict() for k, o in optimizers.items()},
-            "counters": dict(counters),
-            "rng": rng_state(),
-            "wandb_id": wandb_id,
-            "buffer": buffer_state(buffer) if save_buffer else None,
-        },
-    )
+    path = Path(path)
+    state = {
+        "algo": algo.state_dict(),
+        "optimizers": {k: o.state_dict() for k, o in optimizers.items()},
+        "counters": dict(counters),
+        "rng": rng_state(),
+        "wandb_id": wandb_id,
+        "buffer": buffer_state(buffer) if save_buffer else None,
+    }
+    need = tensor_bytes(state)
+    free = shutil.disk_usage(path.parent).free
+    if free - need < keep_free_mb * 1e6:
+        raise ResourceError(
+            f"{path}: a checkpoint of {_mb(need)} would leave {_mb(free - need)} free on its "
+            f"disk, below control.checkpoint.keep_free_mb={keep_free_mb:g}; {_then(path)}"
+        )
+    try:
+        return save_checkpoint(path, state)
+    except OSError as err:
+        error = os_error(err, f"writing {path}")
+        if error is None:
+            raise
+        raise type(error)(f"{error}; {_then(path)}") from None
+
+
+def _mb(size: int) -> str:
+    return f"{size / 1e6:.1f} MB" if abs(size) >= 1e5 else f"{size / 1e3:.0f} kB"
+
+
+def _then(path: Path) -> str:
+    """What to do once space is freed, with or without an earlier checkpoint."""
+    if path.is_file():
+        return (
+            f"the last checkpoint is kept: free space, then continue with "
+            f"`marl-gn train --resume {path.parent}`"
+        )
+    return "no checkpoint was written yet: free space, then start the run again"
 
 
 def restore_training(

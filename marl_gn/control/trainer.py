@@ -43,7 +43,12 @@ from marl_gn import keys
 from marl_gn.config import RecipeConfig, check_control, recipe_to_dict
 from marl_gn.config.checks import TRAINING_SEEDS
 from marl_gn.control.algorithm import MultiAgentDDPG, build_algorithm
-from marl_gn.control.builders import build_env, build_optimizers, build_replay_buffer
+from marl_gn.control.builders import (
+    build_env,
+    build_optimizers,
+    build_replay_buffer,
+    check_memory,
+)
 from marl_gn.control.checkpoint import (
     CHECKPOINT_FILE,
     restore_training,
@@ -151,6 +156,7 @@ class Training:
             counters=self.counters,
             wandb_id=self.wandb_id,
             save_buffer=self.cfg.control.checkpoint.save_buffer,
+            keep_free_mb=self.cfg.control.checkpoint.keep_free_mb,
         )
 
     def reseed(self) -> None:
@@ -175,6 +181,7 @@ def build_training(cfg: RecipeConfig, run_dir: str | Path) -> Training:
         )
     setup_runtime(cfg)  # seed, deterministic, threads
     env = build_env(cfg, init_tracker=c.exploration.kind == "ou")
+    log.info("replay buffer: about %.1f MiB", check_memory(cfg, env) / 2**20)
     algo = build_algorithm(cfg, env)
     hidden = algo.embedding.hidden_size if algo.embedding is not None else None
     if hidden is not None:

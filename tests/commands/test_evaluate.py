@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
+from commandline import overridden
 from marl_gn.cli import main
 from marl_gn.config import load_recipe, save_recipe
 from marl_gn.control import train
@@ -26,7 +27,7 @@ def gif_frames_and_duration(path):
 def test_evaluate_writes_a_video_of_the_trained_policy(tiny_overrides, tmp_path, capsys):
     run_dir = tmp_path / "run"
     cfg = load_recipe(
-        "quickstart", [*tiny_overrides, "control.total_frames=100", "env.max_steps=5"]
+        "quickstart", overridden(tiny_overrides, ["control.total_frames=100", "env.max_steps=5"])
     )
     run_dir.mkdir()
     save_recipe(cfg, run_dir / "recipe.yaml")

@@ -2,21 +2,19 @@
 
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
 import pytest
 import torch
 
+from commandline import COMMAND, overridden
 from marl_gn.config import RecipeError, load_recipe
 from marl_gn.control import CHECKPOINT_FILE, load_checkpoint, train
 from marl_gn.control.policy import load_policy
 from marl_gn.runs import read_metrics
 
 ROOT = Path(__file__).resolve().parents[2]
-SCRIPT = Path(sys.executable).with_name("marl-gn")
-COMMAND = [str(SCRIPT)] if SCRIPT.exists() else [sys.executable, "-m", "marl_gn.cli"]
 
 
 def test_train_then_evaluate_with_k_episodes(marl_gn, tiny_overrides, tmp_path):
@@ -39,7 +37,7 @@ def test_train_then_evaluate_with_k_episodes(marl_gn, tiny_overrides, tmp_path):
     [("maddpg_spread", "has parameters per agent"), ("quickstart", "the policy reads o_i")],
 )
 def test_evaluate_at_another_n_says_why_it_cannot(tiny_overrides, tmp_path, recipe, message):
-    cfg = load_recipe(recipe, [*tiny_overrides, "control.total_frames=100"])
+    cfg = load_recipe(recipe, overridden(tiny_overrides, ["control.total_frames=100"]))
     train(cfg, tmp_path)
     state = load_checkpoint(tmp_path / CHECKPOINT_FILE)
     assert load_policy(cfg, state, num_agents=3) is not None
@@ -81,9 +79,10 @@ def test_ctrl_c_checkpoints_exits_130_and_resume_finishes_the_run(tiny_overrides
     args = [
         "train",
         "maddpg_spread",
-        *tiny_overrides,
-        "control.total_frames=100000",
-        "control.checkpoint.every_frames=100000",
+        *overridden(
+            tiny_overrides,
+            ["control.total_frames=100000", "control.checkpoint.every_frames=100000"],
+        ),
         f"run.dir={run_dir}",
         "--no-progress",
     ]
@@ -172,9 +171,10 @@ def test_a_run_folder_in_use_is_refused_and_free_again_when_its_process_ends(
     args = [
         "train",
         "maddpg_spread",
-        *tiny_overrides,
-        "control.total_frames=100000",
-        "control.checkpoint.every_frames=100",
+        *overridden(
+            tiny_overrides,
+            ["control.total_frames=100000", "control.checkpoint.every_frames=100"],
+        ),
         f"run.dir={run_dir}",
         "--no-progress",
     ]

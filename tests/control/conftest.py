@@ -4,6 +4,7 @@ import pytest
 import torch
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
+from commandline import overridden
 from marl_gn.config import load_recipe
 from marl_gn.control.algorithm import build_algorithm
 from marl_gn.control.builders import build_env
@@ -29,7 +30,7 @@ TINY = [
 
 def tiny_recipe(*overrides):
     """The quickstart recipe shrunk to a few seconds of training."""
-    return load_recipe("quickstart", [*TINY, *overrides])
+    return load_recipe("quickstart", overridden(TINY, overrides))
 
 
 @pytest.fixture

@@ -1,6 +1,7 @@
 import pytest
 import torch
 
+from commandline import overridden
 from marl_gn.config import RecipeError, load_recipe
 from marl_gn.graph.checkpoint import load_predictor
 from marl_gn.prediction.train import PREDICTOR_FILE, train_predictor
@@ -18,7 +19,7 @@ TINY = [
 
 
 def run(tmp_path, recipe, *overrides):
-    cfg = load_recipe(recipe, [*TINY, *overrides, "logger.console=false"])
+    cfg = load_recipe(recipe, overridden(TINY, overrides, ["logger.console=false"]))
     summary = train_predictor(cfg, tmp_path)
     return summary, read_metrics(tmp_path)
 
