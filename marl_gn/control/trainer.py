@@ -241,7 +241,8 @@ def train(
             run.reseed()
             run.wandb_id = logger.wandb_run_id
             if _crossed(run, batch, cfg.control.checkpoint.every_frames) or done or stop.requested:
-                run.save(time.perf_counter() - started)
+                with stop.protect():  # a second Ctrl-C waits for the file to be whole
+                    run.save(time.perf_counter() - started)
             _show(bar, batch, metrics)
             if done or stop.requested:
                 result.interrupted = stop.requested and not done

@@ -5,26 +5,60 @@ from __future__ import annotations
 import logging
 import signal
 import threading
+from collections.abc import Iterator
+from contextlib import contextmanager
 
 log = logging.getLogger("marl_gn")
 
 
 class StopOnSignal:
-    """SIGINT/SIGTERM set :attr:`requested` (a loop then saves and stops); a second one interrupts.
+    """SIGINT/SIGTERM set :attr:`requested` (a loop then saves and stops); a second one interrupts,
+    except while a checkpoint is written (:meth:`protect`): then it interrupts when the write ends.
 
     Used as a context manager around a training loop; outside the main thread (where handlers
     cannot be set) it does nothing.
+
+    Example:
+        >>> import os, signal
+        >>> with StopOnSignal() as stop:
+        ...     try:
+        ...         with stop.protect():  # a checkpoint write
+        ...             os.kill(os.getpid(), signal.SIGINT)
+        ...             os.kill(os.getpid(), signal.SIGINT)
+        ...             print("written, requested:", stop.requested)
+        ...     except KeyboardInterrupt:
+        ...         print("then interrupted")
+        written, requested: True
+        then interrupted
     """
 
     def __init__(self) -> None:
         self.requested = False
+        self._protected = False
+        self._deferred = False
         self._old: dict[int, object] = {}
 
     def _handle(self, signum, frame) -> None:
         if self.requested:
-            raise KeyboardInterrupt
+            if not self._protected:
+                raise KeyboardInterrupt
+            self._deferred = True
+            log.warning("signal %d: stopping as soon as the checkpoint is written", signum)
+            return
         self.requested = True
         log.warning("signal %d: writing a checkpoint, then stopping", signum)
+
+    @contextmanager
+    def protect(self) -> Iterator[None]:
+        """A block that a second signal does not cut (a checkpoint write): the interruption comes
+        when it ends."""
+        self._protected = True
+        try:
+            yield
+        finally:
+            self._protected = False
+        if self._deferred:
+            raise KeyboardInterrupt
 
     def __enter__(self) -> StopOnSignal:
         if threading.current_thread() is not threading.main_thread():
