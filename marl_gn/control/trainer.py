@@ -43,12 +43,7 @@ from marl_gn import keys
 from marl_gn.config import RecipeConfig, check_control, recipe_to_dict
 from marl_gn.config.checks import TRAINING_SEEDS
 from marl_gn.control.algorithm import MultiAgentDDPG, build_algorithm
-from marl_gn.control.builders import (
-    build_env,
-    build_optimizers,
-    build_replay_buffer,
-    check_memory,
-)
+from marl_gn.control.builders import build_env, build_optimizers, build_replay_buffer, check_memory
 from marl_gn.control.checkpoint import (
     CHECKPOINT_FILE,
     restore_training,
