@@ -140,3 +140,48 @@ def test_a_bad_value_fails_before_any_job_runs(tmp_path, capsys):
     assert not sweep_dir.exists()
     assert main(["sweep", "--summarize", str(tmp_path)]) == 2
     assert "holds no sweep.yaml" in capsys.readouterr().err
+
+
+def test_submitit_local_runs_each_job_as_its_own_process_with_the_same_results(
+    marl_gn, tiny_overrides, tmp_path
+):
+    """The path a SLURM cluster takes (``submitit_slurm`` differs only in the executor): the
+    jobs run in submitit's worker processes and give the metrics of a plain run of the seed."""
+    from marl_gn.config import load_recipe
+    from marl_gn.control import train
+
+    sweep_dir = tmp_path / "sweep"
+    out = marl_gn(
+        "sweep",
+        "ddpg_spread",
+        "--seeds",
+        "0-1",
+        *tiny_overrides,
+        "--launcher",
+        "submitit_local",
+        "--dir",
+        str(sweep_dir),
+        cwd=tmp_path,
+        timeout=600,
+    )
+    assert out.returncode == 0, out.stderr
+    assert "launcher submitit_local" in out.stdout
+    jobs = {p.parent.name: yaml.safe_load(p.read_text()) for p in sweep_dir.rglob("job.yaml")}
+    assert set(jobs) == {"seed0", "seed1"} and all(j["status"] == "done" for j in jobs.values())
+    workers = {int(p.name) for p in (sweep_dir / ".submitit").iterdir() if p.name.isdigit()}
+    assert len(workers) == 2  # one submitit job (a process of its own) per run
+
+    plain = tmp_path / "plain"
+    cfg = load_recipe("ddpg_spread", [*tiny_overrides, f"run.dir={plain}"], command="train")
+    plain.mkdir()
+    train(cfg, plain)
+
+    def curve(run):
+        return [
+            (r["step"], r["metric"], r["value"])
+            for r in _read_csv(run / "metrics.csv")
+            if not r["metric"].startswith("time/")
+        ]
+
+    assert any(m == "eval/return" for _, m, _ in curve(plain))
+    assert curve(sweep_dir / "seed0") == curve(plain)
