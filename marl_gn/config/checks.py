@@ -77,6 +77,13 @@ def check_control(cfg: RecipeConfig) -> None:
             ("control.exploration.sigma_end", "must not exceed control.exploration.sigma_init")
         )
     emb, pre = c.embedding, c.embedding.pretrain
+    if emb.edge_features and emb.mode != "joint":
+        problems.append(
+            (
+                "control.embedding.edge_features",
+                f"needs mode joint: a loaded ({emb.mode}) GN module has no edge inputs",
+            )
+        )
     if c.algorithm == "gn_maddpg" and emb.mode != "joint" and not emb.checkpoint and not pre.recipe:
         problems.append(
             (

@@ -24,7 +24,7 @@ from torch import Tensor, nn
 from torchrl.objectives import DDPGLoss, SoftUpdate, ValueEstimators
 
 from marl_gn import keys
-from marl_gn.config import RecipeConfig
+from marl_gn.config import RecipeConfig, RecipeError
 from marl_gn.control.losses import OwnActionDDPGLoss
 from marl_gn.modules import (
     GNEmbedding,
@@ -35,6 +35,7 @@ from marl_gn.modules import (
     make_exploration,
 )
 from marl_gn.modules import keys as mkeys
+from marl_gn.modules.embedding import EDGE_FEATURES
 
 
 class Detach(nn.Module):
@@ -181,8 +182,15 @@ def build_algorithm(recipe: RecipeConfig, env) -> MultiAgentDDPG:
             hidden_size=e.hidden_size,
             hidden_features=e.hidden_features,
             num_steps=e.num_steps,
+            edge_in_features=EDGE_FEATURES if e.edge_features else 0,
         )
-        embedding = GNEmbedding(model, groups)
+        n = sum(groups.values())
+        if e.graph == "knn" and e.k > n - 1:
+            raise RecipeError(
+                f"a k-NN graph of {n} agents has k <= {n - 1}", key="control.embedding.k"
+            )
+        k = e.k if e.graph == "knn" else None
+        embedding = GNEmbedding(model, groups, graph=e.graph, k=k, edge_features=e.edge_features)
     sees_e = gn and cfg.policy_sees_embedding
     # an embedding on actions is computed after them: the policy reads h^{t-1} instead of E_t
     after = embedding is not None and embedding.with_action

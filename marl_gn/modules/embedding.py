@@ -1,7 +1,10 @@
 """The GN embedding E as a TensorDict module: the recurrent GN module of Fig. 2 over all agents.
 
-Every agent of every group is a node of one fully connected graph. One call is one time step of
-the GN module:
+Every agent of every group is a node of one graph: fully connected (the paper), or each agent
+receiving from its ``k`` nearest agents, rebuilt from the positions at every step (``graph="knn"``:
+``N k`` edges instead of ``N (N - 1)``, for many agents); edges may carry the sender's position
+relative to the receiver and their distance (``edge_features``). One call is one time step of the
+GN module:
 
 .. math::
     (y^t, h^t) = \\mathrm{GN}(x^t, h^{t-1}), \\qquad E_i^t = h_i^t
@@ -52,13 +55,18 @@ from torchrl.envs import TensorDictPrimer
 
 from marl_gn import keys
 from marl_gn.errors import FileFormatError
-from marl_gn.graph import GNModule
+from marl_gn.graph import GNModule, edge_features, fully_connected, knn_graph
 from marl_gn.graph.checkpoint import load_predictor
 from marl_gn.modules import keys as mkeys
 
 EMBEDDING_MODES = ("joint", "frozen", "finetune")
 EMBEDDING_INPUTS = ("node_state", "node_state_action")
 """What a new (``joint``) GN module reads per agent; a loaded one reads what it was trained on."""
+EMBEDDING_GRAPHS = ("full", "knn")
+"""The agents' graph: every ordered pair, or each agent's ``k`` nearest agents."""
+EDGE_FEATURES = 3
+"""Numbers per edge with ``edge_features``: the sender's (x, y) relative to the receiver, the
+distance."""
 
 
 class GNEmbedding(TensorDictModuleBase):
@@ -70,6 +78,13 @@ class GNEmbedding(TensorDictModuleBase):
             actions, :attr:`with_action`).
         groups (Mapping[str, int]): Group name to number of agents, in node order (all groups
             form one graph).
+        graph (str, default "full"): ``"full"`` (every ordered pair of agents) or ``"knn"`` (each
+            agent receives from its ``k`` nearest agents, from the positions of ``x`` at each
+            step: the embedding's cost grows with ``N k``).
+        k (int | None): Neighbours per agent for ``"knn"``, ``1 <= k <= N - 1``; ``N - 1`` gives
+            the full graph.
+        edge_features (bool, default False): Edge attributes (:func:`marl_gn.graph.edge_features`,
+            :data:`EDGE_FEATURES` numbers); the model needs ``edge_in_features`` of that size.
 
     Shapes:
         - reads ``(group, "node_state")``: ``[*B, N_g, 4]``; ``(group, "gn_hidden")``:
@@ -78,13 +93,38 @@ class GNEmbedding(TensorDictModuleBase):
         - writes ``(group, "embedding")`` and ``("next", group, "gn_hidden")``: ``[*B, N_g, H]``
     """
 
-    def __init__(self, model: GNModule, groups: Mapping[str, int]) -> None:
+    def __init__(
+        self,
+        model: GNModule,
+        groups: Mapping[str, int],
+        *,
+        graph: str = "full",
+        k: int | None = None,
+        edge_features: bool = False,
+    ) -> None:
         super().__init__()
         if not isinstance(getattr(model, "hidden_size", None), int):
             raise TypeError(
                 f"GNEmbedding needs a model with a hidden graph (GNModule), got {model}"
             )
+        num_nodes = sum(groups.values())
+        if graph not in EMBEDDING_GRAPHS:
+            raise ValueError(
+                f"embedding.graph: unknown {graph!r}; choose one of {EMBEDDING_GRAPHS}"
+            )
+        if graph == "knn" and not (isinstance(k, int) and 1 <= k <= num_nodes - 1):
+            raise ValueError(
+                f"embedding.k: a k-NN graph of {num_nodes} agents needs 1 <= k <= "
+                f"{num_nodes - 1}, got {k!r}"
+            )
+        edge_in = model.core.edge_in_features
+        if edge_in != (EDGE_FEATURES if edge_features else 0):
+            raise ValueError(
+                f"embedding.edge_features: {edge_features} needs a GN module with "
+                f"edge_in_features={EDGE_FEATURES if edge_features else 0}, this one has {edge_in}"
+            )
         self.model = model
+        self.graph, self.k, self.edge_features = graph, k, edge_features
         self.groups = dict(groups)
         self.hidden_size = model.hidden_size
         self.with_action = model.in_features != keys.NODE_STATE_DIM
@@ -104,7 +144,24 @@ class GNEmbedding(TensorDictModuleBase):
         Returns:
             (Tensor, Tensor): Decoded outputs ``[*B, N_all, F_out]`` and hidden ``[*B, N_all, H]``.
         """
-        return self.model(self._inputs(tensordict), self._hidden(tensordict))
+        x = self._inputs(tensordict)
+        return self.model(x, self._hidden(tensordict), **self._edges(x))
+
+    def _edges(self, x: torch.Tensor) -> dict[str, torch.Tensor]:
+        """The ``edge_index`` (and ``edge_attr``) of the graphs of node inputs ``x``
+        ``[*B, N, F]``, from the positions in their node states; empty for the full graph
+        without edge features (the model's cached one)."""
+        if self.graph == "full" and not self.edge_features:
+            return {}
+        pos = x[..., keys.POS_SLICE]
+        if self.graph == "knn":
+            edge_index = knn_graph(pos, self.k)
+        else:
+            edge_index = fully_connected(x.size(-2), device=x.device)
+        edges = {"edge_index": edge_index}
+        if self.edge_features:
+            edges["edge_attr"] = edge_features(pos, edge_index)
+        return edges
 
     def _hidden(self, tensordict: TensorDictBase) -> torch.Tensor:
         g = list(self.groups)
@@ -130,7 +187,7 @@ class GNEmbedding(TensorDictModuleBase):
         state = copies[..., node, offset + node, : keys.NODE_STATE_DIM]
         copies[..., node, offset + node, :] = torch.cat([state, own], dim=-1)
         hidden = h.unsqueeze(-3).expand(*h.shape[:-2], n, *h.shape[-2:])
-        _, out = self.model(copies, hidden)
+        _, out = self.model(copies, hidden, **self._edges(copies))
         return out[..., node, offset + node, :]
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
@@ -180,6 +237,7 @@ def build_gn_model(
     hidden_size: int = 8,
     hidden_features: int = 8,
     num_steps: int = 1,
+    edge_in_features: int = 0,
 ) -> GNModule:
     """The GN module behind the embedding, fresh (``joint``) or from a predictor checkpoint.
 
@@ -196,6 +254,8 @@ def build_gn_model(
         hidden_size (int, default 8): ``H`` for a new model (the paper's 8).
         hidden_features (int, default 8): MLP width for a new model.
         num_steps (int, default 1): Message-passing steps for a new model.
+        edge_in_features (int, default 0): Edge attributes of a new model
+            (:data:`EDGE_FEATURES` with ``edge_features``).
 
     Returns:
         GNModule: In train mode, with ``requires_grad`` off in ``frozen`` mode.
@@ -220,6 +280,7 @@ def build_gn_model(
             hidden_size=hidden_size,
             hidden_features=hidden_features,
             num_steps=num_steps,
+            edge_in_features=edge_in_features,
         )
         return model
     if checkpoint is None:

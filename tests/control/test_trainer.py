@@ -88,11 +88,29 @@ def test_checkpoint_loads_with_weights_only_and_holds_everything(tiny, tmp_path,
         ("control.frames_per_batch=60", "control.frames_per_batch"),
         ("control.replay.size=10", "control.replay.size"),
         ("control.exploration.sigma_end=0.9", "control.exploration.sigma_end"),
+        ("control.embedding.graph=knn control.embedding.k=3", "control.embedding.k"),
+        (
+            "control.embedding.edge_features=true control.embedding.mode=frozen "
+            "control.embedding.checkpoint=x.pt",
+            "control.embedding.edge_features",
+        ),
     ],
 )
 def test_settings_that_do_not_fit_together_name_the_key(tiny, tmp_path, override, key):
     with pytest.raises(RecipeError, match=key.replace(".", r"\.")):
-        train(tiny(override), tmp_path)
+        train(tiny(*override.split()), tmp_path)
+
+
+def test_a_knn_embedding_with_edge_features_trains(tiny, tmp_path):
+    cfg = tiny(
+        "control.embedding.graph=knn",
+        "control.embedding.k=1",
+        "control.embedding.edge_features=true",
+    )
+    result = train(cfg, tmp_path)
+    assert result.frames == cfg.control.total_frames and result.updates > 0
+    state = load_checkpoint(tmp_path / CHECKPOINT_FILE)
+    assert state["algo"]["embedding.model.core.phi_e.0.weight"].shape[1] == 2 * 2 * 8 + 3  # e_k
 
 
 def test_frozen_embedding_without_checkpoint_names_the_key(tiny, tmp_path):

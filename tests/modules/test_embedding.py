@@ -152,3 +152,82 @@ def test_a_state_predictor_loads_as_an_embedding_on_actions(tmp_path):
         build_gn_model("frozen", checkpoint=path, action_dim=2)
     new = build_gn_model("joint", inputs="node_state_action")
     assert new.in_features == 9 and GNEmbedding(new, {G: 3}).with_action
+
+
+def _scene(batch=4, n=6, seed=0):
+    gen = torch.Generator().manual_seed(seed)
+    x = torch.randn(batch, n, 4, generator=gen)
+    h = torch.randn(batch, n, 8, generator=gen)
+    return TensorDict({(G, keys.NODE_STATE): x, HID: h}, [batch])
+
+
+@pytest.mark.parametrize("edge_features", [False, True])
+def test_a_knn_graph_with_k_n_minus_1_is_the_full_graph(edge_features):
+    torch.manual_seed(0)
+    model = GNModule(4, 4, num_steps=2, edge_in_features=3 if edge_features else 0)
+    full = GNEmbedding(model, {G: 6}, edge_features=edge_features)
+    knn = GNEmbedding(model, {G: 6}, graph="knn", k=5, edge_features=edge_features)
+    td = _scene()
+    torch.testing.assert_close(
+        knn(td.clone())[G, mkeys.EMBEDDING], full(td.clone())[G, mkeys.EMBEDDING]
+    )
+    fewer = GNEmbedding(model, {G: 6}, graph="knn", k=2, edge_features=edge_features)
+    assert not torch.allclose(fewer(td.clone())[G, mkeys.EMBEDDING], full(td)[G, mkeys.EMBEDDING])
+
+
+@pytest.mark.parametrize("graph, k", [("full", None), ("knn", 2)])
+def test_sparse_and_full_embeddings_are_permutation_equivariant(graph, k):
+    torch.manual_seed(0)
+    gn = GNEmbedding(
+        GNModule(4, 4, edge_in_features=3), {G: 6}, graph=graph, k=k, edge_features=True
+    )
+    td = _scene(seed=1)
+    perm = torch.tensor([3, 0, 5, 1, 4, 2])
+    shuffled = TensorDict(
+        {(G, keys.NODE_STATE): td[G, keys.NODE_STATE][:, perm], HID: td[HID][:, perm]}, [4]
+    )
+    torch.testing.assert_close(
+        gn(shuffled)[G, mkeys.EMBEDDING], gn(td)[G, mkeys.EMBEDDING][:, perm]
+    )
+
+
+def test_with_one_neighbour_an_agent_hears_only_its_nearest():
+    """k-NN, one message step: agent 0's E depends on agent 1 (its nearest), not on far agents."""
+    torch.manual_seed(0)
+    gn = GNEmbedding(GNModule(4, 4), {G: 4}, graph="knn", k=1)
+    pos = torch.tensor([[0.0, 0.0], [0.1, 0.0], [5.0, 5.0], [-5.0, 5.0]])
+    x = torch.cat([torch.randn(4, 2), pos], -1).unsqueeze(0)
+    td = TensorDict({(G, keys.NODE_STATE): x, HID: torch.zeros(1, 4, 8)}, [1])
+    e = gn(td.clone())[G, mkeys.EMBEDDING]
+    far = td.clone()
+    far[G, keys.NODE_STATE][0, 2, :2] += 3.0  # a far agent's velocity
+    assert torch.equal(gn(far)[G, mkeys.EMBEDDING][0, 0], e[0, 0])
+    near = td.clone()
+    near[G, keys.NODE_STATE][0, 1, :2] += 3.0  # the nearest agent's velocity
+    assert not torch.allclose(gn(near)[G, mkeys.EMBEDDING][0, 0], e[0, 0])
+
+
+def test_bad_graph_settings_are_refused():
+    with pytest.raises(
+        ValueError, match=r"embedding.k: a k-NN graph of 3 agents needs 1 <= k <= 2"
+    ):
+        GNEmbedding(GNModule(4, 4), {G: 3}, graph="knn", k=3)
+    with pytest.raises(ValueError, match="embedding.graph: unknown 'ring'"):
+        GNEmbedding(GNModule(4, 4), {G: 3}, graph="ring")
+    with pytest.raises(ValueError, match="edge_in_features=3, this one has 0"):
+        GNEmbedding(GNModule(4, 4), {G: 3}, edge_features=True)
+
+
+def test_the_own_action_embedding_uses_the_same_sparse_graph():
+    torch.manual_seed(0)
+    model = GNModule(9, 4, edge_in_features=3)
+    gn = GNEmbedding(model, {G: 3}, graph="knn", k=1, edge_features=True)
+    td = _state_action_td()
+    policy = torch.rand(4, 3, 5)
+    e_own = gn(td.clone().set((G, mkeys.POLICY_ACTION), policy))[G, mkeys.EMBEDDING]
+    for i in range(3):
+        mixed = td.clone()
+        action = mixed[G, keys.ACTION].clone()
+        action[:, i] = policy[:, i]
+        mixed[G, keys.ACTION] = action
+        torch.testing.assert_close(e_own[:, i], gn(mixed)[G, mkeys.EMBEDDING][:, i])
