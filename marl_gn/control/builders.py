@@ -14,7 +14,7 @@ from torchrl.envs import Compose, InitTracker, TransformedEnv
 
 from marl_gn import keys
 from marl_gn.config import RecipeConfig, RecipeError
-from marl_gn.control.algorithm import MultiAgentDDPG
+from marl_gn.control.algorithm import MultiAgentDDPG, group_dims
 from marl_gn.envs import make_env
 from marl_gn.errors import ResourceError
 from marl_gn.modules import gn_hidden_primer
@@ -100,26 +100,46 @@ def available_memory(device: str) -> int | None:
             return None
 
 
+def network_bytes(cfg: RecipeConfig, env: TransformedEnv) -> int:
+    """About the bytes of every actor and critic, counting each weight 5 times (online, target,
+    gradient, Adam's two moments): what grows with N in MADDPG, whose critics read every agent's
+    observation and action."""
+    c, (cells, depth) = cfg.control, (cfg.control.network.num_cells, cfg.control.network.depth)
+    dims = group_dims(env)
+    joint = sum(n * (obs + act) for n, obs, act in dims.values())
+    hidden = c.embedding.hidden_size if c.algorithm == "gn_maddpg" else 0
+
+    def mlp(inputs: int, outputs: int) -> int:
+        return inputs * cells + (depth - 1) * cells * cells + cells * outputs
+
+    weights = 0
+    for n, obs, act in dims.values():
+        critic_in = joint if c.algorithm == "maddpg" else obs + act + hidden
+        weights += (1 if c.share_params else n) * (mlp(critic_in, 1) + mlp(obs + hidden, act))
+    return 5 * 4 * weights
+
+
 def check_memory(cfg: RecipeConfig, env: TransformedEnv) -> int:
-    """Refuse a replay buffer that cannot fit in the memory available (it is allocated whole at
-    the first write); returns its estimated size in bytes.
+    """Refuse a replay buffer and networks that cannot fit in the memory available (the buffer
+    is allocated whole at the first write); returns the estimate in bytes.
 
     Raises:
         ResourceError: The estimate exceeds the memory available on ``cfg.device``; the
             message gives both.
     """
     row = replay_row_bytes(cfg, env)
-    need = cfg.control.replay.size * row
+    buffer, networks = cfg.control.replay.size * row, network_bytes(cfg, env)
     have = available_memory(cfg.device)
-    if have is not None and need > have:
+    if have is not None and buffer + networks > have:
         n = sum(len(idx) for idx in env.base_env.group_map.values())
         raise ResourceError(
-            f"control.replay.size: the replay buffer needs about {need / 2**30:.1f} GiB "
-            f"({cfg.control.replay.size} transitions of {row / 2**10:.1f} KiB with {n} agents) "
-            f"and {cfg.device} has {have / 2**30:.1f} GiB available; lower control.replay.size "
-            "or env.num_agents"
+            f"control.replay.size: training needs about {(buffer + networks) / 2**30:.1f} GiB "
+            f"(the replay buffer {buffer / 2**30:.1f} GiB: {cfg.control.replay.size} transitions "
+            f"of {row / 2**10:.1f} KiB with {n} agents; the networks {networks / 2**30:.1f} GiB) "
+            f"and {cfg.device} has {have / 2**30:.1f} GiB available; lower control.replay.size, "
+            "env.num_agents or control.network.num_cells"
         )
-    return need
+    return buffer + networks
 
 
 def build_replay_buffer(cfg: RecipeConfig) -> TensorDictReplayBuffer:

@@ -251,7 +251,9 @@ def test_7_a_sweep_value_that_leaves_the_sweep_folder(marl_gn, tmp_path):
 def test_8_a_replay_buffer_that_cannot_fit_is_refused_with_the_estimate(marl_gn, tmp_path):
     root = tmp_path / "runs"
     out = marl_gn("train", "quickstart", "env.num_agents=200", f"run.root={root}")
-    one_line_error(out, "control.replay.size: the replay buffer needs about", "GiB available")
+    one_line_error(
+        out, "control.replay.size: training needs about", "the replay buffer", "GiB available"
+    )
     assert nothing_in(root)
 
 
