@@ -58,7 +58,7 @@ def bad_recipes(tmp_path):
     [
         ("unknown.yaml", [], "env.num_agnts: unknown key (allowed: task, num_agents,"),
         ("wrong_type.yaml", [], "seed: expected int, got 'three' (str)"),
-        ("invalid.yaml", [], "env.backend: invalid value 'gym' (allowed: pettingzoo, vmas)"),
+        ("invalid.yaml", [], "env.backend: invalid value 'gym' (allowed: pettingzoo, vmas, torch)"),
         (None, ["env.num_agnts=3"], "override 'env.num_agnts=3': env.num_agnts: unknown key"),
         (None, ["seed=x"], "override 'seed=x': seed: expected int, got 'x' (str)"),
         (None, ["env.max_steps=0"], "override 'env.max_steps=0': env.max_steps: invalid value 0"),

@@ -52,8 +52,9 @@ class EnvConfig:
     """MPE task. ``simple_spread`` is Cooperative Navigation, the paper's control task."""
     num_agents: int | None = setting(None, ge=1)
     """Number of agents (simple_spread: also the number of landmarks); null for the task default."""
-    backend: Literal["pettingzoo", "vmas"] = "pettingzoo"
-    """Simulator: ``pettingzoo`` (mpe2, the reference) or ``vmas`` (vectorized, optional extra)."""
+    backend: Literal["pettingzoo", "vmas", "torch"] = "pettingzoo"
+    """Simulator: ``pettingzoo`` (mpe2, the reference), ``torch`` (mpe2's semantics as a batched
+    torch simulator, CPU or CUDA) or ``vmas`` (vectorized, its own semantics, optional extra)."""
     num_envs: int = setting(1, ge=1)
     """Number of environments stepped together in one batched TensorDict."""
     max_steps: int = setting(25, ge=1)

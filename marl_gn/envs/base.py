@@ -1,4 +1,4 @@
-"""The TorchRL environment shared by both MPE backends: specs, step and reset bookkeeping.
+"""The TorchRL environment shared by the MPE backends: specs, step and reset bookkeeping.
 
 A backend subclasses :class:`MPEEnvBase` and implements three hooks on batched tensors:
 ``_sim_reset(mask)``, ``_sim_step(actions) -> (rewards, terminated, truncated)`` and
@@ -72,14 +72,15 @@ class MPEEnvBase(EnvBase):
         self.group_map = {g: list(idx) for g, idx in groups.items()}
         self._slices = {g: slice(idx[0], idx[-1] + 1) for g, idx in groups.items()}
         self.num_landmarks = num_landmarks
-        self._agent_size = torch.tensor(agent_size, dtype=torch.float32)
-        self._adversary = torch.tensor(adversary, dtype=torch.bool)
+        self._agent_size = torch.tensor(agent_size, dtype=torch.float32, device=self.device)
+        self._adversary = torch.tensor(adversary, dtype=torch.bool, device=self.device)
         self._make_specs(obs_dims, action_bounds)
         self._episode_reward = {
             g: torch.zeros(num_envs, len(idx), 1, device=self.device) for g, idx in groups.items()
         }
-        self._terminated = torch.zeros(num_envs, dtype=torch.bool)
-        self._truncated = torch.zeros(num_envs, dtype=torch.bool)
+        # Episode flags and reset masks live on the output device (no host round trip on CUDA).
+        self._terminated = torch.zeros(num_envs, dtype=torch.bool, device=self.device)
+        self._truncated = torch.zeros(num_envs, dtype=torch.bool, device=self.device)
 
     # ----------------------------------------------------------------------------- specs
     def _make_specs(self, obs_dims: dict, action_bounds: dict) -> None:
@@ -132,7 +133,7 @@ class MPEEnvBase(EnvBase):
     # ----------------------------------------------------------------------------- hooks
     @abc.abstractmethod
     def _sim_reset(self, mask: Tensor) -> None:
-        """Reset the environments where ``mask`` (bool ``[B]``) is true."""
+        """Reset the environments where ``mask`` (bool ``[B]``, on the output device) is true."""
 
     @abc.abstractmethod
     def _sim_step(self, actions: dict[str, Tensor]) -> tuple[Tensor, Tensor, Tensor]:
@@ -149,10 +150,10 @@ class MPEEnvBase(EnvBase):
         obs, vel, pos, landmarks, goal = self._sim_read()
         dev, b = self.device, self.batch_size
         node = torch.cat([vel, pos], dim=-1).to(dev, torch.float32)
-        pos = pos.to(torch.float32)
-        landmarks = landmarks.to(torch.float32)
-        term = self._terminated.to(dev).view(-1, 1)
-        trunc = self._truncated.to(dev).view(-1, 1)
+        pos = pos.to(dev, torch.float32)
+        landmarks = landmarks.to(dev, torch.float32)
+        term = self._terminated.view(-1, 1)
+        trunc = self._truncated.view(-1, 1)
         done = term | trunc
         out = {}
         for g, sl in self._slices.items():
@@ -168,39 +169,33 @@ class MPEEnvBase(EnvBase):
                 entry[keys.REWARD] = rewards[:, sl].to(dev, torch.float32).unsqueeze(-1)
             out[g] = TensorDict(entry, batch_size=(*b, n), device=dev)
         metrics = task_metrics(
-            self.task.name,
-            pos,
-            landmarks,
-            goal,
-            self._agent_size.to(pos.device),
-            self._adversary.to(pos.device),
+            self.task.name, pos, landmarks, goal.to(dev), self._agent_size, self._adversary
         )
-        out[keys.METRICS] = TensorDict(
-            {k: v.to(dev) for k, v in metrics.items()}, batch_size=b, device=dev
-        )
-        out[keys.LANDMARK_POS] = landmarks.to(dev)
+        out[keys.METRICS] = TensorDict(metrics, batch_size=b, device=dev)
+        out[keys.LANDMARK_POS] = landmarks
         out.update(zip(keys.DONE_LEAVES, (done, term, trunc), strict=True))
         return TensorDict(out, batch_size=b, device=dev)
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         actions = {g: tensordict.get((g, keys.ACTION)) for g in self.group_map}
-        rewards, self._terminated, self._truncated = self._sim_step(actions)
+        rewards, term, trunc = self._sim_step(actions)
+        self._terminated, self._truncated = term.to(self.device), trunc.to(self.device)
         for g, sl in self._slices.items():
             r = rewards[:, sl].to(self.device, torch.float32).unsqueeze(-1)
             self._episode_reward[g] = self._episode_reward[g] + r
         return self._output(rewards)
 
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
-        mask = torch.ones(self.num_envs, dtype=torch.bool)
+        mask = torch.ones(self.num_envs, dtype=torch.bool, device=self.device)
         if tensordict is not None:
             parts = [tensordict.get(k) for k in self.reset_keys if k in tensordict.keys(True)]
             if parts:
-                mask = torch.stack([p.reshape(self.num_envs, -1).any(-1).cpu() for p in parts])
-                mask = mask.any(0)
+                mask = torch.stack([p.reshape(self.num_envs, -1).any(-1) for p in parts])
+                mask = mask.any(0).to(self.device)
         self._sim_reset(mask)
         self._terminated = self._terminated & ~mask
         self._truncated = self._truncated & ~mask
-        keep = (~mask).to(self.device).view(-1, 1, 1)
+        keep = (~mask).view(-1, 1, 1)
         for g in self.group_map:
             self._episode_reward[g] = self._episode_reward[g] * keep
         return self._output(None)

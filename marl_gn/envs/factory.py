@@ -47,14 +47,16 @@ def make_env(
         num_agents (int | None, default None): Task size (simple_spread: agents = landmarks;
             simple_tag: predators; simple_adversary: good agents); ``None`` for the default.
             simple_speaker_listener and simple_push have a fixed size and take ``None``.
-        backend (str, default "pettingzoo"): ``"pettingzoo"`` (mpe2, the reference) or
-            ``"vmas"`` (vectorized, optional dependency).
+        backend (str, default "pettingzoo"): ``"pettingzoo"`` (mpe2, the reference),
+            ``"torch"`` (mpe2's semantics as a batched torch simulator, CPU or CUDA) or
+            ``"vmas"`` (vectorized, its own semantics, optional dependency).
         num_envs (int, default 1): Environments stepped together; the batch size.
         max_steps (int, default 25): Episode length; episodes end truncated.
         seed (int | None, default None): Seed of the simulator(s).
-        device (str | torch.device, default "cpu"): Device of the outputs (and of the VMAS
-            simulation).
-        **task_kwargs: Passed to the simulator as they are (e.g. ``local_ratio=0.5`` for mpe2).
+        device (str | torch.device, default "cpu"): Device of the outputs (and of the torch and
+            VMAS simulations).
+        **task_kwargs: Passed to the simulator as they are (e.g. ``local_ratio=0.5`` for mpe2;
+            the torch backend takes the mpe2 arguments it implements and refuses the others).
 
     Returns:
         MPEEnvBase: A TorchRL ``EnvBase`` with ``batch_size == [num_envs]``.
@@ -83,6 +85,10 @@ def make_env(
         from marl_gn.envs.vmas_env import VmasMPEEnv
 
         return VmasMPEEnv(task, **kwargs, **task_kwargs)
+    if backend == "torch":
+        from marl_gn.envs.torch_env import TorchMPEEnv
+
+        return TorchMPEEnv(task, **kwargs, **task_kwargs)
     from marl_gn.envs.mpe2_env import MPE2Env
 
     return MPE2Env(task, **kwargs, **task_kwargs)

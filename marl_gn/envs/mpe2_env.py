@@ -163,7 +163,7 @@ class MPE2Env(MPEEnvBase):
         self._lm[b] = [x.state.p_pos for x in world.landmarks]
 
     def _sim_reset(self, mask: Tensor) -> None:
-        for b in np.flatnonzero(mask.numpy()):
+        for b in np.flatnonzero(mask.cpu().numpy()):
             raw = self.sim_envs[b]
             raw.reset(seed=self._seeds[b])
             self._seeds[b] = None

@@ -12,6 +12,8 @@ Example:
     {'N': 10}
     >>> spec.size_kwargs(10, "vmas")
     {'n_agents': 10}
+    >>> spec.size_kwargs(10, "torch")  # the torch backend takes mpe2's arguments
+    {'N': 10}
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ from dataclasses import dataclass
 
 from marl_gn import keys
 
-BACKENDS = ("pettingzoo", "vmas")
+BACKENDS = ("pettingzoo", "vmas", "torch")
 
 
 @dataclass(frozen=True)
@@ -56,7 +58,7 @@ class TaskSpec:
 
         Args:
             num_agents (int | None): Requested size; ``None`` for the task default.
-            backend (str): ``"pettingzoo"`` or ``"vmas"``.
+            backend (str): One of :data:`BACKENDS`.
 
         Returns:
             dict: Keyword arguments for the simulator's constructor.
@@ -86,7 +88,11 @@ TASKS: dict[str, TaskSpec] = {
             vmas_scenario="simple_spread",
             groups=((keys.AGENTS, "agent"),),
             default_num_agents=3,
-            size_arg={"pettingzoo": lambda n: {"N": n}, "vmas": lambda n: {"n_agents": n}},
+            size_arg={
+                "pettingzoo": lambda n: {"N": n},
+                "vmas": lambda n: {"n_agents": n},
+                "torch": lambda n: {"N": n},
+            },
             metrics=("collisions", "min_dist_sum", "landmarks_covered"),
             description="Cooperative Navigation: N agents cover N landmarks (num_agents = N).",
         ),
@@ -109,6 +115,7 @@ TASKS: dict[str, TaskSpec] = {
             size_arg={
                 "pettingzoo": lambda n: {"num_adversaries": n},
                 "vmas": lambda n: {"num_adversaries": n},
+                "torch": lambda n: {"num_adversaries": n},
             },
             metrics=("catches",),
             description="Predator-Prey: num_agents predators chase one faster prey.",
@@ -122,6 +129,7 @@ TASKS: dict[str, TaskSpec] = {
             size_arg={
                 "pettingzoo": lambda n: {"N": n},
                 "vmas": lambda n: {"n_agents": n + 1, "n_adversaries": 1},
+                "torch": lambda n: {"N": n},
             },
             metrics=("good_goal_dist", "adversary_goal_dist"),
             description="Physical Deception: num_agents good agents and one adversary.",

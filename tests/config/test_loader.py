@@ -90,7 +90,7 @@ def test_saved_recipe_loads_back_equal(tmp_path, recipes):
         ({"env": {"tsk": "x"}}, [], "did you mean 'task'?"),
         ({}, ["env.num_agents=abc"], "override 'env.num_agents=abc': env.num_agents: expected int"),
         ({}, ["env.num_agents=0"], "env.num_agents: invalid value 0 (allowed: >= 1)"),
-        ({}, ["env.backend=gym"], "invalid value 'gym' (allowed: pettingzoo, vmas)"),
+        ({}, ["env.backend=gym"], "invalid value 'gym' (allowed: pettingzoo, vmas, torch)"),
         ({}, ["device=tpu"], "invalid device 'tpu' (allowed: cpu, cuda, cuda:N, mps)"),
         ({}, ["seed"], "override 'seed': expected key=value"),
         ({}, ["logger.wandb.tags.3=x"], "invalid list index (list has 0 items)"),

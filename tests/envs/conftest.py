@@ -16,5 +16,6 @@ TASKS = (
 )
 BACKENDS = (
     "pettingzoo",
+    "torch",
     pytest.param("vmas", marks=requires_vmas),
 )

@@ -62,7 +62,7 @@ def test_specs_and_rollout_layout(task, backend):
 def test_action_bounds(backend):
     env = make_env("simple_spread", backend=backend)
     spec = env.action_spec["agents", "action"]
-    if backend == "pettingzoo":  # mpe2: [no-op, left, right, down, up] in [0, 1]
+    if backend in ("pettingzoo", "torch"):  # mpe2: [no-op, left, right, down, up] in [0, 1]
         assert spec.shape == (1, 3, 5)
         assert (spec.space.low == 0).all() and (spec.space.high == 1).all()
     else:  # VMAS: 2-D force in [-1, 1]

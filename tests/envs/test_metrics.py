@@ -64,7 +64,12 @@ def test_env_metrics_match_hand_computation(task, backend):
     pos = torch.cat([td[g, "node_state"][..., 2:] for g in env.groups], dim=-2)
     size = env._agent_size.tolist()
     adv = env._adversary.tolist()
-    goal = env._goal.tolist() if backend == "pettingzoo" else [env._goal_index()[0].item()] * 3
+    if backend == "pettingzoo":
+        goal = env._goal.tolist()
+    elif backend == "torch":
+        goal = env.world.goal.tolist()
+    else:
+        goal = [env._goal_index()[0].item()] * 3
     for b, t in itertools.product(range(3), range(8)):
         p = pos[b, t].double().tolist()
         lm = td["landmark_pos"][b, t].double().tolist()

@@ -1,0 +1,208 @@
+"""Torch backend: mpe2's five tasks as one batched torch simulator, on CPU or CUDA.
+
+The semantics are mpe2's (``pettingzoo`` backend) exactly: the same world constants, actions,
+physics, observations, rewards and episode ends (:mod:`marl_gn.envs.torch_sim`,
+:mod:`marl_gn.envs.torch_scenarios`), with every environment of the batch stepped at once as
+``[num_envs, A, ...]`` tensors. The parity tests load mpe2's worlds into it (:meth:`set_state`)
+and check observations, rewards, done flags and node states against mpe2 at every step of whole
+episodes (max abs difference 1e-5 in float32). Only the random draws differ: start states come
+from the environment's own seeded ``torch.Generator`` (on the CPU, so a seed gives the same
+episodes on every device) with mpe2's distributions.
+
+Example:
+    >>> from marl_gn.envs.torch_env import TorchMPEEnv
+    >>> env = TorchMPEEnv("simple_spread", num_agents=3, num_envs=2, seed=0)
+    >>> td = env.rollout(3)
+    >>> td["agents", "observation"].shape, td["next", "agents", "reward"].shape
+    (torch.Size([2, 3, 3, 18]), torch.Size([2, 3, 3, 1]))
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from tensordict import TensorDictBase
+from torch import Tensor
+
+from marl_gn.envs.base import MPEEnvBase
+from marl_gn.envs.render import draw_circles
+from marl_gn.envs.tasks import get_task
+from marl_gn.envs.torch_scenarios import colours, observe, reward, terminal
+from marl_gn.envs.torch_sim import MOVE_DIM, TorchWorld, world_spec
+
+_DTYPES = {"float64": torch.float64, "float32": torch.float32}
+
+
+class TorchMPEEnv(MPEEnvBase):
+    """mpe2 task simulated in torch, ``num_envs`` worlds at once.
+
+    Args:
+        task (str): Task name (``marl_gn.envs.tasks.TASKS``).
+        num_agents (int | None, default None): Task size; ``None`` for the task default.
+        num_envs (int, default 1): Number of worlds stepped together.
+        max_steps (int, default 25): Episode length (mpe2's ``max_cycles``).
+        seed (int | None, default None): Seed of the start-state generator; ``None``: random.
+        device (str | torch.device, default "cpu"): Where the worlds live and are stepped.
+        dtype (str | torch.dtype, default "float64"): Precision of the simulation (outputs are
+            float32 either way). float64 is mpe2's: the contact forces amplify rounding errors
+            about a thousandfold over a 25-step episode in crowded worlds (simple_spread N = 10),
+            so only float64 follows mpe2's trajectories to float32 precision; ``"float32"`` is
+            faster and simulates the same task, but its trajectories drift from mpe2's by up to
+            about 1e-3 where agents stay in contact.
+        **task_kwargs: The mpe2 arguments this backend implements
+            (``marl_gn.envs.torch_sim.TASK_KWARGS``: ``local_ratio`` and
+            ``terminate_on_success`` for simple_spread; ``num_good``, ``num_obstacles`` and
+            ``terminate_on_success`` for simple_tag).
+
+    Attributes:
+        world (TorchWorld): The simulator state.
+
+    Raises:
+        ValueError: A ``task_kwargs`` entry this backend does not implement.
+
+    Shapes:
+        See :class:`~marl_gn.envs.base.MPEEnvBase`; the batch is ``[num_envs]``.
+    """
+
+    backend = "torch"
+
+    def __init__(
+        self,
+        task: str,
+        *,
+        num_agents: int | None = None,
+        num_envs: int = 1,
+        max_steps: int = 25,
+        seed: int | None = None,
+        device: str | torch.device = "cpu",
+        dtype: str | torch.dtype = "float64",
+        **task_kwargs,
+    ) -> None:
+        spec = get_task(task)
+        dtype = _DTYPES.get(dtype, dtype)
+        if dtype not in _DTYPES.values():
+            raise ValueError(
+                f"dtype: the torch backend simulates in float64 or float32, not {dtype!r}"
+            )
+        size = next(iter(spec.size_kwargs(num_agents, "torch").values()), None)
+        wspec = world_spec(task, size, **task_kwargs)
+        self.world = TorchWorld(wspec, num_envs, device, dtype)
+        self._generator = torch.Generator()
+        if seed is None:
+            self._generator.seed()
+        else:
+            self._generator.manual_seed(seed)
+        self.world.reset(torch.ones(num_envs, dtype=torch.bool), torch.Generator().manual_seed(0))
+        slices = wspec.group_slices()
+        obs = observe(self.world)
+        groups = {g: list(range(sl.start, sl.stop)) for g, sl in slices.items()}
+        bounds = {g: ([0.0] * wspec.action_dim(g), [1.0] * wspec.action_dim(g)) for g in groups}
+        super().__init__(
+            spec,
+            groups=groups,
+            obs_dims={g: o.shape[-1] for g, o in obs.items()},
+            action_bounds=bounds,
+            num_landmarks=wspec.num_landmarks,
+            agent_size=wspec.agent_size,
+            adversary=wspec.adversary,
+            num_envs=num_envs,
+            max_steps=max_steps,
+            device=device,
+        )
+        self._steps = torch.zeros(num_envs, dtype=torch.long, device=self.world.device)
+        self._accel = {g: self.world.accel[sl] for g, sl in slices.items()}
+
+    def _set_seed(self, seed: int | None) -> None:
+        if seed is None:
+            self._generator.seed()
+        else:
+            self._generator.manual_seed(seed)
+
+    def _sim_reset(self, mask: Tensor) -> None:
+        mask = mask.to(self.world.device)
+        self.world.reset(mask, self._generator)
+        self._steps = self._steps.masked_fill(mask, 0)
+
+    def _controls(self, actions: dict[str, Tensor]) -> tuple[Tensor, Tensor]:
+        """mpe2's ``_set_action`` for every agent: physical force ``u`` ``[B, A, 2]`` and
+        communication ``c`` ``[B, A, dim_c]``, from actions clipped to ``[0, 1]``."""
+        s, dev, dtype = self.world.spec, self.world.device, self.world.dtype
+        us, cs = [], []
+        for g, sl in self._slices.items():  # one pass per role
+            a = actions[g].to(dev, torch.float32).clamp(0.0, 1.0)
+            b, n = a.shape[:2]
+            if s.movable[sl.start]:
+                # the differences in float32, as mpe2 takes them from float32 actions
+                push = torch.stack([a[..., 2] - a[..., 1], a[..., 4] - a[..., 3]], -1)
+                us.append(push.to(dtype) * self._accel[g])
+                a = a[..., MOVE_DIM:]
+            else:
+                us.append(a.new_zeros(b, n, 2, dtype=dtype))
+            cs.append(
+                a.new_zeros(b, n, s.dim_c, dtype=dtype) if s.silent[sl.start] else a.to(dtype)
+            )
+        return torch.cat(us, 1), torch.cat(cs, 1)
+
+    def _sim_step(self, actions: dict[str, Tensor]) -> tuple[Tensor, Tensor, Tensor]:
+        self.world.step(*self._controls(actions))
+        self._steps = self._steps + 1
+        trunc = self._steps >= self.max_steps
+        return reward(self.world), ~trunc & terminal(self.world), trunc
+
+    def _sim_read(self) -> tuple[dict, Tensor, Tensor, Tensor, Tensor]:
+        w = self.world
+        return {g: o.float() for g, o in observe(w).items()}, w.vel, w.pos, w.landmark_pos, w.goal
+
+    def set_state(
+        self,
+        pos: Tensor,
+        vel: Tensor,
+        landmark_pos: Tensor,
+        goal: Tensor | None = None,
+        comm: Tensor | None = None,
+    ) -> TensorDictBase:
+        """Load world states (e.g. mpe2's) into every environment and restart their episodes.
+
+        Args:
+            pos (Tensor): Agent positions.
+            vel (Tensor): Agent velocities.
+            landmark_pos (Tensor): Landmark positions.
+            goal (Tensor | None): Goal landmark index (tasks with a goal); ``None``: keep.
+            comm (Tensor | None): Communication states; ``None``: zeros (as after a reset).
+
+        Returns:
+            TensorDictBase: The output a reset into these states gives.
+
+        Shapes:
+            - pos, vel: ``[B, A, 2]``; landmark_pos: ``[B, L, 2]``; goal: ``[B]``;
+              comm: ``[B, A, dim_c]``
+        """
+        w, dev = self.world, self.world.device
+        w.pos = torch.as_tensor(pos).to(dev, w.dtype).reshape(w.pos.shape)
+        w.vel = torch.as_tensor(vel).to(dev, w.dtype).reshape(w.vel.shape)
+        lm = torch.as_tensor(landmark_pos).to(dev, w.dtype)
+        w.landmark_pos = lm.reshape(w.landmark_pos.shape)
+        if goal is not None:
+            w.goal = torch.as_tensor(goal, dtype=torch.long).to(dev).reshape(w.goal.shape)
+        w.comm = torch.zeros_like(w.comm) if comm is None else torch.as_tensor(comm).to(w.comm)
+        self._steps = torch.zeros_like(self._steps)
+        self._terminated = torch.zeros_like(self._terminated)
+        self._truncated = torch.zeros_like(self._truncated)
+        for g in self.group_map:
+            self._episode_reward[g] = torch.zeros_like(self._episode_reward[g])
+        return self._output(None)
+
+    def render(self, env_index: int = 0) -> np.ndarray:
+        """One RGB frame of environment ``env_index`` (NumPy renderer, no display needed).
+
+        Args:
+            env_index (int, default 0): Which environment of the batch.
+
+        Returns:
+            np.ndarray: ``uint8`` image ``[700, 700, 3]``.
+        """
+        w, s = self.world, self.world.spec
+        pos = torch.cat([w.pos[env_index], w.landmark_pos[env_index]]).cpu().numpy()
+        agent_colours, landmark_colours = colours(w, env_index)
+        colour = torch.cat([agent_colours, landmark_colours]).numpy()
+        return draw_circles(pos, np.asarray(s.agent_size + s.landmark_size), colour)

@@ -1,0 +1,317 @@
+"""mpe2's particle world as batched torch tensors: the world of each task, resets and physics.
+
+:class:`WorldSpec` holds what mpe2's ``Scenario.make_world`` fixes for a task (sizes, ``accel``,
+``max_speed``, which entities move, collide or speak); :class:`TorchWorld` holds the state of
+``num_envs`` such worlds as ``[B, A, 2]`` / ``[B, L, 2]`` tensors and steps them all at once with
+mpe2 1.1.1's ``World.step`` (``mpe2/_mpe_utils/core.py``)::
+
+    u_i  = accel_i * [a_right - a_left, a_up - a_down]        (accel: 5 where the task sets none)
+    f_i  = u_i + sum_j c k log(1 + exp(-(|p_i - p_j| - r_i - r_j) / k)) (p_i - p_j) / |p_i - p_j|
+    p_i' = p_i + v_i dt                                       (movable entities only)
+    v_i' = v_i (1 - damping) + f_i / m dt,  clipped to |v_i'| <= max_speed_i
+    c_i' = communication action (zeros for silent agents)
+
+The contact sum runs over every pair of colliding entities (agents and, in simple_tag, the
+obstacles) as one ``[B, C, C]`` operation. Scenario rules (observations, rewards) live in
+:mod:`marl_gn.envs.torch_scenarios`.
+
+Example:
+    >>> import torch
+    >>> world = TorchWorld(world_spec("simple_spread", 3), num_envs=2)
+    >>> world.reset(torch.ones(2, dtype=torch.bool), torch.Generator().manual_seed(0))
+    >>> world.pos.shape, world.landmark_pos.shape
+    (torch.Size([2, 3, 2]), torch.Size([2, 3, 2]))
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor
+
+# mpe2 World defaults (core.py) and SimpleEnv._set_action's sensitivity when accel is unset.
+DT, DAMPING, CONTACT_FORCE, CONTACT_MARGIN, SENSITIVITY = 0.1, 0.25, 100.0, 1e-3, 5.0
+MOVE_DIM = 5  # [no-op, left, right, down, up]
+
+
+@dataclass(frozen=True)
+class WorldSpec:
+    """The fixed properties of one task's world, agents in mpe2's order.
+
+    Args:
+        task (str): Task name.
+        groups (tuple[tuple[str, int], ...]): ``(group, number of agents)`` in simulator order.
+        agent_size (tuple[float, ...]): Agent radii.
+        accel (tuple[float, ...]): Action sensitivity per agent.
+        max_speed (tuple[float, ...]): Speed limit per agent (``inf``: none).
+        movable (tuple[bool, ...]): Agents that move (the speaker does not).
+        silent (tuple[bool, ...]): Agents without a communication action.
+        agent_collide (tuple[bool, ...]): Agents that take part in contact forces.
+        adversary (tuple[bool, ...]): Adversaries (simple_tag, simple_adversary, simple_push).
+        landmark_size (tuple[float, ...]): Landmark radii.
+        landmark_collide (tuple[bool, ...]): Landmarks that take part in contact forces.
+        landmark_range (float): Landmarks start uniform in ``[-range, range]^2`` (agents in
+            ``[-1, 1]^2``).
+        dim_c (int): Communication channels.
+        num_goals (int): The goal landmark is drawn uniform in ``[0, num_goals)``; 0: no goal.
+        local_ratio (float | None): simple_spread's weight of the local reward; ``None``: none.
+        terminate_on_success (bool): End an episode when the task's success test holds.
+    """
+
+    task: str
+    groups: tuple[tuple[str, int], ...]
+    agent_size: tuple[float, ...]
+    accel: tuple[float, ...]
+    max_speed: tuple[float, ...]
+    movable: tuple[bool, ...]
+    silent: tuple[bool, ...]
+    agent_collide: tuple[bool, ...]
+    adversary: tuple[bool, ...]
+    landmark_size: tuple[float, ...]
+    landmark_collide: tuple[bool, ...]
+    landmark_range: float = 1.0
+    dim_c: int = 2
+    num_goals: int = 0
+    local_ratio: float | None = None
+    terminate_on_success: bool = False
+
+    @property
+    def num_agents(self) -> int:
+        """Number of agents, all groups."""
+        return len(self.agent_size)
+
+    @property
+    def num_landmarks(self) -> int:
+        """Number of landmarks."""
+        return len(self.landmark_size)
+
+    def group_slices(self) -> dict[str, slice]:
+        """Group name to its slice of the agent axis."""
+        out, start = {}, 0
+        for g, n in self.groups:
+            out[g] = slice(start, start + n)
+            start += n
+        return out
+
+    def action_dim(self, group: str) -> int:
+        """Size of one agent's continuous action in ``group`` (mpe2's ``Box(0, 1, (dim,))``)."""
+        i = self.group_slices()[group].start
+        return (MOVE_DIM if self.movable[i] else 0) + (0 if self.silent[i] else self.dim_c)
+
+
+# mpe2 arguments the torch backend implements, per task, with their defaults.
+TASK_KWARGS = {
+    "simple_spread": {"local_ratio": 0.5, "terminate_on_success": False},
+    "simple_speaker_listener": {},
+    "simple_tag": {"num_good": 1, "num_obstacles": 2, "terminate_on_success": False},
+    "simple_adversary": {},
+    "simple_push": {},
+}
+_RESERVED = ("continuous_actions", "max_cycles", "render_mode")
+
+
+INF = float("inf")
+
+
+@dataclass(frozen=True)
+class Role:
+    """The agent properties of one group (mpe2's ``Agent`` attributes that matter here)."""
+
+    size: float
+    accel: float = SENSITIVITY
+    max_speed: float = INF
+    movable: bool = True
+    silent: bool = True
+    collide: bool = True
+    adversary: bool = False
+
+
+def _spec(task: str, roles: list[tuple[str, int, Role]], landmarks: tuple, **kw) -> WorldSpec:
+    """A :class:`WorldSpec` from ``(group, count, role)`` rows and ``(count, size, collide)``."""
+    per_agent = [r for _, n, r in roles for _ in range(n)]
+    fields = ("size", "accel", "max_speed", "movable", "silent", "collide", "adversary")
+    names = ("agent_size", "accel", "max_speed", "movable", "silent", "agent_collide", "adversary")
+    n_lm, size, collide = landmarks
+    return WorldSpec(
+        task,
+        tuple((g, n) for g, n, _ in roles),
+        **{k: tuple(getattr(r, f) for r in per_agent) for k, f in zip(names, fields, strict=True)},
+        landmark_size=(size,) * n_lm,
+        landmark_collide=(collide,) * n_lm,
+        **kw,
+    )
+
+
+def _check_int(kw: dict, name: str, low: int) -> int:
+    value = kw[name]
+    if isinstance(value, bool) or not isinstance(value, int) or value < low:
+        raise ValueError(f"task_kwargs: {name} must be an integer >= {low}, got {value!r}")
+    return value
+
+
+def world_spec(task: str, size: int | None, **task_kwargs) -> WorldSpec:
+    """The world of ``task`` as mpe2's ``make_world`` builds it.
+
+    Args:
+        task (str): Task name.
+        size (int | None): mpe2's size argument (``N``, ``num_adversaries``); ``None``: default.
+        **task_kwargs: The mpe2 arguments of :data:`TASK_KWARGS` (e.g. ``local_ratio``).
+
+    Returns:
+        WorldSpec: The world.
+
+    Raises:
+        ValueError: An argument this backend does not implement, or a value mpe2 refuses.
+    """
+    accepted = TASK_KWARGS[task]
+    for name in task_kwargs:
+        if name in _RESERVED:
+            raise ValueError(f"task_kwargs: {name!r} is set by make_env, do not pass it")
+        if name not in accepted:
+            raise ValueError(
+                f"task_kwargs: the torch backend's {task} has no argument {name!r} (accepted: "
+                f"{sorted(accepted)}); mpe2's other options run on backend='pettingzoo'"
+            )
+    kw = {**accepted, **task_kwargs}
+    end = {"terminate_on_success": bool(kw.get("terminate_on_success", False))}
+    if task == "simple_spread":
+        n, lr = 3 if size is None else size, kw["local_ratio"]
+        if isinstance(lr, bool) or not isinstance(lr, int | float) or not 0.0 <= lr <= 1.0:
+            raise ValueError(f"task_kwargs: local_ratio must be in [0, 1], got {lr!r}")
+        roles = [("agents", n, Role(0.15))]
+        return _spec(task, roles, (n, 0.05, False), local_ratio=float(lr), **end)
+    if task == "simple_speaker_listener":
+        roles = [
+            ("speaker", 1, Role(0.075, movable=False, silent=False, collide=False)),
+            ("listener", 1, Role(0.075, collide=False)),
+        ]
+        return _spec(task, roles, (3, 0.04, False), dim_c=3, num_goals=3)
+    if task == "simple_tag":
+        adv = 3 if size is None else size
+        good, obstacles = _check_int(kw, "num_good", 1), _check_int(kw, "num_obstacles", 0)
+        roles = [
+            ("adversaries", adv, Role(0.075, accel=3.0, max_speed=1.0, adversary=True)),
+            ("agents", good, Role(0.05, accel=4.0, max_speed=1.3)),
+        ]
+        return _spec(task, roles, (obstacles, 0.2, True), landmark_range=0.9, **end)
+    if task == "simple_adversary":
+        n = 2 if size is None else size
+        roles = [
+            ("adversaries", 1, Role(0.15, collide=False, adversary=True)),
+            ("agents", n, Role(0.15, collide=False)),
+        ]
+        return _spec(task, roles, (n, 0.08, False), num_goals=n)
+    if task == "simple_push":
+        roles = [("adversaries", 1, Role(0.05, adversary=True)), ("agents", 1, Role(0.05))]
+        return _spec(task, roles, (2, 0.05, False), num_goals=2)
+    raise ValueError(f"task: unknown MPE task {task!r}")
+
+
+class TorchWorld:
+    """The state of ``num_envs`` mpe2 worlds of one task, stepped together.
+
+    Args:
+        spec (WorldSpec): The task's world.
+        num_envs (int): Batch size ``B``.
+        device (str | torch.device, default "cpu"): Where the state lives and is stepped.
+
+    Attributes:
+        pos, vel (Tensor): Agent positions and velocities ``[B, A, 2]``.
+        comm (Tensor): Agent communication states ``[B, A, dim_c]``.
+        landmark_pos (Tensor): ``[B, L, 2]``.
+        goal (Tensor): Goal landmark index ``[B]`` (int64; ``-1``: the task has none).
+    """
+
+    def __init__(
+        self,
+        spec: WorldSpec,
+        num_envs: int,
+        device: str | torch.device = "cpu",
+        dtype: torch.dtype = torch.float32,
+    ):
+        self.spec, self.num_envs, self.dtype = spec, num_envs, dtype
+        self.device = dev = torch.device(device)
+        a, lm = spec.num_agents, spec.num_landmarks
+        self.pos = torch.zeros(num_envs, a, 2, device=dev, dtype=dtype)
+        self.vel = torch.zeros(num_envs, a, 2, device=dev, dtype=dtype)
+        self.comm = torch.zeros(num_envs, a, spec.dim_c, device=dev, dtype=dtype)
+        self.landmark_pos = torch.zeros(num_envs, lm, 2, device=dev, dtype=dtype)
+        self.goal = torch.full((num_envs,), -1, dtype=torch.long, device=dev)
+        self.accel = torch.tensor(spec.accel, dtype=dtype, device=dev)[:, None]
+        self.max_speed = torch.tensor(spec.max_speed, dtype=dtype, device=dev)[:, None]
+        self.movable = torch.tensor(spec.movable, device=dev)[:, None]
+        self.limited = bool(torch.isfinite(self.max_speed).any())
+        sizes = torch.tensor(spec.agent_size + spec.landmark_size, dtype=dtype)
+        collide = torch.tensor(spec.agent_collide + spec.landmark_collide)
+        # Colliders: agents first, then landmarks; landmarks never move, so only the agents'
+        # rows of the contact forces are used.
+        self.agent_colliders = torch.nonzero(collide[:a]).flatten().to(dev)
+        self.landmark_colliders = (torch.nonzero(collide[a:]).flatten()).to(dev)
+        c_sizes = torch.cat([sizes[:a][collide[:a]], sizes[a:][collide[a:]]])
+        self.contact_dist = (c_sizes[:, None] + c_sizes[None, :]).to(dev)
+        self.not_self = ~torch.eye(len(c_sizes), dtype=torch.bool, device=dev)
+
+    def reset(self, mask: Tensor, generator: torch.Generator) -> None:
+        """mpe2's ``reset_world`` where ``mask`` is true: agents uniform in ``[-1, 1]^2``,
+        landmarks in ``[-r, r]^2``, zero velocities and communication, a uniform goal.
+
+        The draws come from ``generator`` (on the CPU, for the same worlds on every device), for
+        every environment at each call, so a seed gives the same worlds whatever the masks.
+
+        Args:
+            mask (Tensor): bool ``[B]``, the environments to reset.
+            generator (torch.Generator): CPU generator.
+        """
+        s, b = self.spec, self.num_envs
+        u = torch.rand(b, s.num_agents + s.num_landmarks, 2, generator=generator)
+        u = u.to(self.device, self.dtype, non_blocking=True)
+        m = mask.to(self.device).view(-1, 1, 1)
+        pos = u[:, : s.num_agents] * 2 - 1
+        lm = u[:, s.num_agents :] * (2 * s.landmark_range) - s.landmark_range
+        self.pos = torch.where(m, pos, self.pos)
+        self.landmark_pos = torch.where(m, lm, self.landmark_pos)
+        self.vel = self.vel.masked_fill(m, 0.0)
+        self.comm = self.comm.masked_fill(m, 0.0)
+        if s.num_goals:
+            goal = torch.randint(s.num_goals, (b,), generator=generator).to(self.device)
+            self.goal = torch.where(m.view(-1), goal, self.goal)
+
+    def contact_force(self) -> Tensor:
+        """Sum of mpe2's soft contact forces on each agent, ``[B, A, 2]`` (zero for agents that
+        do not collide)."""
+        force = torch.zeros_like(self.pos)
+        ac = self.agent_colliders
+        if len(ac) + len(self.landmark_colliders) < 2 or len(ac) == 0:
+            return force
+        p = torch.cat([self.pos[:, ac], self.landmark_pos[:, self.landmark_colliders]], dim=1)
+        dx = p[..., 0].unsqueeze(2) - p[..., 0].unsqueeze(1)  # [B, C, C]: p_i - p_j
+        dy = p[..., 1].unsqueeze(2) - p[..., 1].unsqueeze(1)
+        dist = (dx.square() + dy.square()).sqrt()
+        k = CONTACT_MARGIN
+        penetration = F.softplus((self.contact_dist - dist) / k) * k
+        scale = (CONTACT_FORCE * penetration / dist).where(self.not_self, 0.0)
+        n = len(ac)  # forces on the landmarks (rows n:) are never applied
+        f = torch.stack(
+            [(scale[:, :n] * dx[:, :n]).sum(-1), (scale[:, :n] * dy[:, :n]).sum(-1)], -1
+        )
+        return force.index_copy(1, ac, f) if n < self.spec.num_agents else f
+
+    def step(self, u: Tensor, c: Tensor) -> None:
+        """One ``World.step``: integrate with physical actions ``u`` (already scaled by the
+        sensitivity) and set the communication state to ``c``.
+
+        Args:
+            u (Tensor): ``[B, A, 2]``; ignored for immovable agents.
+            c (Tensor): ``[B, A, dim_c]``; zeros for silent agents.
+        """
+        force = u + self.contact_force()
+        pos = self.pos + self.vel * DT
+        vel = self.vel * (1 - DAMPING) + force * DT  # mass 1 in every task
+        if self.limited:
+            speed = (vel[..., :1].square() + vel[..., 1:].square()).sqrt()
+            vel = torch.where(speed > self.max_speed, vel / speed * self.max_speed, vel)
+        self.pos = torch.where(self.movable, pos, self.pos)
+        self.vel = torch.where(self.movable, vel, self.vel)
+        self.comm = c

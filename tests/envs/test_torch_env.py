@@ -1,0 +1,220 @@
+"""Torch backend: step-for-step parity with mpe2, start-state distributions, seeding, resets."""
+
+import numpy as np
+import pytest
+import torch
+from torchrl.envs.utils import step_mdp
+
+from marl_gn import keys
+from marl_gn.envs import make_env
+from marl_gn.envs.mpe2_env import MPE2Env, make_mpe2_raw_env
+from marl_gn.envs.torch_env import TorchMPEEnv
+
+TOL = 1e-5  # float32
+
+
+def _load_mpe2(torch_env: TorchMPEEnv, mpe: MPE2Env):
+    """The worlds of ``mpe``'s sub-environments, loaded into ``torch_env``."""
+    worlds = [raw.world for raw in mpe.sim_envs]
+
+    def stack(entities, attr):
+        rows = [[getattr(x.state, attr) for x in entities(w)] for w in worlds]
+        return torch.tensor(np.array(rows))
+
+    return torch_env.set_state(
+        pos=stack(lambda w: w.agents, "p_pos"),
+        vel=stack(lambda w: w.agents, "p_vel"),
+        landmark_pos=stack(lambda w: w.landmarks, "p_pos"),
+        goal=torch.from_numpy(mpe._goal.copy()),
+        comm=stack(lambda w: w.agents, "c"),
+    )
+
+
+def _max_diff(a, b) -> float:
+    if a.dtype == torch.bool:
+        return float((a != b).any())
+    return float((a.double() - b.double()).abs().max()) if a.numel() else 0.0
+
+
+def _assert_same(td_mpe, td_torch, groups, where: str) -> None:
+    leaves = [keys.OBSERVATION, keys.NODE_STATE, keys.EPISODE_REWARD, *keys.DONE_LEAVES]
+    if keys.REWARD in td_mpe[groups[0]].keys():  # noqa: SIM118 (a TensorDict)
+        leaves.append(keys.REWARD)
+    names = [(g, leaf) for g in groups for leaf in leaves]
+    names += [keys.LANDMARK_POS, *keys.DONE_LEAVES]
+    names += [(keys.METRICS, m) for m in td_mpe[keys.METRICS].keys()]  # noqa: SIM118
+    for name in names:
+        a, b = td_mpe[name], td_torch[name]
+        assert a.shape == b.shape and a.dtype == b.dtype, (where, name)
+        # episode_reward is a float32 running sum on both sides: its rounding grows with it
+        tol = TOL * max(1.0, float(a.abs().max())) if name[-1] == keys.EPISODE_REWARD else TOL
+        assert _max_diff(a, b) <= tol, (where, name, _max_diff(a, b))
+
+
+def _parity(task, num_agents=None, *, steps=25, num_envs=4, seed=7, low=0.0, high=1.0, **kw):
+    """Same start states and actions on both backends for ``steps`` steps; compare everything."""
+    prepare = kw.pop("prepare", None)
+    mpe = MPE2Env(task, num_agents=num_agents, num_envs=num_envs, seed=seed, **kw)
+    ours = TorchMPEEnv(task, num_agents=num_agents, num_envs=num_envs, seed=0, **kw)
+    td_m = mpe.reset()
+    if prepare is not None:
+        prepare(mpe)
+        for b in range(num_envs):
+            mpe._read_env(b)
+        td_m = mpe._output(None)
+    td_t = _load_mpe2(ours, mpe)
+    groups = mpe.groups
+    assert ours.groups == groups
+    _assert_same(td_m, td_t, groups, "reset")
+    rng = np.random.default_rng(seed)
+    ends = []
+    for t in range(steps):
+        for g in groups:
+            shape = mpe.action_spec[g, keys.ACTION].shape
+            a = torch.from_numpy(rng.uniform(low, high, shape).astype(np.float32))
+            td_m[g, keys.ACTION] = a
+            td_t[g, keys.ACTION] = a.clone()
+        td_m, td_t = mpe.step(td_m), ours.step(td_t)
+        _assert_same(td_m["next"], td_t["next"], groups, f"step {t}")
+        ends.append(td_m["next", "done"].clone())
+        td_m, td_t = step_mdp(td_m), step_mdp(td_t)
+    return torch.stack(ends)
+
+
+SIZED = [(task, n) for task in ("simple_spread", "simple_tag", "simple_adversary") for n in (3, 10)]
+
+
+@pytest.mark.parametrize(("task", "n"), [*SIZED, ("simple_speaker_listener", None),
+                                         ("simple_push", None)])  # fmt: skip
+def test_whole_episode_matches_mpe2(task, n):
+    ends = _parity(task, n)
+    assert ends[-1].all() and not ends[:-1].any()  # truncated after max_steps, as mpe2
+
+
+def test_out_of_box_actions_are_clipped_as_mpe2_does():
+    _parity("simple_spread", 3, steps=10, low=-0.5, high=1.5)
+    _parity("simple_speaker_listener", steps=10, low=-0.5, high=1.5)
+
+
+def test_local_ratio_and_task_options_match_mpe2():
+    _parity("simple_spread", 4, steps=10, local_ratio=0.2)
+    _parity("simple_tag", 2, steps=10, num_good=3, num_obstacles=1)
+
+
+def _cover_landmarks(mpe):
+    for raw in mpe.sim_envs[:2]:  # the other environments stay as they were drawn
+        for agent, lm in zip(raw.world.agents, raw.world.landmarks, strict=True):
+            agent.state.p_pos = lm.state.p_pos.copy()
+
+
+def _catch_prey(mpe):
+    for raw in mpe.sim_envs[:2]:
+        prey = raw.world.agents[-1]
+        prey.state.p_pos = raw.world.agents[0].state.p_pos + 0.01
+
+
+@pytest.mark.parametrize(
+    ("task", "prepare"), [("simple_spread", _cover_landmarks), ("simple_tag", _catch_prey)]
+)
+def test_terminate_on_success_matches_mpe2(task, prepare):
+    ends = _parity(task, steps=1, low=0.0, high=0.0, terminate_on_success=True, prepare=prepare)
+    assert ends[0, :2].all() and not ends[0, 2:].any()
+
+
+def _mpe2_starts(task, seeds: int):
+    raw = make_mpe2_raw_env(task, None, 25)
+    agents, landmarks, goals = [], [], []
+    for s in range(seeds):
+        raw.reset(seed=s)
+        agents.append([a.state.p_pos for a in raw.world.agents])
+        landmarks.append([x.state.p_pos for x in raw.world.landmarks])
+        first = raw.world.agents[0]
+        goal = getattr(first, "_goal_b", None) or getattr(first, "_goal_a", None)
+        goals.append(next((i for i, x in enumerate(raw.world.landmarks) if x is goal), -1))
+    return torch.tensor(np.array(agents)), torch.tensor(np.array(landmarks)), torch.tensor(goals)
+
+
+@pytest.mark.parametrize(
+    "task",
+    ["simple_spread", "simple_speaker_listener", "simple_tag", "simple_adversary", "simple_push"],
+)
+def test_start_distributions_match_mpe2(task):
+    n_mpe, n_torch = 600, 4000
+    ref = _mpe2_starts(task, n_mpe)
+    env = TorchMPEEnv(task, num_envs=n_torch, seed=1)
+    env.reset()
+    w = env.world
+    ours = (w.pos.double(), w.landmark_pos.double(), w.goal)
+    for name, a, b in zip(("agents", "landmarks"), ref[:2], ours[:2], strict=True):
+        assert a.shape[1:] == b.shape[1:], name
+        for x, y in ((a, b), (a.abs(), b.abs())):  # means and spreads, per entity and axis
+            se = (x.var(0) / n_mpe + y.var(0) / n_torch).sqrt()
+            assert ((x.mean(0) - y.mean(0)).abs() <= 4.5 * se).all(), name
+        torch.testing.assert_close(a.std(0), b.std(0), atol=0.04, rtol=0)
+        assert a.abs().max() <= b.abs().max() + 0.01 and b.abs().max() <= a.abs().max() + 0.01
+    assert (w.vel == 0).all() and (w.comm == 0).all()
+    goals = w.goal
+    if (ref[2] == -1).all():
+        assert (goals == -1).all()
+    else:
+        k = int(ref[2].max()) + 1
+        freq_ref = torch.bincount(ref[2], minlength=k).double() / n_mpe
+        freq = torch.bincount(goals, minlength=k).double() / n_torch
+        assert (freq - freq_ref).abs().max() < 0.07
+        assert freq.min() > 0.9 / k - 0.05
+
+
+def test_same_seed_same_episodes_and_partial_reset():
+    def rollout(seed):
+        torch.manual_seed(0)  # the same random actions
+        return make_env("simple_adversary", backend="torch", num_envs=3, seed=seed).rollout(30)
+
+    a, b, c = rollout(5), rollout(5), rollout(6)
+    for key in [("agents", "observation"), ("next", "adversaries", "reward")]:
+        assert torch.equal(a[key], b[key])
+        assert not torch.equal(a[key], c[key])
+    env = make_env("simple_spread", backend="torch", num_envs=3, seed=0)
+    td = env.rollout(5, break_when_any_done=False)
+    before = td["next"][:, -1].clone()
+    after = env.reset(before.clone().set("_reset", torch.tensor([[False], [True], [False]])))
+    keep = torch.tensor([0, 2])
+    for key in [("agents", "observation"), ("agents", "episode_reward"), ("agents", "node_state")]:
+        assert torch.equal(after[key][keep], before[key][keep])
+    assert not torch.equal(after["agents", "observation"][1], before["agents", "observation"][1])
+    assert (after["agents", "episode_reward"][1] == 0).all()
+    assert (after["agents", "node_state"][1, :, :2] == 0).all()  # velocities restart at zero
+
+
+def test_set_seed_replays_the_episodes():
+    env = make_env("simple_speaker_listener", backend="torch", num_envs=4, seed=0)
+    torch.manual_seed(0)  # the rollout's random actions
+    first = env.rollout(3)
+    env.set_seed(0)
+    torch.manual_seed(0)
+    again = env.rollout(3)
+    assert torch.equal(first["listener", "observation"], again["listener", "observation"])
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"task": "simple_spread", "curriculum": True}, "curriculum.*pettingzoo"),
+        ({"task": "simple_spread", "local_ratio": 1.5}, "local_ratio"),
+        ({"task": "simple_spread", "max_cycles": 3}, "max_cycles"),
+        ({"task": "simple_push", "local_ratio": 0.5}, "local_ratio"),
+        ({"task": "simple_tag", "num_good": 0}, "num_good"),
+        ({"task": "simple_tag", "num_obstacles": 1.5}, "num_obstacles"),
+    ],
+)
+def test_unimplemented_or_bad_task_kwargs_are_refused(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        make_env(backend="torch", **kwargs)
+
+
+def test_frame_shows_the_world():
+    env = make_env("simple_tag", backend="torch", num_envs=2, seed=0)
+    env.reset()
+    frame = env.render(env_index=1)
+    assert frame.shape == (700, 700, 3) and frame.dtype == np.uint8
+    colours = {tuple(c) for c in np.unique(frame.reshape(-1, 3), axis=0)}
+    assert (170, 70, 70) in colours and (70, 170, 70) in colours and (50, 50, 50) in colours
