@@ -145,6 +145,11 @@ class MPEEnvBase(EnvBase):
         """Current observations per group ``[B, N, obs]``, velocities and positions ``[B, A, 2]``,
         landmark positions ``[B, L, 2]`` and goal landmark index ``[B]`` (-1: none)."""
 
+    def _sim_metrics(self, pos: Tensor, landmarks: Tensor, goal: Tensor) -> dict[str, Tensor]:
+        """The task metrics of the current state (float32 ``[B]`` each); a backend may override
+        this with values it has already computed, of the same definitions."""
+        return task_metrics(self.task.name, pos, landmarks, goal, self._agent_size, self._adversary)
+
     # ----------------------------------------------------------------------------- TorchRL
     def _output(self, rewards: Tensor | None) -> TensorDictBase:
         obs, vel, pos, landmarks, goal = self._sim_read()
@@ -168,9 +173,7 @@ class MPEEnvBase(EnvBase):
             if rewards is not None:
                 entry[keys.REWARD] = rewards[:, sl].to(dev, torch.float32).unsqueeze(-1)
             out[g] = TensorDict(entry, batch_size=(*b, n), device=dev)
-        metrics = task_metrics(
-            self.task.name, pos, landmarks, goal.to(dev), self._agent_size, self._adversary
-        )
+        metrics = self._sim_metrics(pos, landmarks, goal.to(dev))
         out[keys.METRICS] = TensorDict(metrics, batch_size=b, device=dev)
         out[keys.LANDMARK_POS] = landmarks
         out.update(zip(keys.DONE_LEAVES, (done, term, trunc), strict=True))

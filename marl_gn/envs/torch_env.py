@@ -27,7 +27,7 @@ from torch import Tensor
 from marl_gn.envs.base import MPEEnvBase
 from marl_gn.envs.render import draw_circles
 from marl_gn.envs.tasks import get_task
-from marl_gn.envs.torch_scenarios import colours, observe, reward, terminal
+from marl_gn.envs.torch_scenarios import colours, observe, reward, spread_metrics, terminal
 from marl_gn.envs.torch_sim import MOVE_DIM, TorchWorld, world_spec
 
 _DTYPES = {"float64": torch.float64, "float32": torch.float32}
@@ -153,6 +153,11 @@ class TorchMPEEnv(MPEEnvBase):
         w = self.world
         return {g: o.float() for g, o in observe(w).items()}, w.vel, w.pos, w.landmark_pos, w.goal
 
+    def _sim_metrics(self, pos: Tensor, landmarks: Tensor, goal: Tensor) -> dict[str, Tensor]:
+        if self.task.name == "simple_spread":  # the [B, N, N] terms the rewards computed
+            return spread_metrics(self.world)
+        return super()._sim_metrics(pos, landmarks, goal)
+
     def set_state(
         self,
         pos: Tensor,
@@ -177,14 +182,12 @@ class TorchMPEEnv(MPEEnvBase):
             - pos, vel: ``[B, A, 2]``; landmark_pos: ``[B, L, 2]``; goal: ``[B]``;
               comm: ``[B, A, dim_c]``
         """
-        w, dev = self.world, self.world.device
-        w.pos = torch.as_tensor(pos).to(dev, w.dtype).reshape(w.pos.shape)
-        w.vel = torch.as_tensor(vel).to(dev, w.dtype).reshape(w.vel.shape)
-        lm = torch.as_tensor(landmark_pos).to(dev, w.dtype)
-        w.landmark_pos = lm.reshape(w.landmark_pos.shape)
+        w = self.world
+        state = {"pos": pos, "vel": vel, "landmark_pos": landmark_pos}
+        state["comm"] = torch.zeros_like(w.comm) if comm is None else comm
         if goal is not None:
-            w.goal = torch.as_tensor(goal, dtype=torch.long).to(dev).reshape(w.goal.shape)
-        w.comm = torch.zeros_like(w.comm) if comm is None else torch.as_tensor(comm).to(w.comm)
+            state["goal"] = goal
+        w.load(**state)
         self._steps = torch.zeros_like(self._steps)
         self._terminated = torch.zeros_like(self._terminated)
         self._truncated = torch.zeros_like(self._truncated)

@@ -35,18 +35,6 @@ def _others(n: int, device) -> Tensor:
     return idx[~torch.eye(n, dtype=torch.bool, device=device)].view(n, n - 1)
 
 
-def _flat(x: Tensor) -> Tensor:
-    return x.flatten(-2)
-
-
-def _rel(world: TorchWorld) -> tuple[Tensor, Tensor]:
-    """Landmarks and other agents relative to each agent: ``[B, A, 2L]``, ``[B, A, 2(A-1)]``."""
-    pos = world.pos
-    lm = _flat(world.landmark_pos.unsqueeze(1) - pos.unsqueeze(2))
-    others = _flat(pos[:, _others(pos.shape[1], pos.device)] - pos.unsqueeze(2))
-    return lm, others
-
-
 def _goal_pos(world: TorchWorld) -> Tensor:
     """``[B, 1, 2]`` position of each environment's goal landmark."""
     idx = world.goal.clamp(min=0).view(-1, 1, 1).expand(-1, 1, 2)
@@ -59,10 +47,52 @@ def _goal_colour(table, goal: Tensor) -> Tensor:
 
 def _collisions(world: TorchWorld, rows: slice, cols: slice) -> Tensor:
     """``[B, R, C]`` whether agents ``rows`` and ``cols`` overlap (mpe2's ``is_collision``)."""
-    p = world.pos
-    d = (p[:, rows].unsqueeze(2) - p[:, cols].unsqueeze(1)).square().sum(-1).sqrt()
-    size = torch.tensor(world.spec.agent_size, dtype=p.dtype, device=p.device)
-    return d < size[rows, None] + size[None, cols]
+    return world.geometry().touching[:, rows, cols]
+
+
+LANDMARKS, OTHERS = "landmarks", "others"
+
+
+def _assemble(world: TorchWorld, rows: slice, parts: list) -> Tensor:
+    """One group's observations ``[B, n, obs]`` float32, written part by part into one new
+    tensor: a tensor ``[B, n | 1, w]`` is copied; :data:`LANDMARKS` and :data:`OTHERS` (mpe2's
+    ``e.p_pos - agent.p_pos`` for every landmark / other agent, the large parts) are computed
+    straight into their slice; an int ``w`` is ``w`` zeros."""
+    s, pos = world.spec, world.pos[:, rows]
+    b, n = pos.shape[:2]
+    size = {LANDMARKS: 2 * s.num_landmarks, OTHERS: 2 * (s.num_agents - 1)}
+    widths = [size[p] if isinstance(p, str) else p if isinstance(p, int) else p.shape[-1]
+              for p in parts]  # fmt: skip
+    out = torch.empty(b, n, sum(widths), device=world.device)
+    at = 0
+    for part, w in zip(parts, widths, strict=True):
+        view = out[..., at : at + w]
+        at += w
+        if isinstance(part, int):
+            view.zero_()
+        elif isinstance(part, str):
+            _relative(world, rows, part, view.unflatten(-1, (w // 2, 2)))
+        else:
+            view.copy_(part.expand(b, n, w))
+    return out
+
+
+def _relative(world: TorchWorld, rows: slice, part: str, out: Tensor) -> None:
+    """Write ``e.p_pos - agent.p_pos`` for the landmarks or the other agents of ``rows`` into
+    ``out`` ``[B, n, E, 2]``. Where ``out`` allows it, the ``(x, y)`` pairs are handled as complex
+    numbers: the same subtractions, with a long inner loop instead of one of length 2."""
+    pos, idx = world.pos, world.others[rows].flatten()
+    b, n = out.shape[:2]
+    even = out.storage_offset() % 2 == 0 and all(st % 2 == 0 for st in out.stride()[:-2])
+    if even and out.stride(-1) == 1:
+        pos, out = torch.view_as_complex(pos), torch.view_as_complex(out)
+        lm = torch.view_as_complex(world.landmark_pos)
+        other = lm.unsqueeze(1) if part is LANDMARKS else pos.index_select(1, idx).view(b, n, -1)
+        torch.sub(other, pos[:, rows].unsqueeze(2), out=out)
+    else:
+        lm = world.landmark_pos.unsqueeze(1)
+        other = lm if part is LANDMARKS else pos.index_select(1, idx).view(b, n, -1, 2)
+        torch.sub(other, pos[:, rows].unsqueeze(2), out=out)
 
 
 def observe(world: TorchWorld) -> dict[str, Tensor]:
@@ -75,44 +105,44 @@ def observe(world: TorchWorld) -> dict[str, Tensor]:
         dict[str, Tensor]: Group name to ``[B, N_group, obs]`` float32.
     """
     s, sl = world.spec, world.spec.group_slices()
-    vel, pos = world.vel, world.pos
-    task = s.task
+    vel, pos, task = world.vel, world.pos, s.task
     if task == "simple_speaker_listener":
-        speaker = _goal_colour(LISTENER_LANDMARKS, world.goal).unsqueeze(1).to(pos.dtype)
-        rel = _flat(world.landmark_pos - pos[:, 1:2])
-        listener = torch.cat([vel[:, 1], rel, world.comm[:, 0]], -1).unsqueeze(1)
-        return {"speaker": speaker, "listener": listener}
-    lm, others = _rel(world)
+        speaker = _goal_colour(LISTENER_LANDMARKS, world.goal).unsqueeze(1)
+        listener = [vel[:, 1:], LANDMARKS, world.comm[:, :1]]
+        return {"speaker": speaker, "listener": _assemble(world, slice(1, 2), listener)}
     if task == "simple_spread":
-        comm = _flat(world.comm[:, _others(s.num_agents, pos.device)])
-        return {"agents": torch.cat([vel, pos, lm, others, comm], -1)}
+        agents = slice(0, s.num_agents)
+        if all(s.silent):  # the others' comm slots hold their state.c: zeros when silent
+            comm = s.dim_c * (s.num_agents - 1)
+        else:
+            comm = world.comm[:, world.others].flatten(-2)
+        return {"agents": _assemble(world, agents, [vel, pos, LANDMARKS, OTHERS, comm])}
     adv, good = sl["adversaries"], sl["agents"]
     if task == "simple_tag":
-        n_adv, n_good = adv.stop, good.stop - good.start
+        n_good = good.stop - good.start
         good_vel = vel[:, good]  # [B, G, 2]
-        adv_sees = _flat(good_vel).unsqueeze(1).expand(-1, n_adv, -1)
-        good_sees = (
-            _flat(good_vel[:, _others(n_good, pos.device)]) if n_good > 1 else vel[:, good, :0]
-        )
-        head = torch.cat([vel, pos, lm, others], -1)
+        adv_sees = good_vel.flatten(1).unsqueeze(1)
+        good_sees = good_vel[:, _others(n_good, pos.device)].flatten(-2) if n_good > 1 else 0
+        head = [vel[:, adv], pos[:, adv], LANDMARKS, OTHERS]
         return {
-            "adversaries": torch.cat([head[:, adv], adv_sees], -1),
-            "agents": torch.cat([head[:, good], good_sees], -1),
+            "adversaries": _assemble(world, adv, [*head, adv_sees]),
+            "agents": _assemble(
+                world, good, [vel[:, good], pos[:, good], LANDMARKS, OTHERS, good_sees]
+            ),
         }
     goal_rel = _goal_pos(world) - pos  # [B, A, 2]
     if task == "simple_adversary":
         return {
-            "adversaries": torch.cat([lm, others], -1)[:, adv],
-            "agents": torch.cat([goal_rel, lm, others], -1)[:, good],
+            "adversaries": _assemble(world, adv, [LANDMARKS, OTHERS]),
+            "agents": _assemble(world, good, [goal_rel[:, good], LANDMARKS, OTHERS]),
         }
     # simple_push: one adversary (agent 0) and one good agent (agent 1)
-    colour = _push_agent_colour(world.goal).unsqueeze(1).to(pos.dtype)
-    lm_colours = torch.tensor(PUSH_LANDMARKS, dtype=pos.dtype, device=pos.device)
-    lm_colours = lm_colours.flatten().expand(len(pos), 1, 6)
-    good_obs = [vel[:, good], goal_rel[:, good], colour, lm[:, good], lm_colours, others[:, good]]
+    colour = _push_agent_colour(world.goal).unsqueeze(1)
+    lm_colours = torch.tensor(PUSH_LANDMARKS, device=pos.device).flatten().view(1, 1, 6)
+    good_obs = [vel[:, good], goal_rel[:, good], colour, LANDMARKS, lm_colours, OTHERS]
     return {
-        "adversaries": torch.cat([vel, lm, others], -1)[:, adv],
-        "agents": torch.cat(good_obs, -1),
+        "adversaries": _assemble(world, adv, [vel[:, adv], LANDMARKS, OTHERS]),
+        "agents": _assemble(world, good, good_obs),
     }
 
 
@@ -141,10 +171,9 @@ def reward(world: TorchWorld) -> Tensor:
     s, sl = world.spec, world.spec.group_slices()
     pos, task = world.pos, world.spec.task
     if task == "simple_spread":
-        all_agents = slice(0, s.num_agents)
-        d_lm = (world.landmark_pos.unsqueeze(2) - pos.unsqueeze(1)).square().sum(-1).sqrt()
-        glob = -d_lm.min(-1).values.sum(-1, keepdim=True)  # [B, 1]
-        hits = _collisions(world, all_agents, all_agents).sum(-1) - 1  # minus the agent itself
+        g = world.geometry()
+        glob = -g.nearest_agent.sum(-1, keepdim=True)  # [B, 1]
+        hits = g.touching.sum(-1)  # the diagonal is false
         return glob * (1 - s.local_ratio) + (-hits.to(pos.dtype)) * s.local_ratio
     if task == "simple_speaker_listener":
         d2 = (pos[:, 1:2] - _goal_pos(world)).square().sum(-1)
@@ -180,12 +209,29 @@ def terminal(world: TorchWorld) -> Tensor:
     if not s.terminate_on_success:
         return none
     if s.task == "simple_spread":
-        d_lm = (world.landmark_pos.unsqueeze(2) - world.pos.unsqueeze(1)).square().sum(-1).sqrt()
-        return (d_lm.min(-1).values < CAPTURE_RADIUS).all(-1)
+        return (world.geometry().nearest_agent < CAPTURE_RADIUS).all(-1)
     if s.task == "simple_tag":
         sl = s.group_slices()
         return _collisions(world, sl["adversaries"], sl["agents"]).any(1).all(-1)
     return none
+
+
+def spread_metrics(world: TorchWorld) -> dict[str, Tensor]:
+    """simple_spread's metrics (:func:`marl_gn.envs.metrics.spread_metrics`) from the geometry
+    the rewards already computed.
+
+    Args:
+        world (TorchWorld): simple_spread worlds.
+
+    Returns:
+        dict[str, Tensor]: ``collisions``, ``min_dist_sum``, ``landmarks_covered``, ``[B]``.
+    """
+    g = world.geometry()
+    return {
+        "collisions": (g.touching.sum((1, 2)) // 2).float(),
+        "min_dist_sum": g.nearest_agent.sum(-1).float(),
+        "landmarks_covered": (g.nearest_agent < CAPTURE_RADIUS).sum(-1).float(),
+    }
 
 
 def colours(world: TorchWorld, env_index: int) -> tuple[Tensor, Tensor]:

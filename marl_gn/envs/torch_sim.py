@@ -12,8 +12,9 @@ mpe2 1.1.1's ``World.step`` (``mpe2/_mpe_utils/core.py``)::
     c_i' = communication action (zeros for silent agents)
 
 The contact sum runs over every pair of colliding entities (agents and, in simple_tag, the
-obstacles) as one ``[B, C, C]`` operation. Scenario rules (observations, rewards) live in
-:mod:`marl_gn.envs.torch_scenarios`.
+obstacles) as ``[B, A, A]`` and ``[B, A, L]`` operations on the pairwise differences of
+:class:`Geometry`, computed once per state and shared with the observations and rewards.
+Scenario rules (observations, rewards) live in :mod:`marl_gn.envs.torch_scenarios`.
 
 Example:
     >>> import torch
@@ -25,10 +26,10 @@ Example:
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import torch
-import torch.nn.functional as F
 from torch import Tensor
 
 # mpe2 World defaults (core.py) and SimpleEnv._set_action's sensitivity when accel is unset.
@@ -209,6 +210,45 @@ def world_spec(task: str, size: int | None, **task_kwargs) -> WorldSpec:
     raise ValueError(f"task: unknown MPE task {task!r}")
 
 
+class Geometry:
+    """Pairwise terms of one state of the worlds, each computed once and shared by the contact
+    forces of the next step, the observations, the rewards and the metrics.
+
+    Differences are ``p_i - p_j`` (agent ``i`` minus agent ``j``) and ``p_i - q_l`` (agent minus
+    landmark), held in buffers that the next state overwrites: use them before the world moves.
+
+    Attributes:
+        aa_dx, aa_dy, aa_dist (Tensor): Agent-agent differences and distances ``[B, A, A]``
+            (``inf`` on the diagonal).
+        la_dx, la_dy, la_dist (Tensor): Agent-landmark differences and distances ``[B, A, L]``.
+    """
+
+    def __init__(self, world: TorchWorld, buffers: dict[str, Tensor]) -> None:
+        self.world = world
+        pos, lm = world.pos, world.landmark_pos
+        for prefix, other in (("aa", pos), ("la", lm)):
+            dx, dy, dist = (buffers[f"{prefix}_{k}"] for k in ("dx", "dy", "dist"))
+            torch.sub(pos[..., 0].unsqueeze(2), other[..., 0].unsqueeze(1), out=dx)
+            torch.sub(pos[..., 1].unsqueeze(2), other[..., 1].unsqueeze(1), out=dy)
+            torch.mul(dx, dx, out=dist).addcmul_(dy, dy).sqrt_()
+            if prefix == "aa":  # no agent touches itself: no contact force, no collision
+                dist.diagonal(dim1=1, dim2=2).fill_(float("inf"))
+            setattr(self, f"{prefix}_dx", dx)
+            setattr(self, f"{prefix}_dy", dy)
+            setattr(self, f"{prefix}_dist", dist)
+
+    @functools.cached_property
+    def touching(self) -> Tensor:
+        """``[B, A, A]`` bool: ``|p_i - p_j| < r_i + r_j`` (mpe2's ``is_collision``), false on
+        the diagonal."""
+        return self.aa_dist < self.world.aa_reach
+
+    @functools.cached_property
+    def nearest_agent(self) -> Tensor:
+        """``[B, L]``: distance from each landmark to its nearest agent."""
+        return self.la_dist.amin(1)
+
+
 class TorchWorld:
     """The state of ``num_envs`` mpe2 worlds of one task, stepped together.
 
@@ -216,6 +256,7 @@ class TorchWorld:
         spec (WorldSpec): The task's world.
         num_envs (int): Batch size ``B``.
         device (str | torch.device, default "cpu"): Where the state lives and is stepped.
+        dtype (torch.dtype, default torch.float32): Precision of the state and the physics.
 
     Attributes:
         pos, vel (Tensor): Agent positions and velocities ``[B, A, 2]``.
@@ -243,15 +284,42 @@ class TorchWorld:
         self.max_speed = torch.tensor(spec.max_speed, dtype=dtype, device=dev)[:, None]
         self.movable = torch.tensor(spec.movable, device=dev)[:, None]
         self.limited = bool(torch.isfinite(self.max_speed).any())
-        sizes = torch.tensor(spec.agent_size + spec.landmark_size, dtype=dtype)
-        collide = torch.tensor(spec.agent_collide + spec.landmark_collide)
-        # Colliders: agents first, then landmarks; landmarks never move, so only the agents'
-        # rows of the contact forces are used.
-        self.agent_colliders = torch.nonzero(collide[:a]).flatten().to(dev)
-        self.landmark_colliders = (torch.nonzero(collide[a:]).flatten()).to(dev)
-        c_sizes = torch.cat([sizes[:a][collide[:a]], sizes[a:][collide[a:]]])
-        self.contact_dist = (c_sizes[:, None] + c_sizes[None, :]).to(dev)
-        self.not_self = ~torch.eye(len(c_sizes), dtype=torch.bool, device=dev)
+        r = torch.tensor(spec.agent_size, dtype=dtype, device=dev)
+        r_lm = torch.tensor(spec.landmark_size, dtype=dtype, device=dev)
+        c = torch.tensor(spec.agent_collide, device=dev)
+        c_lm = torch.tensor(spec.landmark_collide, device=dev)
+        self.aa_reach = r[:, None] + r[None, :]  # [A, A]
+        self.la_reach = r[:, None] + r_lm[None, :]  # [A, L]
+        self.others = torch.arange(a, device=dev).expand(a, a)[~torch.eye(a, dtype=torch.bool)]
+        self.others = self.others.view(a, a - 1)  # [A, A - 1]: each agent's other agents
+        # Pairs with a contact force (never an agent with itself); landmarks never move.
+        self.aa_contact = c[:, None] & c[None, :] & ~torch.eye(a, dtype=torch.bool, device=dev)
+        self.la_contact = c[:, None] & c_lm[None, :]
+        self._zero = torch.zeros((), dtype=dtype, device=dev)
+        shapes = {"aa": (num_envs, a, a), "la": (num_envs, a, lm)}
+        self._buffers = {
+            f"{p}_{k}": torch.empty(shape, dtype=dtype, device=dev)
+            for p, shape in shapes.items()
+            for k in ("dx", "dy", "dist", "pen", "tmp")
+        }
+        self._geometry: Geometry | None = None
+
+    def geometry(self) -> Geometry:
+        """The pairwise terms of the current state (computed at the first call after a change)."""
+        if self._geometry is None:
+            self._geometry = Geometry(self, self._buffers)
+        return self._geometry
+
+    def load(self, **state: Tensor) -> None:
+        """Overwrite state tensors (``pos``, ``vel``, ``comm``, ``landmark_pos``, ``goal``).
+
+        Args:
+            **state (Tensor): New values, each of the attribute's shape.
+        """
+        for name, value in state.items():
+            old = getattr(self, name)
+            setattr(self, name, torch.as_tensor(value).to(old).reshape(old.shape))
+        self._geometry = None
 
     def reset(self, mask: Tensor, generator: torch.Generator) -> None:
         """mpe2's ``reset_world`` where ``mask`` is true: agents uniform in ``[-1, 1]^2``,
@@ -277,26 +345,36 @@ class TorchWorld:
         if s.num_goals:
             goal = torch.randint(s.num_goals, (b,), generator=generator).to(self.device)
             self.goal = torch.where(m.view(-1), goal, self.goal)
+        self._geometry = None
+
+    def _pair_forces(self, prefix: str, contact: Tensor | None) -> Tensor:
+        """``[B, A, 2]``: sum over the pairs of ``contact`` (0/1; ``None``: all pairs) of
+        ``c (p_i - p_j) / d * pen``,
+        ``pen = k log(1 + exp(-(d - r_i - r_j) / k))``, from the geometry's buffers."""
+        g, k = self.geometry(), CONTACT_MARGIN
+        dx, dy, dist = (getattr(g, f"{prefix}_{x}") for x in ("dx", "dy", "dist"))
+        pen = self._buffers[f"{prefix}_pen"]
+        torch.sub(getattr(self, f"{prefix}_reach"), dist, out=pen).div_(k)
+        torch.logaddexp(self._zero, pen, out=pen)  # mpe2's np.logaddexp(0, .)
+        pen.mul_(k * CONTACT_FORCE).div_(dist)  # 0 where d = inf (an agent and itself)
+        if contact is not None:
+            pen.mul_(contact)
+        fx = torch.mul(pen, dx, out=self._buffers[f"{prefix}_tmp"]).sum(-1)
+        fy = torch.mul(pen, dy, out=self._buffers[f"{prefix}_tmp"]).sum(-1)
+        return torch.stack([fx, fy], -1)
 
     def contact_force(self) -> Tensor:
-        """Sum of mpe2's soft contact forces on each agent, ``[B, A, 2]`` (zero for agents that
-        do not collide)."""
+        """Sum of mpe2's soft contact forces on each agent, ``[B, A, 2]`` (agents with agents
+        and with colliding landmarks; zero for agents that do not collide)."""
         force = torch.zeros_like(self.pos)
-        ac = self.agent_colliders
-        if len(ac) + len(self.landmark_colliders) < 2 or len(ac) == 0:
-            return force
-        p = torch.cat([self.pos[:, ac], self.landmark_pos[:, self.landmark_colliders]], dim=1)
-        dx = p[..., 0].unsqueeze(2) - p[..., 0].unsqueeze(1)  # [B, C, C]: p_i - p_j
-        dy = p[..., 1].unsqueeze(2) - p[..., 1].unsqueeze(1)
-        dist = (dx.square() + dy.square()).sqrt()
-        k = CONTACT_MARGIN
-        penetration = F.softplus((self.contact_dist - dist) / k) * k
-        scale = (CONTACT_FORCE * penetration / dist).where(self.not_self, 0.0)
-        n = len(ac)  # forces on the landmarks (rows n:) are never applied
-        f = torch.stack(
-            [(scale[:, :n] * dx[:, :n]).sum(-1), (scale[:, :n] * dy[:, :n]).sum(-1)], -1
-        )
-        return force.index_copy(1, ac, f) if n < self.spec.num_agents else f
+        for prefix in ("aa", "la"):
+            pairs = getattr(self, f"{prefix}_contact")
+            if prefix == "aa":  # the diagonal needs no mask (d = inf there)
+                pairs = pairs | torch.eye(len(pairs), dtype=torch.bool, device=self.device)
+            if pairs.any():
+                mask = None if pairs.all() else pairs.to(self.dtype)
+                force = force + self._pair_forces(prefix, mask)
+        return force
 
     def step(self, u: Tensor, c: Tensor) -> None:
         """One ``World.step``: integrate with physical actions ``u`` (already scaled by the
@@ -315,3 +393,4 @@ class TorchWorld:
         self.pos = torch.where(self.movable, pos, self.pos)
         self.vel = torch.where(self.movable, vel, self.vel)
         self.comm = c
+        self._geometry = None
