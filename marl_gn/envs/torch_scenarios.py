@@ -173,7 +173,7 @@ def reward(world: TorchWorld) -> Tensor:
     if task == "simple_spread":
         g = world.geometry()
         glob = -g.nearest_agent.sum(-1, keepdim=True)  # [B, 1]
-        hits = g.touching.sum(-1)  # the diagonal is false
+        hits = g.touch_counts
         return glob * (1 - s.local_ratio) + (-hits.to(pos.dtype)) * s.local_ratio
     if task == "simple_speaker_listener":
         d2 = (pos[:, 1:2] - _goal_pos(world)).square().sum(-1)
@@ -228,7 +228,7 @@ def spread_metrics(world: TorchWorld) -> dict[str, Tensor]:
     """
     g = world.geometry()
     return {
-        "collisions": (g.touching.sum((1, 2)) // 2).float(),
+        "collisions": (g.touch_counts.sum(-1) // 2).float(),
         "min_dist_sum": g.nearest_agent.sum(-1).float(),
         "landmarks_covered": (g.nearest_agent < CAPTURE_RADIUS).sum(-1).float(),
     }

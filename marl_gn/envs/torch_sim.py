@@ -241,7 +241,12 @@ class Geometry:
     def touching(self) -> Tensor:
         """``[B, A, A]`` bool: ``|p_i - p_j| < r_i + r_j`` (mpe2's ``is_collision``), false on
         the diagonal."""
-        return self.aa_dist < self.world.aa_reach
+        return torch.lt(self.aa_dist, self.world.aa_reach, out=self.world._touch_buffer)
+
+    @functools.cached_property
+    def touch_counts(self) -> Tensor:
+        """``[B, A]`` int32: the number of other agents each agent touches."""
+        return self.touching.sum(-1, dtype=torch.int32)
 
     @functools.cached_property
     def nearest_agent(self) -> Tensor:
@@ -290,11 +295,17 @@ class TorchWorld:
         c_lm = torch.tensor(spec.landmark_collide, device=dev)
         self.aa_reach = r[:, None] + r[None, :]  # [A, A]
         self.la_reach = r[:, None] + r_lm[None, :]  # [A, L]
-        self.others = torch.arange(a, device=dev).expand(a, a)[~torch.eye(a, dtype=torch.bool)]
-        self.others = self.others.view(a, a - 1)  # [A, A - 1]: each agent's other agents
+        eye = torch.eye(a, dtype=torch.bool, device=dev)
+        self.others = torch.arange(a, device=dev).expand(a, a)[~eye].view(a, a - 1)  # [A, A-1]
         # Pairs with a contact force (never an agent with itself); landmarks never move.
-        self.aa_contact = c[:, None] & c[None, :] & ~torch.eye(a, dtype=torch.bool, device=dev)
+        self.aa_contact = c[:, None] & c[None, :] & ~eye
         self.la_contact = c[:, None] & c_lm[None, :]
+        # Per pair kind: skip it (no pair collides), all pairs (no mask; the agent-agent
+        # diagonal has d = inf, hence no force), or a 0/1 mask. Decided here, not per step.
+        self._contact_masks: dict[str, Tensor | None] = {}
+        for prefix, pairs in (("aa", self.aa_contact | eye), ("la", self.la_contact)):
+            if bool(pairs.any()) and (prefix == "la" or bool(self.aa_contact.any())):
+                self._contact_masks[prefix] = None if bool(pairs.all()) else pairs.to(dtype)
         self._zero = torch.zeros((), dtype=dtype, device=dev)
         shapes = {"aa": (num_envs, a, a), "la": (num_envs, a, lm)}
         self._buffers = {
@@ -302,6 +313,7 @@ class TorchWorld:
             for p, shape in shapes.items()
             for k in ("dx", "dy", "dist", "pen", "tmp")
         }
+        self._touch_buffer = torch.empty(num_envs, a, a, dtype=torch.bool, device=dev)
         self._geometry: Geometry | None = None
 
     def geometry(self) -> Geometry:
@@ -367,13 +379,8 @@ class TorchWorld:
         """Sum of mpe2's soft contact forces on each agent, ``[B, A, 2]`` (agents with agents
         and with colliding landmarks; zero for agents that do not collide)."""
         force = torch.zeros_like(self.pos)
-        for prefix in ("aa", "la"):
-            pairs = getattr(self, f"{prefix}_contact")
-            if prefix == "aa":  # the diagonal needs no mask (d = inf there)
-                pairs = pairs | torch.eye(len(pairs), dtype=torch.bool, device=self.device)
-            if pairs.any():
-                mask = None if pairs.all() else pairs.to(self.dtype)
-                force = force + self._pair_forces(prefix, mask)
+        for prefix, mask in self._contact_masks.items():
+            force = force + self._pair_forces(prefix, mask)
         return force
 
     def step(self, u: Tensor, c: Tensor) -> None:

@@ -36,7 +36,7 @@ def _max_diff(a, b) -> float:
     return float((a.double() - b.double()).abs().max()) if a.numel() else 0.0
 
 
-def _assert_same(td_mpe, td_torch, groups, where: str) -> None:
+def _assert_same(td_mpe, td_torch, groups, where: str, tol: float = TOL) -> None:
     leaves = [keys.OBSERVATION, keys.NODE_STATE, keys.EPISODE_REWARD, *keys.DONE_LEAVES]
     if keys.REWARD in td_mpe[groups[0]].keys():  # noqa: SIM118 (a TensorDict)
         leaves.append(keys.REWARD)
@@ -47,15 +47,16 @@ def _assert_same(td_mpe, td_torch, groups, where: str) -> None:
         a, b = td_mpe[name], td_torch[name]
         assert a.shape == b.shape and a.dtype == b.dtype, (where, name)
         # episode_reward is a float32 running sum on both sides: its rounding grows with it
-        tol = TOL * max(1.0, float(a.abs().max())) if name[-1] == keys.EPISODE_REWARD else TOL
-        assert _max_diff(a, b) <= tol, (where, name, _max_diff(a, b))
+        scale = max(1.0, float(a.abs().max())) if name[-1] == keys.EPISODE_REWARD else 1.0
+        assert _max_diff(a, b) <= tol * scale, (where, name, _max_diff(a, b))
 
 
 def _parity(task, num_agents=None, *, steps=25, num_envs=4, seed=7, low=0.0, high=1.0, **kw):
     """Same start states and actions on both backends for ``steps`` steps; compare everything."""
-    prepare = kw.pop("prepare", None)
+    prepare, tol = kw.pop("prepare", None), kw.pop("tol", TOL)
+    dtype = kw.pop("dtype", "float64")
     mpe = MPE2Env(task, num_agents=num_agents, num_envs=num_envs, seed=seed, **kw)
-    ours = TorchMPEEnv(task, num_agents=num_agents, num_envs=num_envs, seed=0, **kw)
+    ours = TorchMPEEnv(task, num_agents=num_agents, num_envs=num_envs, seed=0, dtype=dtype, **kw)
     td_m = mpe.reset()
     if prepare is not None:
         prepare(mpe)
@@ -75,7 +76,7 @@ def _parity(task, num_agents=None, *, steps=25, num_envs=4, seed=7, low=0.0, hig
             td_m[g, keys.ACTION] = a
             td_t[g, keys.ACTION] = a.clone()
         td_m, td_t = mpe.step(td_m), ours.step(td_t)
-        _assert_same(td_m["next"], td_t["next"], groups, f"step {t}")
+        _assert_same(td_m["next"], td_t["next"], groups, f"step {t}", tol)
         ends.append(td_m["next", "done"].clone())
         td_m, td_t = step_mdp(td_m), step_mdp(td_t)
     return torch.stack(ends)
@@ -89,6 +90,12 @@ SIZED = [(task, n) for task in ("simple_spread", "simple_tag", "simple_adversary
 def test_whole_episode_matches_mpe2(task, n):
     ends = _parity(task, n)
     assert ends[-1].all() and not ends[:-1].any()  # truncated after max_steps, as mpe2
+
+
+def test_float32_simulation_stays_close_to_mpe2():
+    # float32 rounding, amplified by the contact forces; 3e-6 at N = 3 for these episodes
+    _parity("simple_spread", 3, dtype="float32", tol=1e-4)
+    _parity("simple_push", dtype="float32", tol=1e-4)
 
 
 def test_out_of_box_actions_are_clipped_as_mpe2_does():
@@ -204,6 +211,7 @@ def test_set_seed_replays_the_episodes():
         ({"task": "simple_push", "local_ratio": 0.5}, "local_ratio"),
         ({"task": "simple_tag", "num_good": 0}, "num_good"),
         ({"task": "simple_tag", "num_obstacles": 1.5}, "num_obstacles"),
+        ({"task": "simple_push", "dtype": "float16"}, "dtype"),
     ],
 )
 def test_unimplemented_or_bad_task_kwargs_are_refused(kwargs, match):
