@@ -5,9 +5,10 @@ physics, observations, rewards and episode ends (:mod:`marl_gn.envs.torch_sim`,
 :mod:`marl_gn.envs.torch_scenarios`), with every environment of the batch stepped at once as
 ``[num_envs, A, ...]`` tensors. The parity tests load mpe2's worlds into it (:meth:`set_state`)
 and check observations, rewards, done flags and node states against mpe2 at every step of whole
-episodes (max abs difference 1e-5 in float32). Only the random draws differ: start states come
-from the environment's own seeded ``torch.Generator`` (on the CPU, so a seed gives the same
-episodes on every device) with mpe2's distributions.
+episodes (max abs difference 1e-5 in float32). Only the random draws differ: start states have
+mpe2's distributions but come from per-environment counter-based streams
+(:mod:`marl_gn.envs.torch_random`), seeded as the mpe2 backend seeds its sub-environments
+(environment ``i`` from ``seed + i``), and the same on every device.
 
 Example:
     >>> from marl_gn.envs.torch_env import TorchMPEEnv
@@ -27,6 +28,7 @@ from torch import Tensor
 from marl_gn.envs.base import MPEEnvBase
 from marl_gn.envs.render import draw_circles
 from marl_gn.envs.tasks import get_task
+from marl_gn.envs.torch_random import BatchRandom
 from marl_gn.envs.torch_scenarios import colours, observe, reward, spread_metrics, terminal
 from marl_gn.envs.torch_sim import MOVE_DIM, TorchWorld, world_spec
 
@@ -41,7 +43,8 @@ class TorchMPEEnv(MPEEnvBase):
         num_agents (int | None, default None): Task size; ``None`` for the task default.
         num_envs (int, default 1): Number of worlds stepped together.
         max_steps (int, default 25): Episode length (mpe2's ``max_cycles``).
-        seed (int | None, default None): Seed of the start-state generator; ``None``: random.
+        seed (int | None, default None): Environment ``i`` draws its starts from ``seed + i``
+            (from the next reset on); ``None``: a random seed.
         device (str | torch.device, default "cpu"): Where the worlds live and are stepped.
         dtype (str | torch.dtype, default "float64"): Precision of the simulation (outputs are
             float32 either way). float64 is mpe2's: the contact forces amplify rounding errors
@@ -87,12 +90,9 @@ class TorchMPEEnv(MPEEnvBase):
         size = next(iter(spec.size_kwargs(num_agents, "torch").values()), None)
         wspec = world_spec(task, size, **task_kwargs)
         self.world = TorchWorld(wspec, num_envs, device, dtype)
-        self._generator = torch.Generator()
-        if seed is None:
-            self._generator.seed()
-        else:
-            self._generator.manual_seed(seed)
-        self.world.reset(torch.ones(num_envs, dtype=torch.bool), torch.Generator().manual_seed(0))
+        self._random = BatchRandom(num_envs, self.world.device)
+        self._random.seed(seed)
+        self.world.reset(torch.ones(num_envs, dtype=torch.bool), BatchRandom(num_envs, device))
         slices = wspec.group_slices()
         obs = observe(self.world)
         groups = {g: list(range(sl.start, sl.stop)) for g, sl in slices.items()}
@@ -113,14 +113,11 @@ class TorchMPEEnv(MPEEnvBase):
         self._accel = {g: self.world.accel[sl] for g, sl in slices.items()}
 
     def _set_seed(self, seed: int | None) -> None:
-        if seed is None:
-            self._generator.seed()
-        else:
-            self._generator.manual_seed(seed)
+        self._random.seed(seed)
 
     def _sim_reset(self, mask: Tensor) -> None:
         mask = mask.to(self.world.device)
-        self.world.reset(mask, self._generator)
+        self.world.reset(mask, self._random)
         self._steps = self._steps.masked_fill(mask, 0)
 
     def _controls(self, actions: dict[str, Tensor]) -> tuple[Tensor, Tensor]:

@@ -9,9 +9,10 @@ tensors and the "other agents" of each agent one gather with a fixed ``[A, A - 1
 
 Example:
     >>> import torch
+    >>> from marl_gn.envs.torch_random import BatchRandom
     >>> from marl_gn.envs.torch_sim import TorchWorld, world_spec
     >>> world = TorchWorld(world_spec("simple_push", None), num_envs=2)
-    >>> world.reset(torch.ones(2, dtype=torch.bool), torch.Generator().manual_seed(0))
+    >>> world.reset(torch.ones(2, dtype=torch.bool), BatchRandom(2))
     >>> {g: o.shape[-1] for g, o in observe(world).items()}
     {'adversaries': 8, 'agents': 19}
 """

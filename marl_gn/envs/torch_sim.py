@@ -19,7 +19,7 @@ Scenario rules (observations, rewards) live in :mod:`marl_gn.envs.torch_scenario
 Example:
     >>> import torch
     >>> world = TorchWorld(world_spec("simple_spread", 3), num_envs=2)
-    >>> world.reset(torch.ones(2, dtype=torch.bool), torch.Generator().manual_seed(0))
+    >>> world.reset(torch.ones(2, dtype=torch.bool), BatchRandom(2))
     >>> world.pos.shape, world.landmark_pos.shape
     (torch.Size([2, 3, 2]), torch.Size([2, 3, 2]))
 """
@@ -31,6 +31,8 @@ from dataclasses import dataclass
 
 import torch
 from torch import Tensor
+
+from marl_gn.envs.torch_random import BatchRandom
 
 # mpe2 World defaults (core.py) and SimpleEnv._set_action's sensitivity when accel is unset.
 DT, DAMPING, CONTACT_FORCE, CONTACT_MARGIN, SENSITIVITY = 0.1, 0.25, 100.0, 1e-3, 5.0
@@ -333,29 +335,26 @@ class TorchWorld:
             setattr(self, name, torch.as_tensor(value).to(old).reshape(old.shape))
         self._geometry = None
 
-    def reset(self, mask: Tensor, generator: torch.Generator) -> None:
+    def reset(self, mask: Tensor, random: BatchRandom) -> None:
         """mpe2's ``reset_world`` where ``mask`` is true: agents uniform in ``[-1, 1]^2``,
         landmarks in ``[-r, r]^2``, zero velocities and communication, a uniform goal.
 
-        The draws come from ``generator`` (on the CPU, for the same worlds on every device), for
-        every environment at each call, so a seed gives the same worlds whatever the masks.
-
         Args:
             mask (Tensor): bool ``[B]``, the environments to reset.
-            generator (torch.Generator): CPU generator.
+            random (BatchRandom): The per-environment streams (only the masked ones move on).
         """
-        s, b = self.spec, self.num_envs
-        u = torch.rand(b, s.num_agents + s.num_landmarks, 2, generator=generator)
-        u = u.to(self.device, self.dtype, non_blocking=True)
+        s, a, lm = self.spec, self.spec.num_agents, self.spec.num_landmarks
         m = mask.to(self.device).view(-1, 1, 1)
-        pos = u[:, : s.num_agents] * 2 - 1
-        lm = u[:, s.num_agents :] * (2 * s.landmark_range) - s.landmark_range
+        u = random.uniform(m.view(-1), 2 * (a + lm) + 1)
+        xy = u[:, :-1].to(self.dtype).view(-1, a + lm, 2)
+        pos = xy[:, :a] * 2 - 1
+        landmarks = xy[:, a:] * (2 * s.landmark_range) - s.landmark_range
         self.pos = torch.where(m, pos, self.pos)
-        self.landmark_pos = torch.where(m, lm, self.landmark_pos)
+        self.landmark_pos = torch.where(m, landmarks, self.landmark_pos)
         self.vel = self.vel.masked_fill(m, 0.0)
         self.comm = self.comm.masked_fill(m, 0.0)
         if s.num_goals:
-            goal = torch.randint(s.num_goals, (b,), generator=generator).to(self.device)
+            goal = (u[:, -1] * s.num_goals).long().clamp(max=s.num_goals - 1)
             self.goal = torch.where(m.view(-1), goal, self.goal)
         self._geometry = None
 

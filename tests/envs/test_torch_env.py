@@ -141,12 +141,18 @@ def _mpe2_starts(task, seeds: int):
     return torch.tensor(np.array(agents)), torch.tensor(np.array(landmarks)), torch.tensor(goals)
 
 
+def _std_error(x):
+    """Standard error of the sample standard deviation (delta method), per entry."""
+    n = len(x)
+    return ((x - x.mean(0)).square().var(0) / n).sqrt() / (2 * x.std(0))
+
+
 @pytest.mark.parametrize(
     "task",
     ["simple_spread", "simple_speaker_listener", "simple_tag", "simple_adversary", "simple_push"],
 )
 def test_start_distributions_match_mpe2(task):
-    n_mpe, n_torch = 600, 4000
+    n_mpe, n_torch = 2000, 4000
     ref = _mpe2_starts(task, n_mpe)
     env = TorchMPEEnv(task, num_envs=n_torch, seed=1)
     env.reset()
@@ -157,7 +163,8 @@ def test_start_distributions_match_mpe2(task):
         for x, y in ((a, b), (a.abs(), b.abs())):  # means and spreads, per entity and axis
             se = (x.var(0) / n_mpe + y.var(0) / n_torch).sqrt()
             assert ((x.mean(0) - y.mean(0)).abs() <= 4.5 * se).all(), name
-        torch.testing.assert_close(a.std(0), b.std(0), atol=0.04, rtol=0)
+        se_a, se_b = (_std_error(x) for x in (a, b))
+        assert ((a.std(0) - b.std(0)).abs() <= 4.5 * (se_a.square() + se_b.square()).sqrt()).all()
         assert a.abs().max() <= b.abs().max() + 0.01 and b.abs().max() <= a.abs().max() + 0.01
     assert (w.vel == 0).all() and (w.comm == 0).all()
     goals = w.goal
@@ -169,6 +176,21 @@ def test_start_distributions_match_mpe2(task):
         freq = torch.bincount(goals, minlength=k).double() / n_torch
         assert (freq - freq_ref).abs().max() < 0.07
         assert freq.min() > 0.9 / k - 0.05
+
+
+def test_environment_i_is_seeded_with_seed_plus_i_as_in_mpe2_backend():
+    batch = TorchMPEEnv("simple_push", num_envs=4, seed=10)
+    one = TorchMPEEnv("simple_push", num_envs=1, seed=12)
+    first = batch.reset()
+    assert torch.equal(first["agents", "observation"][2], one.reset()["agents", "observation"][0])
+    # a partial reset moves only the masked streams: the second episode of environment 2 is
+    # the second episode of a lone environment seeded 12, whatever the others did
+    mask = torch.tensor([[True], [False], [True], [False]])
+    second = batch.reset(first.clone().set("_reset", mask))
+    assert torch.equal(second["agents", "observation"][1], first["agents", "observation"][1])
+    again = one.reset()
+    assert torch.equal(second["agents", "observation"][2], again["agents", "observation"][0])
+    assert not torch.equal(second["agents", "observation"][2], first["agents", "observation"][2])
 
 
 def test_same_seed_same_episodes_and_partial_reset():
