@@ -1,36 +1,60 @@
-"""Random and greedy reference returns on simple_spread, both backends.
+"""Random and greedy reference returns on simple_spread, every backend, with 95% intervals.
 
-Mean per-agent episode return (25 steps; mpe2 with local_ratio 0.5), the two ends of the
-normalized score ``(R - R_random) / (R_greedy - R_random)``. Returns are in each backend's own
-reward units (VMAS's simple_spread reward is not mpe2's, see docs/envs.md).
+Mean per-agent episode return (25 steps; mpe2 and torch with local_ratio 0.5), the two ends of
+the normalized score ``(R - R_random) / (R_greedy - R_random)``, with a 95% interval over the
+episodes (mean +- 1.96 standard errors). Returns are in each backend's own reward units (VMAS's
+simple_spread reward is not mpe2's, see docs/envs.md); the torch backend has mpe2's, so its
+references should agree with the pettingzoo ones within the intervals (``--check``).
 
 Usage:
-    python benchmarks/reference_returns.py --episodes 64 --ns 3 10
+    python benchmarks/reference_returns.py --episodes 256 --ns 3 10 --check
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib.util
+import math
 
 import torch
 
-from marl_gn.envs import GreedySpreadPolicy, RandomPolicy, make_env, mean_episode_return
+from marl_gn import keys
+from marl_gn.envs import GreedySpreadPolicy, RandomPolicy, make_env
+
+
+def episode_returns(env, policy, episodes: int) -> torch.Tensor:
+    """Per-episode returns (mean over agents) of ``episodes`` full episodes."""
+    out = []
+    while sum(len(x) for x in out) < episodes:
+        td = env.rollout(env.max_steps, policy, break_when_any_done=False)
+        out.append(
+            td[..., -1].get(keys.NEXT).get((keys.AGENTS, keys.EPISODE_REWARD)).mean((-2, -1))
+        )
+    return torch.cat(out)[:episodes].double()
+
+
+def interval(x: torch.Tensor) -> tuple[float, float]:
+    """Mean and the half-width of its 95% interval."""
+    return float(x.mean()), 1.96 * float(x.std()) / math.sqrt(len(x))
 
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--episodes", type=int, default=64, help="episodes per cell")
+    parser.add_argument("--episodes", type=int, default=256, help="episodes per cell")
     parser.add_argument("--ns", type=int, nargs="+", default=[3, 10])
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--check", action="store_true", help="torch within pettingzoo's 95% CI")
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
-    backends = ["pettingzoo"] + (["vmas"] if importlib.util.find_spec("vmas") else [])
-    print(f"{'backend':<11} {'N':>3} {'random':>10} {'greedy':>10}   (mean per-agent return)")
+    backends = ["pettingzoo", "torch"] + (["vmas"] if importlib.util.find_spec("vmas") else [])
+    print(
+        f"{'backend':<11} {'N':>3} {'random':>16} {'greedy':>16}   (mean per-agent return, 95% CI)"
+    )
+    results = {}
     for backend in backends:
         for n in args.ns:
             num_envs = 16 if backend == "pettingzoo" else args.episodes
-            extra = {"local_ratio": 0.5} if backend == "pettingzoo" else {}
+            extra = {"local_ratio": 0.5} if backend != "vmas" else {}
             env = make_env(
                 "simple_spread",
                 num_agents=n,
@@ -40,11 +64,20 @@ def main(argv: list[str] | None = None) -> None:
                 seed=args.seed,
                 **extra,
             )
-            reps = max(args.episodes // num_envs, 1)
             torch.manual_seed(args.seed)
-            rand = mean_episode_return(env, RandomPolicy(env.action_spec), reps)
-            greedy = mean_episode_return(env, GreedySpreadPolicy.for_env(env), reps)
-            print(f"{backend:<11} {n:>3} {rand:>10.2f} {greedy:>10.2f}")
+            rand = interval(episode_returns(env, RandomPolicy(env.action_spec), args.episodes))
+            greedy = interval(episode_returns(env, GreedySpreadPolicy.for_env(env), args.episodes))
+            results[backend, n] = rand, greedy
+            cells = " ".join(f"{m:>9.2f} +- {h:<4.2f}" for m, h in (rand, greedy))
+            print(f"{backend:<11} {n:>3} {cells}", flush=True)
+    if args.check:
+        for n in args.ns:
+            for k, name in enumerate(("random", "greedy")):
+                (m1, h1), (m2, h2) = results["pettingzoo", n][k], results["torch", n][k]
+                ok = abs(m1 - m2) <= math.hypot(h1, h2)
+                print(f"N={n} {name}: torch - pettingzoo = {m2 - m1:+.2f} "
+                      f"(95% CI of the difference +-{math.hypot(h1, h2):.2f}): "
+                      f"{'agree' if ok else 'DIFFER'}")  # fmt: skip
 
 
 if __name__ == "__main__":

@@ -3,7 +3,9 @@ seed: 0
 device: cpu
 env:
   task: simple_spread
-  backend: pettingzoo
+  # mpe2's tasks as a batched torch simulator, step for step mpe2's (docs/envs.md); pettingzoo
+  # runs mpe2 itself, the reference
+  backend: torch
   num_envs: 1
   max_steps: 25
 logger:

@@ -2,10 +2,11 @@
 
 :class:`EpisodeRecorder` runs the deterministic policy for K episodes, one after the other, on a
 single environment started from the evaluation seeds, and renders every step headless with the
-environment's ``render`` (mpe2's pygame renderer, or the NumPy renderer of the VMAS backend).
-With the PettingZoo backend, recorded episode ``k`` is evaluation episode ``k`` of
-:class:`~marl_gn.control.Evaluator` (both start sub-environment ``k`` from ``control.eval.seed +
-k``); VMAS seeds a whole batch at once, so its recorded episodes have other starts.
+environment's ``render`` (mpe2's pygame renderer, or the NumPy renderer of the torch and VMAS
+backends). With the PettingZoo and torch backends, recorded episode ``k`` is evaluation episode
+``k`` of :class:`~marl_gn.control.Evaluator` (both start sub-environment ``k`` from
+``control.eval.seed + k``); VMAS seeds a whole batch at once, so its recorded episodes have other
+starts.
 
 Example:
     >>> from marl_gn.config import load_recipe

@@ -19,8 +19,8 @@ grouped by recipe, has the algorithm as job type and ends with a summary: the la
 ``train/frames``, ``train/updates`` and ``time/elapsed_s``.
 
 Determinism: each collection batch starts new episodes from seeds given by the batch index
-(PettingZoo backend), and checkpoints are written between batches with every random state, so a
-run resumed from a checkpoint continues exactly as the uninterrupted run would have.
+(PettingZoo and torch backends), and checkpoints are written between batches with every random
+state, so a run resumed from a checkpoint continues exactly as the uninterrupted run would have.
 """
 
 from __future__ import annotations
@@ -154,8 +154,9 @@ class Training:
         )
 
     def reseed(self) -> None:
-        """Seed the next batch's episodes from its index (PettingZoo; VMAS seeds torch's RNG)."""
-        if self.cfg.env.backend == "pettingzoo":
+        """Seed the next batch's episodes from its index (PettingZoo and torch backends, which
+        seed environment k with seed + k; VMAS seeds torch's RNG)."""
+        if self.cfg.env.backend in ("pettingzoo", "torch"):
             e, batches = self.cfg.env, self.counters["batches"]
             self.env.set_seed(_batch_seed(self.cfg.seed, batches, e.num_envs))
 

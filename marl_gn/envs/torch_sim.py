@@ -113,8 +113,6 @@ TASK_KWARGS = {
     "simple_push": {},
 }
 _RESERVED = ("continuous_actions", "max_cycles", "render_mode")
-
-
 INF = float("inf")
 
 
@@ -234,10 +232,9 @@ class Geometry:
             torch.sub(pos[..., 1].unsqueeze(2), other[..., 1].unsqueeze(1), out=dy)
             torch.mul(dx, dx, out=dist).addcmul_(dy, dy).sqrt_()
             if prefix == "aa":  # no agent touches itself: no contact force, no collision
-                dist.diagonal(dim1=1, dim2=2).fill_(float("inf"))
-            setattr(self, f"{prefix}_dx", dx)
-            setattr(self, f"{prefix}_dy", dy)
-            setattr(self, f"{prefix}_dist", dist)
+                dist.diagonal(dim1=1, dim2=2).fill_(INF)
+            for name, value in (("dx", dx), ("dy", dy), ("dist", dist)):
+                setattr(self, f"{prefix}_{name}", value)
 
     @functools.cached_property
     def touching(self) -> Tensor:

@@ -48,9 +48,10 @@ def state_metrics(predictions: dict[str, Tensor], data: Trajectories, horizon: i
 
 
 def reference_models(backend: str) -> dict[str, StepFn]:
-    """The baselines to report beside a learnt model; the exact physics for mpe2 data."""
+    """The baselines to report beside a learnt model; the exact physics for mpe2 data (the
+    pettingzoo backend, or the torch backend, which has mpe2's physics)."""
     refs = dict(BASELINES)
-    if backend == "pettingzoo":
+    if backend in ("pettingzoo", "torch"):
         refs["exact_physics"] = exact_physics
     return refs
 

@@ -67,7 +67,7 @@ def test_predict_with_wandb_offline_in_a_subprocess(tmp_path, marl_gn):
     logged = {k for row in stored.history for k in row}
     assert "predict/train_loss" in logged and "predict/recursive_position_mse_h5" in logged
     assert (stored.group, stored.job_type) == ("predict_state_in", "predict_state_in")
-    assert sorted(stored.tags) == sorted(["simple_spread", "predict_state_in", "pettingzoo", "N=3"])
+    assert sorted(stored.tags) == sorted(["simple_spread", "predict_state_in", "torch", "N=3"])
     assert stored.config["predict"]["model"]["name"] == "in"
 
 
