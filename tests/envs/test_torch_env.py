@@ -248,3 +248,18 @@ def test_frame_shows_the_world():
     assert frame.shape == (700, 700, 3) and frame.dtype == np.uint8
     colours = {tuple(c) for c in np.unique(frame.reshape(-1, 3), axis=0)}
     assert (170, 70, 70) in colours and (70, 170, 70) in colours and (50, 50, 50) in colours
+
+
+def test_spread_step_is_the_prediction_layers_exact_physics():
+    from marl_gn.prediction.physics import mpe_spread_step
+
+    env = TorchMPEEnv("simple_spread", num_agents=6, num_envs=8, seed=3)
+    td = env.reset()
+    torch.manual_seed(0)
+    for _ in range(5):
+        state = td["agents", "node_state"]
+        td["agents", "action"] = torch.rand(8, 6, 5)
+        expected = mpe_spread_step(state, td["agents", "action"])
+        td = env.step(td)["next"]
+        # the same equations; mpe_spread_step runs in float32 from float32 states
+        torch.testing.assert_close(td["agents", "node_state"], expected, atol=1e-5, rtol=0)
