@@ -61,7 +61,8 @@ class TorchMPEEnv(MPEEnvBase):
         world (TorchWorld): The simulator state.
 
     Raises:
-        ValueError: A ``task_kwargs`` entry this backend does not implement.
+        ValueError: A ``task_kwargs`` entry this backend does not implement, or a bad value
+            (``local_ratio`` outside [0, 1], ``num_good < 1``, an unknown ``dtype``).
 
     Shapes:
         See :class:`~marl_gn.envs.base.MPEEnvBase`; the batch is ``[num_envs]``.

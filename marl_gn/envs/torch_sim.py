@@ -291,7 +291,7 @@ class TorchWorld:
         r = torch.tensor(spec.agent_size, dtype=dtype, device=dev)
         r_lm = torch.tensor(spec.landmark_size, dtype=dtype, device=dev)
         c = torch.tensor(spec.agent_collide, device=dev)
-        c_lm = torch.tensor(spec.landmark_collide, device=dev)
+        c_lm = torch.tensor(spec.landmark_collide, dtype=torch.bool, device=dev)
         self.aa_reach = r[:, None] + r[None, :]  # [A, A]
         self.la_reach = r[:, None] + r_lm[None, :]  # [A, L]
         eye = torch.eye(a, dtype=torch.bool, device=dev)

@@ -106,6 +106,8 @@ def test_out_of_box_actions_are_clipped_as_mpe2_does():
 def test_local_ratio_and_task_options_match_mpe2():
     _parity("simple_spread", 4, steps=10, local_ratio=0.2)
     _parity("simple_tag", 2, steps=10, num_good=3, num_obstacles=1)
+    _parity("simple_tag", 1, steps=5, num_good=2)  # edge sizes
+    _parity("simple_spread", 1, steps=5)
 
 
 def _cover_landmarks(mpe):
@@ -263,3 +265,11 @@ def test_spread_step_is_the_prediction_layers_exact_physics():
         td = env.step(td)["next"]
         # the same equations; mpe_spread_step runs in float32 from float32 states
         torch.testing.assert_close(td["agents", "node_state"], expected, atol=1e-5, rtol=0)
+
+
+def test_a_world_without_obstacles_steps():
+    # (the mpe2 backend cannot hold zero landmarks, so no parity here)
+    env = make_env("simple_tag", backend="torch", num_envs=2, num_obstacles=0, seed=0)
+    td = env.rollout(3)
+    assert td["adversaries", "observation"].shape == (2, 3, 3, 12)  # [v, x, others, prey v]
+    assert td["next", "landmark_pos"].shape == (2, 3, 0, 2)
