@@ -62,8 +62,7 @@ def _assemble(world: TorchWorld, rows: slice, parts: list) -> Tensor:
     s, pos = world.spec, world.pos[:, rows]
     b, n = pos.shape[:2]
     size = {LANDMARKS: 2 * s.num_landmarks, OTHERS: 2 * (s.num_agents - 1)}
-    widths = [size[p] if isinstance(p, str) else p if isinstance(p, int) else p.shape[-1]
-              for p in parts]  # fmt: skip
+    widths = [size.get(p, p) if isinstance(p, str | int) else p.shape[-1] for p in parts]
     out = torch.empty(b, n, sum(widths), device=world.device)
     at = 0
     for part, w in zip(parts, widths, strict=True):
