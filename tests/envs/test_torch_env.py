@@ -273,3 +273,21 @@ def test_a_world_without_obstacles_steps():
     td = env.rollout(3)
     assert td["adversaries", "observation"].shape == (2, 3, 3, 12)  # [v, x, others, prey v]
     assert td["next", "landmark_pos"].shape == (2, 3, 0, 2)
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device")
+@pytest.mark.parametrize("task", ["simple_spread", "simple_tag", "simple_speaker_listener"])
+def test_cuda_runs_the_same_episodes_as_the_cpu(task):
+    cpu = TorchMPEEnv(task, num_envs=64, seed=3)
+    gpu = TorchMPEEnv(task, num_envs=64, seed=3, device="cuda")
+    assert gpu.world.pos.is_cuda and gpu.world.geometry().aa_dist.is_cuda
+    td_c, td_g = cpu.reset(), gpu.reset()
+    rng = np.random.default_rng(0)
+    for _ in range(30):  # across an automatic reset
+        for g in cpu.groups:
+            a = torch.from_numpy(rng.uniform(0, 1, cpu.action_spec[g, "action"].shape))
+            td_c[g, "action"], td_g[g, "action"] = a.float(), a.float().cuda()
+        out_c, td_c = cpu.step_and_maybe_reset(td_c)
+        out_g, td_g = gpu.step_and_maybe_reset(td_g)
+        assert out_g.device.type == "cuda"
+        _assert_same(out_c["next"], out_g["next"].cpu(), cpu.groups, "cuda")
