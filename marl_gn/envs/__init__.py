@@ -1,4 +1,4 @@
-"""MPE tasks as batched multi-agent TorchRL environments (PettingZoo/mpe2 and VMAS backends).
+"""MPE tasks as batched multi-agent TorchRL environments (mpe2, torch and VMAS backends).
 
 See ``docs/envs.md`` for the TensorDict layout, the metrics and the differences between backends.
 """
