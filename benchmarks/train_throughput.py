@@ -126,13 +126,16 @@ def plain_torchrl(n: int, args) -> tuple[float, float]:
     return fps, _best(lambda: _updates_s(step, args.updates), args.repeats)
 
 
-def marl_gn(algorithm: str, n: int, backend: str, num_envs: int, args) -> tuple[float, float]:
-    """marl_gn's learner on its own environment layer (recipe defaults, openai/maddpg sizes)."""
+def learner(algorithm: str, n: int, backend: str, num_envs: int, batch_size: int, overrides=()):
+    """marl_gn's learner, its optimizers, a filled replay buffer and a collector (recipe defaults).
+
+    Returns:
+        (MultiAgentDDPG, dict, TensorDictReplayBuffer, Collector, RecipeConfig)
+    """
     from torchrl.collectors import Collector
 
     from marl_gn.config import load_recipe
     from marl_gn.control import build_algorithm, build_env, build_optimizers, build_replay_buffer
-    from marl_gn.control.trainer import update_step
     from marl_gn.modules import gn_hidden_primer
 
     cfg = load_recipe(
@@ -142,8 +145,9 @@ def marl_gn(algorithm: str, n: int, backend: str, num_envs: int, args) -> tuple[
             f"env.num_agents={n}",
             f"env.backend={backend}",
             f"env.num_envs={num_envs}",
-            f"control.batch_size={args.batch_size}",
+            f"control.batch_size={batch_size}",
             "control.replay.size=20000",
+            *overrides,
         ],
     )
     env = build_env(cfg)
@@ -159,18 +163,43 @@ def marl_gn(algorithm: str, n: int, backend: str, num_envs: int, args) -> tuple[
         reset_at_each_iter=True,
         auto_register_policy_transforms=False,
     )
-    batches = max(1, args.frames // per_batch)
-    fps = _best(lambda: _collect_fps(collector, batches), args.repeats)
     buffer = build_replay_buffer(cfg)
     it = iter(collector)
-    while len(buffer) < args.batch_size:
-        buffer.extend(next(it).reshape(-1).exclude("collector"))
-    collector.shutdown()
-    optimizers = build_optimizers(cfg, algo)
+    while len(buffer) < batch_size:
+        buffer.extend(next(it).reshape(-1).exclude("collector", *algo.replay_exclude()))
+    return algo, build_optimizers(cfg, algo), buffer, collector, cfg
+
+
+def update_fn(algo, optimizers, buffer, cfg):
+    """One update as the trainer makes it (``update_step`` with the recipe's settings)."""
+    from marl_gn.control.trainer import update_step
+
+    c = cfg.control
 
     def step():
-        update_step(algo, optimizers, buffer.sample(), max_grad_norm=0.5)
+        update_step(
+            algo,
+            optimizers,
+            buffer.sample(),
+            max_grad_norm=c.max_grad_norm,
+            aux_weight=c.embedding.aux_weight,
+            actor_reg=c.actor_reg,
+        )
 
+    return step
+
+
+def marl_gn(algorithm: str, n: int, backend: str, num_envs: int, args) -> tuple[float, float]:
+    """marl_gn's learner on its own environment layer (recipe defaults, openai/maddpg sizes)."""
+    algo, optimizers, buffer, collector, cfg = learner(
+        algorithm, n, backend, num_envs, args.batch_size, args.override
+    )
+    fps = 0.0
+    if not args.updates_only:
+        batches = max(1, args.frames // collector.frames_per_batch)
+        fps = _best(lambda: _collect_fps(collector, batches), args.repeats)
+    collector.shutdown()
+    step = update_fn(algo, optimizers, buffer, cfg)
     return fps, _best(lambda: _updates_s(step, args.updates), args.repeats)
 
 

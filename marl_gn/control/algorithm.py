@@ -17,6 +17,8 @@ Example:
 
 from __future__ import annotations
 
+from contextlib import AbstractContextManager, nullcontext
+
 import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModule, TensorDictSequential
@@ -98,6 +100,11 @@ class MultiAgentDDPG(nn.Module):
         for g in self.groups:
             derived += [(g, keys.EPISODE_REWARD), (keys.NEXT, g, keys.EPISODE_REWARD)]
         return [*derived, (keys.METRICS,), (keys.NEXT, keys.METRICS)]
+
+    def shared_passes(self) -> AbstractContextManager:
+        """Context of one update in which equal GN-embedding calls share one pass
+        (:meth:`GNEmbedding.shared_passes`); a no-op without an embedding."""
+        return nullcontext() if self.embedding is None else self.embedding.shared_passes()
 
     def embedding_parameters(self) -> list[nn.Parameter]:
         """Trainable parameters of the GN embedding (empty without one, or when frozen)."""

@@ -59,15 +59,16 @@ def update_step(
     def reduce(x: torch.Tensor) -> torch.Tensor:  # [batch, N] -> scalar
         return x.mean() if weight is None else (x * weight.unsqueeze(-1)).mean()
 
-    outs = {g: loss(batch) for g, loss in algo.losses.items()}
-    loss_actor = sum(reduce(out["loss_actor"]) for out in outs.values())
-    loss_value = sum(reduce(out["loss_value"]) for out in outs.values())
-    metrics = {"train/loss_actor": loss_actor, "train/loss_value": loss_value}
-    total = loss_actor + loss_value
-    if actor_reg > 0:
-        params = [algo.actor_param(g, batch).square().mean() for g in algo.groups]
-        metrics["train/actor_reg"] = sum(params)
-        total = total + actor_reg * metrics["train/actor_reg"]
+    with algo.shared_passes():  # the GN embedding runs once per distinct input and parameters
+        outs = {g: loss(batch) for g, loss in algo.losses.items()}
+        loss_actor = sum(reduce(out["loss_actor"]) for out in outs.values())
+        loss_value = sum(reduce(out["loss_value"]) for out in outs.values())
+        metrics = {"train/loss_actor": loss_actor, "train/loss_value": loss_value}
+        total = loss_actor + loss_value
+        if actor_reg > 0:
+            params = [algo.actor_param(g, batch).square().mean() for g in algo.groups]
+            metrics["train/actor_reg"] = sum(params)
+            total = total + actor_reg * metrics["train/actor_reg"]
     if aux_weight > 0 and algo.embedding is not None:
         pred, _ = algo.embedding.step(batch)
         now = torch.cat([batch.get((g, keys.NODE_STATE)) for g in algo.groups], dim=-2)

@@ -41,7 +41,9 @@ Example:
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
+from contextlib import contextmanager
+from dataclasses import dataclass
 from pathlib import Path
 
 import torch
@@ -61,6 +63,26 @@ EMBEDDING_INPUTS = ("node_state", "node_state_action")
 """What a new (``joint``) GN module reads per agent; a loaded one reads what it was trained on."""
 
 
+@dataclass
+class _Pass:
+    """One call of the GN module inside :meth:`GNEmbedding.shared_passes`."""
+
+    sources: list[torch.Tensor]  # the TensorDict's input tensors (held: their memory stays theirs)
+    versions: list[int]
+    params: list[torch.Tensor]  # the module's parameters at the call (after a functional swap)
+    result: tuple[torch.Tensor, torch.Tensor]
+    grad: bool  # computed with gradients towards ``params``
+
+
+def _same(a: torch.Tensor, b: torch.Tensor) -> bool:
+    return (
+        a.data_ptr() == b.data_ptr()
+        and a.shape == b.shape
+        and a.stride() == b.stride()
+        and a.dtype == b.dtype
+    )
+
+
 class GNEmbedding(TensorDictModuleBase):
     """Per-agent GN embedding ``E`` from every agent's node state, recurrent over time.
 
@@ -76,6 +98,11 @@ class GNEmbedding(TensorDictModuleBase):
           ``[*B, N_g, H]``; with actions ``(group, "action")`` ``[*B, N_g, act]`` (and
           ``(group, "policy_action")`` where present)
         - writes ``(group, "embedding")`` and ``("next", group, "gn_hidden")``: ``[*B, N_g, H]``
+
+    One update of ``gn_maddpg`` calls the module five times per group on two distinct inputs
+    (critic loss, actor loss twice, target actor and target critic). Inside
+    :meth:`shared_passes` a call whose input tensors and parameter values equal an earlier
+    call's returns that call's result instead of computing it again.
     """
 
     def __init__(self, model: GNModule, groups: Mapping[str, int]) -> None:
@@ -97,6 +124,57 @@ class GNEmbedding(TensorDictModuleBase):
         self.out_keys = [keys.group_key(x, mkeys.EMBEDDING) for x in g] + [
             (keys.NEXT, x, mkeys.GN_HIDDEN) for x in g
         ]
+        self._param_names = [name.rpartition(".") for name, _ in model.named_parameters()]
+        self._passes: list[_Pass] | None = None
+
+    @contextmanager
+    def shared_passes(self) -> Iterator[None]:
+        """Within the block, calls on the same inputs with equal parameters share one pass.
+
+        A call (:meth:`forward`) whose input tensors are the very tensors of an earlier call (the
+        same memory, shape and version) and whose parameters hold the same values returns the
+        earlier result: detached where this call needs no gradient (target networks, the
+        detached critic of the actor loss), with its graph where both calls see the same
+        parameter tensors (the policy's input, which the actor detaches). The result is the one
+        a second pass would compute, bit for bit. Nothing is shared outside the block.
+        """
+        self._passes = []
+        try:
+            yield
+        finally:
+            self._passes = None
+
+    def _current_params(self) -> list[torch.Tensor]:
+        # after TensorDict.to_module the module holds the swapped-in tensors as attributes
+        return [
+            getattr(self.model.get_submodule(prefix), leaf) for prefix, _, leaf in self._param_names
+        ]
+
+    def _sources(self, tensordict: TensorDictBase) -> list[torch.Tensor]:
+        return [tensordict.get(k) for k in self.in_keys]
+
+    def _shared_step(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor]:
+        sources, params = self._sources(tensordict), self._current_params()
+        versions = [t._version for t in sources]
+        grad = torch.is_grad_enabled() and any(p.requires_grad for p in params)
+        for past in self._passes:
+            if not (
+                all(_same(a, b) for a, b in zip(past.sources, sources, strict=True))
+                and past.versions == versions
+            ):
+                continue
+            if all(a is b for a, b in zip(past.params, params, strict=True)):
+                if not grad:
+                    return tuple(t.detach() for t in past.result)
+                if past.grad:
+                    return past.result
+            elif not grad and all(
+                torch.equal(a, b) for a, b in zip(past.params, params, strict=True)
+            ):
+                return tuple(t.detach() for t in past.result)
+        result = self.step(tensordict)
+        self._passes.append(_Pass(sources, versions, params, result, grad))
+        return result
 
     def step(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor]:
         """Run the GN module once on all agents.
@@ -134,7 +212,8 @@ class GNEmbedding(TensorDictModuleBase):
         return out[..., node, offset + node, :]
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
-        _, hidden = self.step(tensordict)
+        shared = self._passes is not None
+        _, hidden = self._shared_step(tensordict) if shared else self.step(tensordict)
         parts = hidden.split(list(self.groups.values()), dim=-2)
         for group, part in zip(self.groups, parts, strict=True):
             own = tensordict.get(keys.group_key(group, mkeys.POLICY_ACTION), None)

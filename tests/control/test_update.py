@@ -1,5 +1,7 @@
 """One gradient update: the critic loss falls, targets move by tau, bad losses stop it."""
 
+from contextlib import nullcontext
+
 import pytest
 import torch
 
@@ -97,3 +99,39 @@ def test_the_gn_module_learns_at_its_own_rate_when_set(built, setting, expected)
     (gn_group,) = [g for g in groups if {id(p) for p in g["params"]} == gn]
     assert gn_group["lr"] == pytest.approx(expected)
     assert all(g["lr"] == pytest.approx(0.01) for g in groups if g is not gn_group)
+
+
+def _count_gn_passes(algo):
+    calls = []
+    algo.embedding.model.register_forward_hook(lambda *_: calls.append(1))
+    return calls
+
+
+@pytest.mark.parametrize(
+    ("overrides", "shared", "alone"),
+    [
+        # critic loss and target actor; the target critic, actor loss and actor_reg reuse them
+        ((), 2, 6),
+        # E on actions: the actor's own-action E is its own batched pass; the policy reads h
+        (("control.embedding.inputs=node_state_action",), 3, 4),
+    ],
+)
+def test_an_update_runs_the_gn_once_per_distinct_input_with_the_same_result(
+    built, monkeypatch, overrides, shared, alone
+):
+    runs = {}
+    for name in ("shared", "alone"):
+        cfg, algo, batch = built("gn_maddpg", *overrides)
+        if name == "alone":
+            monkeypatch.setattr(type(algo), "shared_passes", lambda self: nullcontext())
+        calls = _count_gn_passes(algo)
+        metrics, priority = update_step(
+            algo, build_optimizers(cfg, algo), batch.clone(), max_grad_norm=0.5, actor_reg=1e-3
+        )
+        runs[name] = (len(calls), metrics, priority, algo.state_dict())
+    assert runs["shared"][0] == shared and runs["alone"][0] == alone
+    assert runs["shared"][1] == runs["alone"][1]  # bit for bit
+    assert torch.equal(runs["shared"][2], runs["alone"][2])
+    after, before = runs["shared"][3], runs["alone"][3]
+    assert after.keys() == before.keys()
+    assert all(torch.equal(after[k], before[k]) for k in after)

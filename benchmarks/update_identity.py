@@ -1,0 +1,123 @@
+"""Bit-identity of training before and after a change to the update: tiny runs, exact metrics.
+
+Runs five tiny trainings (the control tests' ``TINY`` schedule with 64-wide networks and batch 64):
+``ddpg``, ``maddpg``, ``gn_maddpg`` with the default node-state embedding, ``gn_maddpg`` with a
+joint ``node_state_action`` embedding, and prioritized ``maddpg`` on ``simple_tag``. Every logged
+metric outside ``time/`` is written to ``--out`` as JSON (floats as ``float.hex``, exact); with
+``--compare FILE`` the script exits 1 and names the first metric that differs from ``FILE``.
+
+Usage:
+    python benchmarks/update_identity.py --out before.json          # on the old commit
+    python benchmarks/update_identity.py --out after.json --compare before.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import sys
+import tempfile
+import warnings
+from pathlib import Path
+
+import torch
+
+warnings.filterwarnings("ignore")
+
+TINY = [
+    "env.num_envs=2",
+    "control.total_frames=400",
+    "control.frames_per_batch=50",
+    "control.warmup_frames=100",
+    "control.updates_per_batch=2",
+    "control.batch_size=64",
+    "control.replay.size=1000",
+    "control.eval.every_frames=200",
+    "control.eval.episodes=2",
+    "control.checkpoint.every_frames=200",
+    "control.log_every_frames=50",
+    "logger.console=false",
+    "deterministic=true",
+]
+
+CASES = {
+    "ddpg": ["control.algorithm=ddpg"],
+    "maddpg": ["control.algorithm=maddpg", "control.share_params=false"],
+    "gn_maddpg": ["control.algorithm=gn_maddpg"],
+    "gn_maddpg_state_action": [
+        "control.algorithm=gn_maddpg",
+        "control.embedding.inputs=node_state_action",
+        "control.share_params=false",
+    ],
+    "maddpg_tag_prioritized": [
+        "env.task=simple_tag",
+        "control.algorithm=maddpg",
+        "control.replay.prioritized=true",
+    ],
+}
+
+
+def run_case(overrides: list[str], extra: list[str]) -> dict[str, list[str]]:
+    """Train one tiny case; every metric outside ``time/`` as hex floats per logged step."""
+    from marl_gn.config import load_recipe
+    from marl_gn.control.checkpoint import CHECKPOINT_FILE
+    from marl_gn.control.trainer import train
+    from marl_gn.runs import read_metrics
+
+    cfg = load_recipe("quickstart", [*TINY, *overrides, *extra])
+    with tempfile.TemporaryDirectory() as tmp:
+        train(cfg, tmp)
+        metrics = read_metrics(tmp)
+        state = torch.load(Path(tmp) / CHECKPOINT_FILE, weights_only=True)
+    out = {
+        k: [f"{step}:{float(x).hex()}" for step, x in v]
+        for k, v in sorted(metrics.items())
+        if not k.startswith("time/")
+    }
+    out["checkpoint/sha256"] = [_digest(state)]
+    return out
+
+
+def _digest(obj) -> str:
+    """SHA-256 over every tensor of a checkpoint (networks, targets, Adam states, buffer)."""
+    h = hashlib.sha256()
+
+    def walk(x, path):
+        if isinstance(x, torch.Tensor):
+            h.update(path.encode())
+            h.update(x.detach().contiguous().view(-1).view(torch.uint8).numpy().tobytes())
+        elif isinstance(x, dict):
+            for k in sorted(x, key=str):
+                walk(x[k], f"{path}/{k}")
+        elif isinstance(x, (list, tuple)):
+            for i, v in enumerate(x):
+                walk(v, f"{path}/{i}")
+
+    walk(obj, "")
+    return h.hexdigest()
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--compare", type=Path)
+    parser.add_argument("--cases", nargs="+", default=list(CASES))
+    parser.add_argument("--override", nargs="*", default=[], help="added to every case")
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    result = {name: run_case(CASES[name], args.override) for name in args.cases}
+    args.out.write_text(json.dumps(result, indent=1))
+    if args.compare is None:
+        return
+    before = json.loads(args.compare.read_text())
+    for name, metrics in result.items():
+        for key, values in metrics.items():
+            if before[name].get(key) != values:
+                print(f"DIFFERS: {name} {key}: {before[name].get(key)} != {values}")
+                sys.exit(1)
+        print(f"identical: {name} ({len(metrics)} metrics)")
+
+
+if __name__ == "__main__":
+    main()
