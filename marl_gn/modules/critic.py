@@ -90,24 +90,48 @@ class CriticView(TensorDictModuleBase):
         if self.view == "gn_maddpg":
             parts.append(tensordict.get(keys.group_key(self.group, mkeys.EMBEDDING)))
         elif self.view == "maddpg":
+            blocks = [
+                (tensordict.get((h, keys.OBSERVATION)), tensordict.get((h, keys.ACTION)))
+                for h in self.groups
+            ]
+            if own is None and not any(x.requires_grad for b in blocks for x in b):
+                tensordict.set(self.out_keys[0], _written_once(obs, action, blocks))
+                return tensordict
             n = obs.shape[-2]
-            blocks = []
-            for h in self.groups:
-                block = torch.cat(
-                    [tensordict.get((h, keys.OBSERVATION)), tensordict.get((h, keys.ACTION))], -1
-                )
+            joint = []
+            for h, (ho, ha) in zip(self.groups, blocks, strict=True):
+                block = torch.cat([ho, ha], -1)
                 if h == self.group and own is not None:  # agent i's row: own a_i, replayed a_-i
                     mine = torch.cat([obs, own], dim=-1)
                     eye = torch.eye(n, dtype=torch.bool, device=obs.device).unsqueeze(-1)
-                    blocks.append(
+                    joint.append(
                         torch.where(eye, mine.unsqueeze(-3), block.unsqueeze(-3)).flatten(-2)
                     )
                 else:
                     flat = block.flatten(-2)
-                    blocks.append(flat.unsqueeze(-2).expand(*obs.shape[:-1], flat.shape[-1]))
-            parts.append(torch.cat(blocks, dim=-1))
+                    joint.append(flat.unsqueeze(-2).expand(*obs.shape[:-1], flat.shape[-1]))
+            parts.append(torch.cat(joint, dim=-1))
         tensordict.set(self.out_keys[0], torch.cat(parts, dim=-1))
         return tensordict
+
+
+def _written_once(obs: torch.Tensor, action: torch.Tensor, blocks) -> torch.Tensor:
+    """MADDPG's ``[o_i, a_i, o_1, a_1, ..., o_M, a_M]`` where no gradient flows to it (the critic
+    loss, the target): every block copied once to its columns, the joint part broadcast over the
+    ``N`` rows, instead of concatenated into blocks and then again. The same numbers."""
+    o, a = obs.shape[-1], action.shape[-1]
+    width = o + a + sum(ho.shape[-2] * (ho.shape[-1] + ha.shape[-1]) for ho, ha in blocks)
+    out = obs.new_empty(*obs.shape[:-1], width)
+    out[..., :o] = obs
+    out[..., o : o + a] = action
+    col = o + a
+    for ho, ha in blocks:
+        n_h, do, da = ho.shape[-2], ho.shape[-1], ha.shape[-1]
+        slots = out[..., col : col + n_h * (do + da)].unflatten(-1, (n_h, do + da))
+        slots[..., :do] = ho.unsqueeze(-3)
+        slots[..., do:] = ha.unsqueeze(-3)
+        col += n_h * (do + da)
+    return out
 
 
 def critic_input_size(

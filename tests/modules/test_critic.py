@@ -100,3 +100,29 @@ def test_unknown_view_and_missing_embedding_are_named():
         make_critic("iddpg", G, dims={G: (3, 6, 2)}, share_params=True)
     with pytest.raises(ValueError, match="gn_maddpg critic needs a GNEmbedding"):
         make_critic("gn_maddpg", G, dims={G: (3, 6, 2)}, share_params=True)
+
+
+def test_maddpg_input_written_once_equals_the_concatenation_bit_for_bit():
+    from marl_gn.modules.critic import CriticView
+
+    groups = {"a": (2, 6, 5), "b": (3, 4, 2)}
+    data = {(g, keys.OBSERVATION): torch.randn(7, n, o) for g, (n, o, _) in groups.items()}
+    data |= {(g, keys.ACTION): torch.rand(7, n, a) for g, (n, _, a) in groups.items()}
+    view = CriticView("maddpg", "b", list(groups))
+    fast = view(TensorDict(data, [7]))["b", mkeys.CRITIC_INPUT]  # no gradient: written once
+    grad = {k: v.clone().requires_grad_() for k, v in data.items()}
+    cat = view(TensorDict(grad, [7]))["b", mkeys.CRITIC_INPUT]  # the concatenation
+    assert cat.requires_grad and not fast.requires_grad
+    assert torch.equal(fast, cat.detach())
+    expected = torch.cat(
+        [data["b", keys.OBSERVATION], data["b", keys.ACTION]]
+        + [
+            torch.cat([data[g, keys.OBSERVATION], data[g, keys.ACTION]], -1)
+            .flatten(-2)
+            .unsqueeze(-2)
+            .expand(7, 3, -1)
+            for g in groups
+        ],
+        -1,
+    )
+    assert torch.equal(fast, expected)
