@@ -22,6 +22,7 @@ Usage:
 from __future__ import annotations
 
 import argparse
+import itertools
 import time
 import warnings
 
@@ -123,7 +124,84 @@ def plain_torchrl(n: int, args) -> tuple[float, float]:
         opt_c.step()
         updater.step()
 
-    return fps, _best(lambda: _updates_s(step, args.updates), args.repeats)
+    return fps, _best(lambda s=step: _updates_s(s, args.updates), args.repeats)
+
+
+def fused_maddpg(n: int, args):
+    """The speed limit: MADDPG's update as one hand-fused eager PyTorch function.
+
+    The same networks and update as ``control.algorithm=maddpg`` with the recipe defaults (2x64 ReLU
+    actors ending in tanh onto [0, 1], 2x64 ReLU critics on ``[o_i, a_i, o_1, a_1, ..., o_N,
+    a_N]``, per-agent weights; TD(0) targets from the target actors and critics, gamma 0.95; the
+    actor loss of openai/maddpg, -Q_i at agent i's policy action and the others' replayed, plus
+    1e-3 mean(p^2); Adam lr 1e-2 for actors and critics; gradient norm clipped at 0.5; soft update
+    tau 0.01), written with per-agent weights ``[N, in, out]`` as batched matmuls (``baddbmm``)
+    on random data of mpe2 simple_spread's sizes (observation 6N, action 5). No TensorDict, no
+    TorchRL. Returns the ``step`` function.
+    """
+    b, obs_dim, act = args.batch_size, 6 * n, 5
+    d = (obs_dim + act) * (n + 1)
+    gen = torch.Generator().manual_seed(0)
+
+    def net(sizes):
+        return [
+            p
+            for i, o in itertools.pairwise(sizes)
+            for p in (
+                (torch.randn(n, i, o, generator=gen) / i**0.5).requires_grad_(),
+                torch.zeros(n, 1, o).requires_grad_(),
+            )
+        ]
+
+    def apply(params, x):  # x [N, B, in]
+        for k in range(0, len(params), 2):
+            x = torch.baddbmm(params[k + 1], x, params[k])
+            if k + 2 < len(params):
+                x = x.relu()
+        return x
+
+    actor, critic = net([obs_dim, 64, 64, act]), net([d, 64, 64, 1])
+    t_actor = [p.detach().clone() for p in actor]
+    t_critic = [p.detach().clone() for p in critic]
+    opt_a, opt_c = torch.optim.Adam(actor, lr=1e-2), torch.optim.Adam(critic, lr=1e-2)
+    obs, nobs = torch.randn(n, b, obs_dim), torch.randn(n, b, obs_dim)
+    action, reward = torch.rand(n, b, act), torch.randn(n, b, 1)
+    not_done = torch.ones(n, b, 1)
+    eye = torch.eye(n, dtype=torch.bool).view(n, 1, n, 1)
+
+    def act_fn(params, o):
+        p = apply(params, o)
+        return p, (p.tanh() + 1) / 2
+
+    def critic_in(o, a, own=None):  # [N, B, d]: own slot, then every agent's (o, a)
+        joint = torch.cat([o, a], -1).transpose(0, 1)  # [B, N, o + a]
+        rows = joint.reshape(1, b, -1).expand(n, b, -1)
+        if own is not None:
+            mine = torch.cat([o, own], -1)  # [N, B, o + a]
+            rows = torch.where(eye, mine.unsqueeze(2), joint.unsqueeze(0)).reshape(n, b, -1)
+            return torch.cat([mine, rows], -1)
+        return torch.cat([torch.cat([o, a], -1), rows], -1)
+
+    def step():
+        with torch.no_grad():
+            _, na = act_fn(t_actor, nobs)
+            y = reward + 0.95 * not_done * apply(t_critic, critic_in(nobs, na))
+        loss_value = (apply(critic, critic_in(obs, action)) - y).square().mean()
+        p, own = act_fn(actor, obs)
+        q = apply([c.detach() for c in critic], critic_in(obs, action, own))
+        loss_actor = -q.mean() + 1e-3 * p.square().mean()
+        opt_a.zero_grad(set_to_none=True)
+        opt_c.zero_grad(set_to_none=True)
+        (loss_value + loss_actor).backward()
+        torch.nn.utils.clip_grad_norm_(actor, 0.5)
+        torch.nn.utils.clip_grad_norm_(critic, 0.5)
+        opt_a.step()
+        opt_c.step()
+        with torch.no_grad():
+            torch._foreach_lerp_(t_actor, [p.detach() for p in actor], 0.01)
+            torch._foreach_lerp_(t_critic, [p.detach() for p in critic], 0.01)
+
+    return step
 
 
 def learner(algorithm: str, n: int, backend: str, num_envs: int, batch_size: int, overrides=()):
@@ -200,7 +278,7 @@ def marl_gn(algorithm: str, n: int, backend: str, num_envs: int, args) -> tuple[
         fps = _best(lambda: _collect_fps(collector, batches), args.repeats)
     collector.shutdown()
     step = update_fn(algo, optimizers, buffer, cfg)
-    return fps, _best(lambda: _updates_s(step, args.updates), args.repeats)
+    return fps, _best(lambda s=step: _updates_s(s, args.updates), args.repeats)
 
 
 def main() -> None:
@@ -213,8 +291,19 @@ def main() -> None:
     parser.add_argument("--num-envs", type=int, default=16, help="PettingZoo backend batch")
     parser.add_argument("--vmas-envs", type=int, default=1024, help="VMAS batch")
     parser.add_argument("--repeats", type=int, default=2)
+    parser.add_argument(
+        "--updates-only",
+        action="store_true",
+        help="only the update rows (PettingZoo data, --num-envs): the hand-fused MADDPG update "
+        "and marl_gn's --algorithms, with cost ratios",
+    )
+    parser.add_argument("--algorithms", nargs="+", default=["ddpg", "maddpg", "gn_maddpg"])
+    parser.add_argument("--override", nargs="*", default=[], help="recipe overrides (all rows)")
     args = parser.parse_args()
     torch.set_num_threads(1)
+    if args.updates_only:
+        updates_table(args)
+        return
     upf = args.updates_per_frame
 
     def e2e(fps: float, ups: float) -> float:
@@ -240,6 +329,36 @@ def main() -> None:
                 f"{n:>3} {name:<28} {fps:>11.0f} {ups:>9.1f} {end:>9.0f} "
                 f"{fps / base_fps:>6.2f} {ups / base_ups:>6.2f} {end / base:>6.2f}",
                 flush=True,
+            )
+
+
+def updates_table(args) -> None:
+    """Updates per second of the hand-fused MADDPG update and of marl_gn's algorithms."""
+    print(f"batch {args.batch_size}, torch threads 1, updates only, overrides {args.override}")
+    print(
+        f"{'N':>3} {'update':<24} {'updates_s':>9} {'ms':>8} {'x_fused':>8} "
+        f"{'maddpg_cost/cost':>16}"
+    )
+    for n in args.ns:
+        rows = []
+        if "maddpg" in args.algorithms:
+            step = fused_maddpg(n, args)
+            rows.append(
+                (
+                    "fused eager maddpg",
+                    _best(lambda s=step: _updates_s(s, args.updates), args.repeats),
+                )
+            )
+        for algorithm in args.algorithms:
+            _, ups = marl_gn(algorithm, n, "pettingzoo", args.num_envs, args)
+            rows.append((algorithm, ups))
+        ref = dict(rows).get("fused eager maddpg")
+        base = dict(rows).get("maddpg")
+        for name, ups in rows:
+            x_fused = f"{ups / ref:8.2f}" if ref else f"{'':>8}"
+            x_maddpg = f"{ups / base:16.2f}" if base else f"{'':>16}"
+            print(
+                f"{n:>3} {name:<24} {ups:>9.2f} {1e3 / ups:>8.1f} {x_fused} {x_maddpg}", flush=True
             )
 
 

@@ -139,6 +139,8 @@ def build_optimizers(cfg: RecipeConfig, algo: MultiAgentDDPG) -> dict[str, torch
 
     The critic optimizer also holds the GN embedding's trainable parameters (``joint`` and
     ``finetune`` modes), as its own parameter group, at ``control.embedding.lr`` when set.
+    Both use the ``foreach`` implementation (one call per step for all tensors; on CPU the same
+    numbers as the per-tensor loop, fewer dispatches).
     """
     c = cfg.control
     actor = [{"params": algo.actor_parameters(g)} for g in algo.groups]
@@ -149,6 +151,6 @@ def build_optimizers(cfg: RecipeConfig, algo: MultiAgentDDPG) -> dict[str, torch
             group["lr"] = c.embedding.lr
         critic.append(group)
     return {
-        "actor": torch.optim.Adam(actor, lr=c.actor_lr),
-        "critic": torch.optim.Adam(critic, lr=c.critic_lr),
+        "actor": torch.optim.Adam(actor, lr=c.actor_lr, foreach=True),
+        "critic": torch.optim.Adam(critic, lr=c.critic_lr, foreach=True),
     }

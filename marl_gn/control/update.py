@@ -84,7 +84,7 @@ def update_step(
     total.backward()
     for opt in optimizers.values():
         for group in opt.param_groups:
-            torch.nn.utils.clip_grad_norm_(group["params"], max_grad_norm)
+            torch.nn.utils.clip_grad_norm_(group["params"], max_grad_norm, foreach=True)
         opt.step()
     algo.soft_update()
     td_error = torch.stack([out["td_error"].mean(-1) for out in outs.values()]).mean(0)
