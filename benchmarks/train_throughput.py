@@ -224,7 +224,7 @@ def learner(algorithm: str, n: int, backend: str, num_envs: int, batch_size: int
             f"env.backend={backend}",
             f"env.num_envs={num_envs}",
             f"control.batch_size={batch_size}",
-            "control.replay.size=20000",
+            f"control.replay.size={2 * batch_size}",
             *overrides,
         ],
     )
@@ -333,28 +333,32 @@ def main() -> None:
 
 
 def updates_table(args) -> None:
-    """Updates per second of the hand-fused MADDPG update and of marl_gn's algorithms."""
+    """Updates per second of the hand-fused MADDPG update and of marl_gn's algorithms.
+
+    At each N every row is built first; then the rows are timed in turn, ``--repeats`` rounds,
+    and each keeps its best round, so that load from other jobs hits all rows alike.
+    """
     print(f"batch {args.batch_size}, torch threads 1, updates only, overrides {args.override}")
     print(
         f"{'N':>3} {'update':<24} {'updates_s':>9} {'ms':>8} {'x_fused':>8} "
         f"{'maddpg_cost/cost':>16}"
     )
     for n in args.ns:
-        rows = []
+        steps = {}
         if "maddpg" in args.algorithms:
-            step = fused_maddpg(n, args)
-            rows.append(
-                (
-                    "fused eager maddpg",
-                    _best(lambda s=step: _updates_s(s, args.updates), args.repeats),
-                )
-            )
+            steps["fused eager maddpg"] = fused_maddpg(n, args)
         for algorithm in args.algorithms:
-            _, ups = marl_gn(algorithm, n, "pettingzoo", args.num_envs, args)
-            rows.append((algorithm, ups))
-        ref = dict(rows).get("fused eager maddpg")
-        base = dict(rows).get("maddpg")
-        for name, ups in rows:
+            algo, optimizers, buffer, collector, cfg = learner(
+                algorithm, n, "pettingzoo", args.num_envs, args.batch_size, args.override
+            )
+            collector.shutdown()
+            steps[algorithm] = update_fn(algo, optimizers, buffer, cfg)
+        best = dict.fromkeys(steps, 0.0)
+        for _ in range(args.repeats):
+            for name, step in steps.items():
+                best[name] = max(best[name], _updates_s(step, args.updates))
+        ref, base = best.get("fused eager maddpg"), best.get("maddpg")
+        for name, ups in best.items():
             x_fused = f"{ups / ref:8.2f}" if ref else f"{'':>8}"
             x_maddpg = f"{ups / base:16.2f}" if base else f"{'':>16}"
             print(

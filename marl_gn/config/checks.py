@@ -138,6 +138,14 @@ def check_control(cfg: RecipeConfig) -> None:
         problems.append(
             ("device", f"{cfg.device!r}, but CUDA is not available on this machine; use cpu")
         )
+    if c.compile and c.algorithm == "gn_maddpg":
+        problems.append(
+            (
+                "control.compile",
+                "is not offered for gn_maddpg: the compiled loss gave the GN module another "
+                "gradient than the eager one (docs/control.md); use it with ddpg or maddpg",
+            )
+        )
     if problems:
         key, message = problems[0]
         raise RecipeError(message, source="recipe", key=key)

@@ -17,6 +17,7 @@ Example:
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from contextlib import AbstractContextManager, nullcontext
 
 import torch
@@ -78,6 +79,7 @@ class MultiAgentDDPG(nn.Module):
         self.explorations = nn.ModuleDict(explorations)
         self.embedding = embedding
         self.updaters = {g: SoftUpdate(loss, tau=tau) for g, loss in losses.items()}
+        self._compiled: dict[str, Callable] | None = None
         # E_t from node states comes before the actors; from node states and the executed
         # actions (noise included), after them
         with_action = embedding is not None and embedding.with_action
@@ -103,8 +105,20 @@ class MultiAgentDDPG(nn.Module):
 
     def shared_passes(self) -> AbstractContextManager:
         """Context of one update in which equal GN-embedding calls share one pass
-        (:meth:`GNEmbedding.shared_passes`); a no-op without an embedding."""
-        return nullcontext() if self.embedding is None else self.embedding.shared_passes()
+        (:meth:`GNEmbedding.shared_passes`); a no-op without an embedding or when compiled."""
+        if self.embedding is None or self._compiled is not None:
+            return nullcontext()
+        return self.embedding.shared_passes()
+
+    def compile_losses(self, **kwargs) -> None:
+        """``torch.compile`` every group's loss (``kwargs`` go to it); :meth:`loss_fns` then
+        returns the compiled ones. The modules, their parameters and ``state_dict`` stay as
+        they are."""
+        self._compiled = {g: torch.compile(loss, **kwargs) for g, loss in self.losses.items()}
+
+    def loss_fns(self) -> dict[str, Callable[[TensorDictBase], TensorDictBase]]:
+        """Every group's loss as the update calls it: compiled after :meth:`compile_losses`."""
+        return dict(self.losses) if self._compiled is None else dict(self._compiled)
 
     def embedding_parameters(self) -> list[nn.Parameter]:
         """Trainable parameters of the GN embedding (empty without one, or when frozen)."""
@@ -212,6 +226,7 @@ def build_algorithm(recipe: RecipeConfig, env) -> MultiAgentDDPG:
             embedding_dim=embedding.hidden_size if sees_e else 0,
             embedding_key=mkeys.GN_HIDDEN if after else mkeys.EMBEDDING,
             action=cfg.action,
+            safe_tanh=not cfg.compile,
             **net,
         )
         actors[g] = TensorDictSequential(local, actor) if local is not None else actor
@@ -257,4 +272,7 @@ def build_algorithm(recipe: RecipeConfig, env) -> MultiAgentDDPG:
             sigma_end=x.sigma_end,
             annealing_frames=max(1, x.annealing_frames // cfg.frames_per_batch),
         )
-    return MultiAgentDDPG(groups, actors, losses, noise, embedding, cfg.tau)
+    algo = MultiAgentDDPG(groups, actors, losses, noise, embedding, cfg.tau)
+    if cfg.compile:
+        algo.compile_losses()
+    return algo

@@ -60,7 +60,7 @@ def update_step(
         return x.mean() if weight is None else (x * weight.unsqueeze(-1)).mean()
 
     with algo.shared_passes():  # the GN embedding runs once per distinct input and parameters
-        outs = {g: loss(batch) for g, loss in algo.losses.items()}
+        outs = {g: loss(batch) for g, loss in algo.loss_fns().items()}
         loss_actor = sum(reduce(out["loss_actor"]) for out in outs.values())
         loss_value = sum(reduce(out["loss_value"]) for out in outs.values())
         metrics = {"train/loss_actor": loss_actor, "train/loss_value": loss_value}

@@ -136,6 +136,7 @@ def make_actor(
     action: str = "tanh",
     num_cells: int = 64,
     depth: int = 2,
+    safe_tanh: bool = True,
 ) -> TensorDictSequential:
     """Deterministic actor of one group: per-agent MLP, then ``TanhDelta`` onto the bounds.
 
@@ -156,6 +157,9 @@ def make_actor(
             ``gumbel_softmax`` needs the action box ``[0, 1]`` (mpe2).
         num_cells (int, default 64): Hidden width.
         depth (int, default 2): Hidden layers.
+        safe_tanh (bool, default True): ``TanhDelta``'s ``safe`` (tanh kept off +-1); ``False``
+            where the actor is compiled (TorchRL refuses the safe tanh under ``torch.compile``
+            with torch 2.14: its version check reads 2.14 as older than 2.6).
 
     Returns:
         TensorDictSequential: Reads ``(group, obs_key)`` (and ``(group, "embedding")``),
@@ -200,7 +204,7 @@ def make_actor(
         in_keys={"param": param_key},
         out_keys=[keys.group_key(group, keys.ACTION)],
         distribution_class=TanhDelta,
-        distribution_kwargs={"low": low, "high": high},
+        distribution_kwargs={"low": low, "high": high, "safe": safe_tanh},
         return_log_prob=False,
     )
     return TensorDictSequential(*steps, head)

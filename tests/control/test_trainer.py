@@ -88,6 +88,7 @@ def test_checkpoint_loads_with_weights_only_and_holds_everything(tiny, tmp_path,
         ("control.frames_per_batch=60", "control.frames_per_batch"),
         ("control.replay.size=10", "control.replay.size"),
         ("control.exploration.sigma_end=0.9", "control.exploration.sigma_end"),
+        ("control.compile=true", "control.compile"),  # quickstart: gn_maddpg
     ],
 )
 def test_settings_that_do_not_fit_together_name_the_key(tiny, tmp_path, override, key):

@@ -135,3 +135,24 @@ def test_an_update_runs_the_gn_once_per_distinct_input_with_the_same_result(
     after, before = runs["shared"][3], runs["alone"][3]
     assert after.keys() == before.keys()
     assert all(torch.equal(after[k], before[k]) for k in after)
+
+
+@pytest.mark.parametrize("algorithm", ["ddpg", "maddpg"])
+def test_a_compiled_update_gives_the_eager_losses(built, monkeypatch, algorithm):
+    # inductor needs minutes on two CPU cores; aot_eager traces the same graphs (TorchDynamo and
+    # AOTAutograd, forward and backward) and runs them eagerly
+    compile_ = torch.compile
+    monkeypatch.setattr(torch, "compile", lambda m, **kw: compile_(m, backend="aot_eager", **kw))
+    runs = []
+    for flag in ("false", "true"):
+        cfg, algo, batch = built(algorithm, f"control.compile={flag}")
+        optimizers = build_optimizers(cfg, algo)
+        runs.append(
+            [update_step(algo, optimizers, batch.clone(), max_grad_norm=0.5)[0] for _ in range(2)]
+        )
+        runs[-1].append(algo.state_dict())
+    (*eager, eager_state), (*compiled, compiled_state) = runs
+    for a, b in zip(eager, compiled, strict=True):
+        assert a.keys() == b.keys()
+        assert all(b[k] == pytest.approx(a[k], rel=1e-4, abs=1e-6) for k in a)
+    assert all(torch.allclose(eager_state[k], compiled_state[k], atol=1e-5) for k in eager_state)
