@@ -68,8 +68,9 @@ class _Pass:
     """One call of the GN module inside :meth:`GNEmbedding.shared_passes`."""
 
     sources: list[torch.Tensor]  # the TensorDict's input tensors (held: their memory stays theirs)
-    versions: list[int]
+    versions: list[int]  # of the sources: an in-place change makes a new input
     params: list[torch.Tensor]  # the module's parameters at the call (after a functional swap)
+    param_versions: list[int]
     result: tuple[torch.Tensor, torch.Tensor]
     grad: bool  # computed with gradients towards ``params``
 
@@ -99,8 +100,9 @@ class GNEmbedding(TensorDictModuleBase):
           ``(group, "policy_action")`` where present)
         - writes ``(group, "embedding")`` and ``("next", group, "gn_hidden")``: ``[*B, N_g, H]``
 
-    One update of ``gn_maddpg`` calls the module five times per group on two distinct inputs
-    (critic loss, actor loss twice, target actor and target critic). Inside
+    One update of ``gn_maddpg`` calls the module up to six times per group on two distinct
+    inputs (critic loss, target actor, target critic, the actor loss's policy and critic, the
+    actor regularization). Inside
     :meth:`shared_passes` a call whose input tensors and parameter values equal an earlier
     call's returns that call's result instead of computing it again.
     """
@@ -155,7 +157,7 @@ class GNEmbedding(TensorDictModuleBase):
 
     def _shared_step(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor]:
         sources, params = self._sources(tensordict), self._current_params()
-        versions = [t._version for t in sources]
+        versions, param_versions = [t._version for t in sources], [p._version for p in params]
         grad = torch.is_grad_enabled() and any(p.requires_grad for p in params)
         for past in self._passes:
             if not (
@@ -163,7 +165,9 @@ class GNEmbedding(TensorDictModuleBase):
                 and past.versions == versions
             ):
                 continue
-            if all(a is b for a, b in zip(past.params, params, strict=True)):
+            if past.param_versions == param_versions and all(
+                a is b for a, b in zip(past.params, params, strict=True)
+            ):
                 if not grad:
                     return tuple(t.detach() for t in past.result)
                 if past.grad:
@@ -173,7 +177,7 @@ class GNEmbedding(TensorDictModuleBase):
             ):
                 return tuple(t.detach() for t in past.result)
         result = self.step(tensordict)
-        self._passes.append(_Pass(sources, versions, params, result, grad))
+        self._passes.append(_Pass(sources, versions, params, param_versions, result, grad))
         return result
 
     def step(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor]:
