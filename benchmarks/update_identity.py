@@ -1,8 +1,9 @@
 """Bit-identity of training before and after a change to the update: tiny runs, exact metrics.
 
-Runs five tiny trainings (the control tests' ``TINY`` schedule with 64-wide networks and batch 64):
+Runs six tiny trainings (the control tests' ``TINY`` schedule with 64-wide networks and batch 64):
 ``ddpg``, ``maddpg``, ``gn_maddpg`` with the default node-state embedding, ``gn_maddpg`` with a
-joint ``node_state_action`` embedding, and prioritized ``maddpg`` on ``simple_tag``. Every logged
+joint ``node_state_action`` embedding, ``gn_maddpg`` on a k-NN graph with edge features, and
+prioritized ``maddpg`` on ``simple_tag``. Every logged
 metric outside ``time/`` is written to ``--out`` as JSON (floats as ``float.hex``, exact); with
 ``--compare FILE`` the script exits 1 and names the first metric that differs from ``FILE``.
 
@@ -49,6 +50,12 @@ CASES = {
         "control.algorithm=gn_maddpg",
         "control.embedding.inputs=node_state_action",
         "control.share_params=false",
+    ],
+    "gn_maddpg_knn_edges": [
+        "control.algorithm=gn_maddpg",
+        "control.embedding.graph=knn",
+        "control.embedding.k=1",
+        "control.embedding.edge_features=true",
     ],
     "maddpg_tag_prioritized": [
         "env.task=simple_tag",
