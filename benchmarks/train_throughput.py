@@ -15,8 +15,14 @@ VMAS. Columns:
 
 Each number is the best of ``--repeats`` timings (other jobs share the CPU). Torch uses one thread.
 
+With ``--updates-only`` it times only the updates (PettingZoo data): the hand-fused eager MADDPG
+update (:func:`fused_maddpg`, the speed limit: the same networks and update with no TensorDict and
+no TorchRL) and marl_gn's ``--algorithms``, with each row's rate relative to the fused one and
+MADDPG's cost over the row's (docs/control.md, issue 14).
+
 Usage:
     python benchmarks/train_throughput.py --ns 3 10 30 --frames 2000
+    python benchmarks/train_throughput.py --updates-only --ns 3 10 --updates 8 --repeats 3
 """
 
 from __future__ import annotations
