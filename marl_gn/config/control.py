@@ -70,13 +70,15 @@ class EmbeddingConfig:
     """Width of the GN module's MLPs for a new model (paper: 8)."""
     num_steps: int = setting(1, ge=1)
     """Message-passing steps per time step, for a new model."""
-    graph: Literal["full", "knn"] = "full"
+    graph: Literal["full", "knn", "radius"] = "full"
     """The agents' graph: ``full``, every ordered pair (the paper, N(N-1) edges); ``knn``, each
     agent receives from its ``k`` nearest agents, rebuilt from the positions at every step (N k
-    edges: the embedding's cost grows with N k, not N^2). The hidden graph of t-1 carries over
-    whatever the edges are."""
+    edges: the embedding's cost grows with N k, not N^2); ``radius``, from every agent within
+    ``radius``. The hidden graph of t-1 carries over whatever the edges are."""
     k: int = setting(4, ge=1)
     """Neighbours per agent of ``graph: knn`` (at most N - 1, which gives the full graph)."""
+    radius: float = setting(0.5, gt=0)
+    """Reach of ``graph: radius``, in world units (agents start in [-1, 1]^2)."""
     edge_features: bool = False
     """Give every edge the sender's position relative to the receiver and their distance (3
     numbers), for a new (``joint``) GN module."""

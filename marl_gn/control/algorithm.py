@@ -38,7 +38,7 @@ from marl_gn.modules import (
     make_exploration,
 )
 from marl_gn.modules import keys as mkeys
-from marl_gn.modules.embedding import EDGE_FEATURES
+from marl_gn.modules.graphs import EDGE_FEATURES
 
 
 class Detach(nn.Module):
@@ -210,8 +210,14 @@ def build_algorithm(recipe: RecipeConfig, env) -> MultiAgentDDPG:
             raise RecipeError(
                 f"a k-NN graph of {n} agents has k <= {n - 1}", key="control.embedding.k"
             )
-        k = e.k if e.graph == "knn" else None
-        embedding = GNEmbedding(model, groups, graph=e.graph, k=k, edge_features=e.edge_features)
+        embedding = GNEmbedding(
+            model,
+            groups,
+            graph=e.graph,
+            k=e.k if e.graph == "knn" else None,
+            radius=e.radius if e.graph == "radius" else None,
+            edge_features=e.edge_features,
+        )
     sees_e = gn and cfg.policy_sees_embedding
     # an embedding on actions is computed after them: the policy reads h^{t-1} instead of E_t
     after = embedding is not None and embedding.with_action

@@ -17,7 +17,13 @@ from marl_gn.graph.block import AGGREGATIONS, GNBlock, InteractionNetwork
 from marl_gn.graph.checkpoint import GRAPH_MODELS, load_predictor, save_predictor
 from marl_gn.graph.mlp import MLP, MLPModel
 from marl_gn.graph.module import GNModule
-from marl_gn.graph.topology import edge_features, fully_connected, knn_graph, radius_graph
+from marl_gn.graph.topology import (
+    edge_features,
+    flat_edge_features,
+    fully_connected,
+    knn_graph,
+    radius_graph,
+)
 
 __all__ = [
     "AGGREGATIONS",
@@ -30,6 +36,7 @@ __all__ = [
     "MLPModel",
     "batch_edge_index",
     "edge_features",
+    "flat_edge_features",
     "flatten_dense",
     "flatten_graph",
     "fully_connected",

@@ -254,6 +254,7 @@ def flatten_dense(
     edge_attr: Tensor | None = None,
     u: Tensor | None = None,
     *,
+    flat_edges: bool = False,
     owner: str = "flatten_dense",
 ) -> FlatGraph:
     """The one dense -> flat adapter of the models: node, edge and global features checked and
@@ -265,6 +266,9 @@ def flatten_dense(
             fully connected graph.
         edge_attr (Tensor, optional): Edge features ``[*B, E, F_e]``, ordered like ``edge_index``.
         u (Tensor, optional): Global features ``[*B, F_u]``.
+        flat_edges (bool, default False): ``edge_index`` is already a flat index over the
+            ``prod(B) * N`` nodes (:func:`~marl_gn.graph.radius_graph`: a different edge count
+            per graph), and ``edge_attr`` is ``[E_total, F_e]``.
         owner (str): The model named in error messages.
 
     Raises:
@@ -284,6 +288,8 @@ def flatten_dense(
         raise ValueError(f"{owner}: x must be [*B, N, F], got {tuple(x.shape)}")
     batch_shape, num_nodes = tuple(x.shape[:-2]), x.size(-2)
     num_graphs = math.prod(batch_shape)
+    if flat_edges:
+        return _flatten_with_flat_edges(x, edge_index, edge_attr, u, owner)
     flat_x, flat_edge_index, batch, ptr = flatten_graph(x, edge_index)
     num_edges = flat_edge_index.size(1) // max(num_graphs, 1)
     if edge_attr is not None:
@@ -302,3 +308,36 @@ def flatten_dense(
             )
         u = u.reshape(num_graphs, u.size(-1))
     return FlatGraph(flat_x, flat_edge_index, batch, ptr, edge_attr, u, batch_shape, num_nodes)
+
+
+def _flatten_with_flat_edges(
+    x: Tensor, edge_index: Tensor, edge_attr: Tensor | None, u: Tensor | None, owner: str
+) -> FlatGraph:
+    """:func:`flatten_dense` for an edge index that is flat already (``flat_edges=True``)."""
+    batch_shape, num_nodes = tuple(x.shape[:-2]), x.size(-2)
+    num_graphs = math.prod(batch_shape)
+    total = num_graphs * num_nodes
+    if edge_index is None or edge_index.dim() != 2 or edge_index.size(0) != 2:
+        shape = None if edge_index is None else tuple(edge_index.shape)
+        raise ValueError(f"{owner}: flat_edges needs a flat edge_index [2, E_total], got {shape}")
+    if edge_index.numel() and not torch.compiler.is_compiling():
+        low, high = int(edge_index.min()), int(edge_index.max())
+        if low < 0 or high >= total:
+            raise ValueError(
+                f"{owner}: a flat edge_index holds node ids in [0, {total}), got [{low}, {high}]"
+            )
+    if edge_attr is not None and tuple(edge_attr.shape[:-1]) != (edge_index.size(1),):
+        raise ValueError(
+            f"{owner}: edge_attr must be [E_total={edge_index.size(1)}, F_e] with flat edges, "
+            f"got {tuple(edge_attr.shape)}"
+        )
+    if u is not None:
+        u = u.reshape(num_graphs, u.size(-1))
+    batch = _cached_fully_connected(num_nodes, num_graphs, x.device)[1]
+    ptr = None
+    receivers = edge_index[1]
+    if not torch.compiler.is_compiling() and bool((receivers[1:] >= receivers[:-1]).all()):
+        counts = torch.bincount(receivers, minlength=total)
+        ptr = torch.cat([counts.new_zeros(1), counts.cumsum(0)])
+    flat_x = x.reshape(total, x.size(-1))
+    return FlatGraph(flat_x, edge_index, batch, ptr, edge_attr, u, batch_shape, num_nodes)

@@ -115,8 +115,13 @@ class GNModule(nn.Module):
         *,
         edge_index: Tensor | None = None,
         edge_attr: Tensor | None = None,
+        flat_edges: bool = False,
     ) -> tuple[Tensor, Tensor]:
         """One time step: ``out, hidden = model(x, hidden)``; see the class docstring.
+
+        ``edge_index`` is local (``[2, E]`` or ``[*B, 2, E]``, default fully connected), or with
+        ``flat_edges`` a flat index over the ``prod(B) * N`` nodes (a radius graph), with
+        ``edge_attr`` ``[E_total, edge_in_features]``.
 
         Returns:
             (Tensor, Tensor): The decoded outputs ``[*B, N, F_out]`` and the hidden graph at ``t``
@@ -133,7 +138,9 @@ class GNModule(nn.Module):
                 f"GNModule: hidden must be [*B, N, hidden_size] = "
                 f"{[*x.shape[:-1], self.hidden_size]} like x, got {list(hidden.shape)}"
             )
-        g = flatten_dense(self.encoder(x), edge_index, edge_attr, owner="GNModule")
+        g = flatten_dense(
+            self.encoder(x), edge_index, edge_attr, flat_edges=flat_edges, owner="GNModule"
+        )
         h = hidden.reshape(-1, self.hidden_size)
         for _ in range(self.num_steps):
             h, _, _ = self.core.forward_flat(

@@ -18,7 +18,7 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
-__all__ = ["edge_features", "fully_connected", "knn_graph", "radius_graph"]
+__all__ = ["edge_features", "flat_edge_features", "fully_connected", "knn_graph", "radius_graph"]
 
 
 def fully_connected(
@@ -152,6 +152,28 @@ def radius_graph(pos: Tensor, r: float, *, loop: bool = False) -> Tensor:
     graph, receivers, senders = (dist <= r).nonzero(as_tuple=True)
     offset = graph * num_nodes
     return torch.stack([senders + offset, receivers + offset])
+
+
+def flat_edge_features(pos: Tensor, edge_index: Tensor) -> Tensor:
+    r""":func:`edge_features` for a flat edge index over the ``prod(B) * N`` nodes of ``pos``
+    (:func:`radius_graph`).
+
+    Example:
+        >>> pos = torch.tensor([[[0.0], [1.0], [5.0]], [[0.0], [4.0], [5.0]]])
+        >>> flat_edge_features(pos, radius_graph(pos, r=1.5))
+        tensor([[ 1.,  1.],
+                [-1.,  1.],
+                [ 1.,  1.],
+                [-1.,  1.]])
+
+    Shapes:
+        - **pos:** ``[*B, N, D]``; **edge_index:** ``[2, E_total]``
+        - **output:** ``[E_total, D + 1]``
+    """
+    _check_positions(pos, "flat_edge_features")
+    flat = pos.reshape(-1, pos.size(-1))
+    rel = flat[edge_index[0]] - flat[edge_index[1]]
+    return torch.cat([rel, rel.norm(dim=-1, keepdim=True)], dim=-1)
 
 
 def edge_features(pos: Tensor, edge_index: Tensor) -> Tensor:

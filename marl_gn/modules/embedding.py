@@ -57,18 +57,14 @@ from torchrl.envs import TensorDictPrimer
 
 from marl_gn import keys
 from marl_gn.errors import FileFormatError
-from marl_gn.graph import GNModule, edge_features, fully_connected, knn_graph
+from marl_gn.graph import GNModule
 from marl_gn.graph.checkpoint import load_predictor
 from marl_gn.modules import keys as mkeys
+from marl_gn.modules.graphs import EDGE_FEATURES, EMBEDDING_GRAPHS, agent_edges
 
 EMBEDDING_MODES = ("joint", "frozen", "finetune")
 EMBEDDING_INPUTS = ("node_state", "node_state_action")
 """What a new (``joint``) GN module reads per agent; a loaded one reads what it was trained on."""
-EMBEDDING_GRAPHS = ("full", "knn")
-"""The agents' graph: every ordered pair, or each agent's ``k`` nearest agents."""
-EDGE_FEATURES = 3
-"""Numbers per edge with ``edge_features``: the sender's (x, y) relative to the receiver, the
-distance."""
 
 
 @dataclass
@@ -101,11 +97,15 @@ class GNEmbedding(TensorDictModuleBase):
             actions, :attr:`with_action`).
         groups (Mapping[str, int]): Group name to number of agents, in node order (all groups
             form one graph).
-        graph (str, default "full"): ``"full"`` (every ordered pair of agents) or ``"knn"`` (each
+        graph (str, default "full"): ``"full"`` (every ordered pair of agents), ``"knn"`` (each
             agent receives from its ``k`` nearest agents, from the positions of ``x`` at each
-            step: the embedding's cost grows with ``N k``).
+            step: the embedding's cost grows with ``N k``) or ``"radius"`` (from every agent
+            within ``radius``: a different edge count per world; an agent alone receives
+            nothing).
         k (int | None): Neighbours per agent for ``"knn"``, ``1 <= k <= N - 1``; ``N - 1`` gives
             the full graph.
+        radius (float | None): Reach of ``"radius"`` (positive); one larger than every
+            distance gives the full graph.
         edge_features (bool, default False): Edge attributes (:func:`marl_gn.graph.edge_features`,
             :data:`EDGE_FEATURES` numbers); the model needs ``edge_in_features`` of that size.
 
@@ -129,6 +129,7 @@ class GNEmbedding(TensorDictModuleBase):
         *,
         graph: str = "full",
         k: int | None = None,
+        radius: float | None = None,
         edge_features: bool = False,
     ) -> None:
         super().__init__()
@@ -146,6 +147,8 @@ class GNEmbedding(TensorDictModuleBase):
                 f"embedding.k: a k-NN graph of {num_nodes} agents needs 1 <= k <= "
                 f"{num_nodes - 1}, got {k!r}"
             )
+        if graph == "radius" and not (isinstance(radius, int | float) and radius > 0):
+            raise ValueError(f"embedding.radius: a radius graph needs radius > 0, got {radius!r}")
         edge_in = model.core.edge_in_features
         if edge_in != (EDGE_FEATURES if edge_features else 0):
             raise ValueError(
@@ -153,7 +156,7 @@ class GNEmbedding(TensorDictModuleBase):
                 f"edge_in_features={EDGE_FEATURES if edge_features else 0}, this one has {edge_in}"
             )
         self.model = model
-        self.graph, self.k, self.edge_features = graph, k, edge_features
+        self.graph, self.k, self.radius, self.edge_features = graph, k, radius, edge_features
         self.groups = dict(groups)
         self.hidden_size = model.hidden_size
         self.with_action = model.in_features != keys.NODE_STATE_DIM
@@ -229,21 +232,9 @@ class GNEmbedding(TensorDictModuleBase):
         x = self._inputs(tensordict)
         return self.model(x, self._hidden(tensordict), **self._edges(x))
 
-    def _edges(self, x: torch.Tensor) -> dict[str, torch.Tensor]:
-        """The ``edge_index`` (and ``edge_attr``) of the graphs of node inputs ``x``
-        ``[*B, N, F]``, from the positions in their node states; empty for the full graph
-        without edge features (the model's cached one)."""
-        if self.graph == "full" and not self.edge_features:
-            return {}
-        pos = x[..., keys.POS_SLICE]
-        if self.graph == "knn":
-            edge_index = knn_graph(pos, self.k)
-        else:
-            edge_index = fully_connected(x.size(-2), device=x.device)
-        edges = {"edge_index": edge_index}
-        if self.edge_features:
-            edges["edge_attr"] = edge_features(pos, edge_index)
-        return edges
+    def _edges(self, x: torch.Tensor) -> dict:
+        """The graph arguments of the GN module for node inputs ``x`` (:func:`agent_edges`)."""
+        return agent_edges(x, self.graph, k=self.k, radius=self.radius, features=self.edge_features)
 
     def _hidden(self, tensordict: TensorDictBase) -> torch.Tensor:
         g = list(self.groups)

@@ -102,12 +102,12 @@ def test_settings_that_do_not_fit_together_name_the_key(tiny, tmp_path, override
         train(tiny(*override.split()), tmp_path)
 
 
-def test_a_knn_embedding_with_edge_features_trains(tiny, tmp_path):
-    cfg = tiny(
-        "control.embedding.graph=knn",
-        "control.embedding.k=1",
-        "control.embedding.edge_features=true",
-    )
+@pytest.mark.parametrize(
+    "graph",
+    [["control.embedding.graph=knn", "control.embedding.k=1"], ["control.embedding.graph=radius"]],
+)
+def test_a_sparse_embedding_with_edge_features_trains(tiny, tmp_path, graph):
+    cfg = tiny(*graph, "control.embedding.edge_features=true")
     result = train(cfg, tmp_path)
     assert result.frames == cfg.control.total_frames and result.updates > 0
     state = load_checkpoint(tmp_path / CHECKPOINT_FILE)

@@ -214,14 +214,17 @@ def test_bad_graph_settings_are_refused():
         GNEmbedding(GNModule(4, 4), {G: 3}, graph="knn", k=3)
     with pytest.raises(ValueError, match="embedding.graph: unknown 'ring'"):
         GNEmbedding(GNModule(4, 4), {G: 3}, graph="ring")
+    with pytest.raises(ValueError, match="embedding.radius: a radius graph needs radius > 0"):
+        GNEmbedding(GNModule(4, 4), {G: 3}, graph="radius", radius=0.0)
     with pytest.raises(ValueError, match="edge_in_features=3, this one has 0"):
         GNEmbedding(GNModule(4, 4), {G: 3}, edge_features=True)
 
 
-def test_the_own_action_embedding_uses_the_same_sparse_graph():
+@pytest.mark.parametrize("graph", [{"graph": "knn", "k": 1}, {"graph": "radius", "radius": 1.0}])
+def test_the_own_action_embedding_uses_the_same_sparse_graph(graph):
     torch.manual_seed(0)
     model = GNModule(9, 4, edge_in_features=3)
-    gn = GNEmbedding(model, {G: 3}, graph="knn", k=1, edge_features=True)
+    gn = GNEmbedding(model, {G: 3}, **graph, edge_features=True)
     td = _state_action_td()
     policy = torch.rand(4, 3, 5)
     e_own = gn(td.clone().set((G, mkeys.POLICY_ACTION), policy))[G, mkeys.EMBEDDING]
@@ -231,3 +234,47 @@ def test_the_own_action_embedding_uses_the_same_sparse_graph():
         action[:, i] = policy[:, i]
         mixed[G, keys.ACTION] = action
         torch.testing.assert_close(e_own[:, i], gn(mixed)[G, mkeys.EMBEDDING][:, i])
+
+
+@pytest.mark.parametrize("edge_features", [False, True])
+def test_a_radius_graph_beyond_every_distance_is_the_full_graph(edge_features):
+    torch.manual_seed(0)
+    model = GNModule(4, 4, num_steps=2, edge_in_features=3 if edge_features else 0)
+    full = GNEmbedding(model, {G: 6}, edge_features=edge_features)
+    wide = GNEmbedding(model, {G: 6}, graph="radius", radius=100.0, edge_features=edge_features)
+    td = _scene()
+    expected = full(td.clone())[G, mkeys.EMBEDDING]
+    torch.testing.assert_close(wide(td.clone())[G, mkeys.EMBEDDING], expected)
+    narrow = GNEmbedding(model, {G: 6}, graph="radius", radius=0.5, edge_features=edge_features)
+    assert not torch.allclose(narrow(td.clone())[G, mkeys.EMBEDDING], expected)
+
+
+def test_a_radius_graph_has_its_own_edges_per_world_and_an_agent_alone_hears_nothing():
+    torch.manual_seed(0)
+    gn = GNEmbedding(GNModule(4, 4), {G: 3}, graph="radius", radius=0.5)
+    pos = torch.tensor(
+        [[[0.0, 0.0], [0.2, 0.0], [3.0, 3.0]], [[0.0, 0.0], [2.0, 0.0], [3.0, 3.0]]]
+    )  # world 0: agents 0 and 1 are neighbours; world 1: everyone is alone
+    x = torch.cat([torch.randn(2, 3, 2), pos], -1)
+    td = TensorDict({(G, keys.NODE_STATE): x, HID: torch.zeros(2, 3, 8)}, [2])
+    e = gn(td.clone())[G, mkeys.EMBEDDING]
+    moved = td.clone()
+    moved[G, keys.NODE_STATE][:, 1, :2] += 3.0  # agent 1's velocity, in both worlds
+    e2 = gn(moved)[G, mkeys.EMBEDDING]
+    assert not torch.allclose(e2[0, 0], e[0, 0])  # world 0: agent 0 hears agent 1
+    assert torch.equal(e2[1, 0], e[1, 0])  # world 1: agent 0 is alone
+    assert torch.equal(e2[:, 2], e[:, 2])  # the far agent hears nobody
+
+
+def test_a_radius_embedding_is_permutation_equivariant():
+    torch.manual_seed(0)
+    gn = GNEmbedding(
+        GNModule(4, 4, edge_in_features=3), {G: 6}, graph="radius", radius=1.5, edge_features=True
+    )
+    td = _scene(seed=2)
+    perm = torch.tensor([2, 5, 0, 4, 1, 3])
+    shuffled = TensorDict(
+        {(G, keys.NODE_STATE): td[G, keys.NODE_STATE][:, perm], HID: td[HID][:, perm]}, [4]
+    )
+    expected = gn(td)[G, mkeys.EMBEDDING][:, perm]
+    torch.testing.assert_close(gn(shuffled)[G, mkeys.EMBEDDING], expected)
