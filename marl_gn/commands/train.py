@@ -40,9 +40,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from marl_gn.runs.signals import exit_at_once_on_second_signal
+
     warnings.filterwarnings(
         "ignore", message=".*torch.jit.script.* is deprecated"
     )  # torchrl import
+    exit_at_once_on_second_signal()  # a second Ctrl-C: one line and exit 130, at once
     if not args.resume:
         if not args.recipe:
             raise RecipeError("give a RECIPE, or --resume RUN_DIR", source="marl-gn train")

@@ -3,12 +3,35 @@
 from __future__ import annotations
 
 import logging
+import os
 import signal
+import sys
 import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 
 log = logging.getLogger("marl_gn")
+
+EXIT_INTERRUPTED = 130
+_exit_at_once = False
+
+
+def exit_at_once_on_second_signal(enabled: bool = True) -> None:
+    """Make a second SIGINT/SIGTERM end the process at once (exit code 130, one line on stderr)
+    instead of raising ``KeyboardInterrupt`` wherever the program happens to be (which may print
+    tracebacks from ``__del__`` methods and threads). The ``marl-gn`` command turns it on; a
+    checkpoint being written is still finished first, and everything since the last checkpoint
+    is lost, as with a kill. Library callers (a notebook) keep ``KeyboardInterrupt``."""
+    global _exit_at_once
+    _exit_at_once = enabled
+
+
+def _stop_now() -> None:
+    if _exit_at_once:
+        sys.stderr.write("marl-gn: interrupted again: stopped at once; the last checkpoint stays\n")
+        sys.stderr.flush()
+        os._exit(EXIT_INTERRUPTED)
+    raise KeyboardInterrupt
 
 
 class StopOnSignal:
@@ -41,7 +64,7 @@ class StopOnSignal:
     def _handle(self, signum, frame) -> None:
         if self.requested:
             if not self._protected:
-                raise KeyboardInterrupt
+                _stop_now()
             self._deferred = True
             log.warning("signal %d: stopping as soon as the checkpoint is written", signum)
             return
@@ -58,7 +81,7 @@ class StopOnSignal:
         finally:
             self._protected = False
         if self._deferred:
-            raise KeyboardInterrupt
+            _stop_now()
 
     def __enter__(self) -> StopOnSignal:
         if threading.current_thread() is not threading.main_thread():
