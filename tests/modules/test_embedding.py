@@ -162,17 +162,24 @@ def _scene(batch=4, n=6, seed=0):
 
 
 @pytest.mark.parametrize("edge_features", [False, True])
-def test_a_knn_graph_with_k_n_minus_1_is_the_full_graph(edge_features):
+@pytest.mark.parametrize(
+    "whole, part",
+    [
+        ({"graph": "knn", "k": 5}, {"graph": "knn", "k": 2}),  # k = N - 1, and fewer
+        ({"graph": "radius", "radius": 100.0}, {"graph": "radius", "radius": 0.5}),
+    ],
+    ids=["knn", "radius"],
+)
+def test_a_sparse_graph_that_reaches_everyone_is_the_full_graph(edge_features, whole, part):
     torch.manual_seed(0)
     model = GNModule(4, 4, num_steps=2, edge_in_features=3 if edge_features else 0)
     full = GNEmbedding(model, {G: 6}, edge_features=edge_features)
-    knn = GNEmbedding(model, {G: 6}, graph="knn", k=5, edge_features=edge_features)
     td = _scene()
-    torch.testing.assert_close(
-        knn(td.clone())[G, mkeys.EMBEDDING], full(td.clone())[G, mkeys.EMBEDDING]
-    )
-    fewer = GNEmbedding(model, {G: 6}, graph="knn", k=2, edge_features=edge_features)
-    assert not torch.allclose(fewer(td.clone())[G, mkeys.EMBEDDING], full(td)[G, mkeys.EMBEDDING])
+    expected = full(td.clone())[G, mkeys.EMBEDDING]
+    reaching = GNEmbedding(model, {G: 6}, **whole, edge_features=edge_features)
+    torch.testing.assert_close(reaching(td.clone())[G, mkeys.EMBEDDING], expected)
+    fewer = GNEmbedding(model, {G: 6}, **part, edge_features=edge_features)
+    assert not torch.allclose(fewer(td.clone())[G, mkeys.EMBEDDING], expected)
 
 
 @pytest.mark.parametrize("graph, k", [("full", None), ("knn", 2)])
@@ -234,19 +241,6 @@ def test_the_own_action_embedding_uses_the_same_sparse_graph(graph):
         action[:, i] = policy[:, i]
         mixed[G, keys.ACTION] = action
         torch.testing.assert_close(e_own[:, i], gn(mixed)[G, mkeys.EMBEDDING][:, i])
-
-
-@pytest.mark.parametrize("edge_features", [False, True])
-def test_a_radius_graph_beyond_every_distance_is_the_full_graph(edge_features):
-    torch.manual_seed(0)
-    model = GNModule(4, 4, num_steps=2, edge_in_features=3 if edge_features else 0)
-    full = GNEmbedding(model, {G: 6}, edge_features=edge_features)
-    wide = GNEmbedding(model, {G: 6}, graph="radius", radius=100.0, edge_features=edge_features)
-    td = _scene()
-    expected = full(td.clone())[G, mkeys.EMBEDDING]
-    torch.testing.assert_close(wide(td.clone())[G, mkeys.EMBEDDING], expected)
-    narrow = GNEmbedding(model, {G: 6}, graph="radius", radius=0.5, edge_features=edge_features)
-    assert not torch.allclose(narrow(td.clone())[G, mkeys.EMBEDDING], expected)
 
 
 def test_a_radius_graph_has_its_own_edges_per_world_and_an_agent_alone_hears_nothing():
