@@ -45,21 +45,21 @@ def run(args: argparse.Namespace) -> int:
     warnings.filterwarnings(
         "ignore", message=".*torch.jit.script.* is deprecated"
     )  # torchrl import
-    exit_at_once_on_second_signal()  # a second Ctrl-C: one line and exit 130, at once
-    if not args.resume:
-        if not args.recipe:
-            raise RecipeError("give a RECIPE, or --resume RUN_DIR", source="marl-gn train")
-        cfg = load_recipe(args.recipe, args.overrides, command="train")  # before the run folder
-        with new_run(cfg) as run_dir:
+    with exit_at_once_on_second_signal():  # a second Ctrl-C: one line and exit 130, at once
+        if not args.resume:
+            if not args.recipe:
+                raise RecipeError("give a RECIPE, or --resume RUN_DIR", source="marl-gn train")
+            cfg = load_recipe(args.recipe, args.overrides, command="train")  # before the folder
+            with new_run(cfg) as run_dir:
+                _remove_stale_temporaries(run_dir)
+                return _train(cfg, run_dir, args)
+        cfg, run_dir, changes = _resumed_recipe(args)
+        with run_in(run_dir):  # one process per run folder (released however this one ends)
             _remove_stale_temporaries(run_dir)
+            create_run_dir_or_error(cfg, resume=True)
+            if changes:
+                _record_changes(cfg, run_dir, changes)
             return _train(cfg, run_dir, args)
-    cfg, run_dir, changes = _resumed_recipe(args)
-    with run_in(run_dir):  # one process per run folder (released however this one ends)
-        _remove_stale_temporaries(run_dir)
-        create_run_dir_or_error(cfg, resume=True)
-        if changes:
-            _record_changes(cfg, run_dir, changes)
-        return _train(cfg, run_dir, args)
 
 
 def _remove_stale_temporaries(run_dir: Path) -> None:

@@ -16,14 +16,19 @@ EXIT_INTERRUPTED = 130
 _exit_at_once = False
 
 
-def exit_at_once_on_second_signal(enabled: bool = True) -> None:
-    """Make a second SIGINT/SIGTERM end the process at once (exit code 130, one line on stderr)
-    instead of raising ``KeyboardInterrupt`` wherever the program happens to be (which may print
-    tracebacks from ``__del__`` methods and threads). The ``marl-gn`` command turns it on; a
-    checkpoint being written is still finished first, and everything since the last checkpoint
-    is lost, as with a kill. Library callers (a notebook) keep ``KeyboardInterrupt``."""
+@contextmanager
+def exit_at_once_on_second_signal() -> Iterator[None]:
+    """Within the block, a second SIGINT/SIGTERM ends the process at once (exit code 130, one
+    line on stderr) instead of raising ``KeyboardInterrupt`` wherever the program happens to be
+    (which may print tracebacks from ``__del__`` methods and threads). ``marl-gn train`` runs in
+    it; a checkpoint being written is still finished first, and everything since the last
+    checkpoint is lost, as with a kill. Outside it (a notebook) ``KeyboardInterrupt`` stays."""
     global _exit_at_once
-    _exit_at_once = enabled
+    before, _exit_at_once = _exit_at_once, True
+    try:
+        yield
+    finally:
+        _exit_at_once = before
 
 
 def _stop_now() -> None:
