@@ -49,6 +49,8 @@ class Curve:
         low (np.ndarray): ``[T]`` lower bound of the band.
         high (np.ndarray): ``[T]`` upper bound of the band.
         runs (tuple of Path): The run folders averaged, one per seed.
+        seeds (np.ndarray | None): ``[T]`` the runs averaged at each point, where they differ
+            from point to point (final values against a recipe key); None: all of ``runs``.
     """
 
     group: str
@@ -59,6 +61,7 @@ class Curve:
     low: np.ndarray
     high: np.ndarray
     runs: tuple[Path, ...]
+    seeds: np.ndarray | None = None
 
     @property
     def n_seeds(self) -> int:
@@ -259,8 +262,10 @@ def write_curves_csv(curves: Sequence[Curve], path: str | Path) -> Path:
         writer.writerow(CURVES_COLUMNS)
         for c in curves:
             times = c.x_time if c.x_time is not None else [None] * len(c.steps)
-            for step, t, *band in zip(c.steps, times, c.mean, c.low, c.high, strict=True):
+            seeds = c.seeds if c.seeds is not None else [c.n_seeds] * len(c.steps)
+            for step, t, n, *band in zip(c.steps, times, seeds, c.mean, c.low, c.high, strict=True):
                 time_s = "" if t is None else repr(float(t))
                 bounds = [repr(float(v)) for v in band]
-                writer.writerow([c.group, c.metric, int(step), time_s, *bounds, c.n_seeds])
+                x = int(step) if float(step).is_integer() else float(step)
+                writer.writerow([c.group, c.metric, x, time_s, *bounds, int(n)])
     return path

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from marl_gn.analysis.against import against_curves, against_figure
 from marl_gn.analysis.curves import (
     CURVES_FILE,
     DEFAULT_METRICS,
@@ -140,12 +141,15 @@ def plot_runs(
     metrics: Sequence[str] | None = None,
     baselines: Sequence[str] | None = None,
     protocols: Sequence[str] | None = None,
+    against: str | None = None,
 ) -> list[Path]:
     """Find, group and plot runs: what ``marl-gn plot`` does.
 
-    Training runs give the learning-curve figure at ``out`` (PNG, and SVG beside it); prediction
-    runs give the horizon figure, at ``out`` too when there are no training runs, else at
-    ``<out stem>_prediction.png``. Every curve goes to ``curves.csv`` beside ``out``.
+    Training runs give the learning-curve figure at ``out`` (PNG, and SVG beside it), or with
+    ``against`` their final values against that recipe key
+    (:func:`marl_gn.analysis.against.against_figure`); prediction runs give the horizon figure,
+    at ``out`` too when there are no training runs, else at ``<out stem>_prediction.png``. Every
+    curve goes to ``curves.csv`` beside ``out``.
 
     Args:
         paths (sequence of str or Path): Run folders or folders holding them.
@@ -154,6 +158,8 @@ def plot_runs(
         metrics (sequence of str, optional): Learning-curve metrics (training runs).
         baselines (sequence of str, optional): Prediction baselines to draw (default all).
         protocols (sequence of str, optional): Rollout protocols to draw (default all).
+        against (str, optional): A numeric dotted recipe key (``env.num_agents``): training runs
+            are drawn as final values against it, one point per value.
 
     Returns:
         list of Path: The files written.
@@ -175,7 +181,13 @@ def plot_runs(
         )
     curves: list[Curve] = []
     written: list[Path] = []
-    if train:
+    if against is not None and not train:
+        raise RecipeError("draws training runs, and none was given", source="--against")
+    if train and against is not None:
+        found = against_curves(train, against, group_by, metrics)
+        written += save_figure(against_figure(found, against), out)
+        curves += found
+    elif train:
         found = learning_curves(train, group_by, metrics)
         if found:
             written += save_figure(learning_curve_figure(found), out)

@@ -7,7 +7,10 @@ the mean over seeds with a 95% bootstrap confidence band. Training runs: ``eval/
 wall-clock time, at FILE (default ``plot.png`` in the current directory) and as SVG beside it.
 Prediction runs: position error against the horizon per rollout protocol, at FILE too when there
 are no training runs, else at ``<FILE stem>_prediction.png``. The plotted numbers go to
-``curves.csv`` beside FILE. Prints the files written.
+``curves.csv`` beside FILE. With ``--against KEY`` (a numeric recipe key such as
+``env.num_agents``) training runs are drawn instead as their final values against KEY, mean over
+seeds with 95% error bars: ``eval/normalized_score`` and the training costs ``time/s_per_kframe``
+and ``time/update_s_per_kframe`` (log scale) by default. Prints the files written.
 """
 
 from __future__ import annotations
@@ -44,6 +47,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "eval/collisions where logged)",
     )
     parser.add_argument(
+        "--against",
+        metavar="KEY",
+        default=None,
+        help="training runs: final values against this numeric recipe key, e.g. env.num_agents "
+        "(default metrics: eval/normalized_score, time/s_per_kframe, time/update_s_per_kframe)",
+    )
+    parser.add_argument(
         "--baselines",
         nargs="*",
         metavar="NAME",
@@ -73,6 +83,7 @@ def run(args: argparse.Namespace) -> int:
         metrics=args.metrics,
         baselines=args.baselines,
         protocols=args.protocols,
+        against=args.against,
     )
     for path in written:
         print(path)

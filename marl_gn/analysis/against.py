@@ -1,0 +1,198 @@
+"""Final values of runs against a recipe key: ``marl-gn plot RUN_DIR... --against env.num_agents``.
+
+Each training run gives one value per metric: the last logged value of an evaluation metric at
+the run's last frame (``control.total_frames``), or one of the training costs
+:data:`DERIVED_METRICS` computes from its ``time/`` metrics. Runs are grouped as for learning
+curves (:func:`marl_gn.analysis.grouping.group_runs`, the key itself left out of the label), and
+every value of the key gets the mean over its seeds with a 95% bootstrap interval: a
+:class:`~marl_gn.analysis.curves.Curve` whose ``steps`` are the key's values and ``seeds`` the
+seeds of each point. :func:`against_figure` draws them.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from collections.abc import Callable, Sequence
+
+import numpy as np
+
+from marl_gn.analysis.curves import TIME_METRIC, Curve
+from marl_gn.analysis.grouping import Run, default_group_keys, group_runs, recipe_value
+from marl_gn.analysis.stats import bootstrap_ci
+from marl_gn.config import RecipeError
+
+UPDATE_TIME_METRIC = "time/update_s"
+"""Seconds of the last collected batch's updates, logged with every training log."""
+
+
+def _seconds_per_kframe(run: Run) -> float | None:
+    elapsed = run.metrics.get(TIME_METRIC)
+    if not elapsed:
+        return None
+    step, value = elapsed[-1]
+    return 1000.0 * value / step if step > 0 else None
+
+
+def _update_seconds_per_kframe(run: Run) -> float | None:
+    c = run.config.control
+    logged = [v for s, v in run.metrics.get(UPDATE_TIME_METRIC, ()) if s > c.warmup_frames]
+    if not logged:
+        return None
+    return 1000.0 * float(np.mean(logged)) / c.frames_per_batch
+
+
+DERIVED_METRICS: dict[str, Callable[[Run], float | None]] = {
+    "time/s_per_kframe": _seconds_per_kframe,
+    "time/update_s_per_kframe": _update_seconds_per_kframe,
+}
+"""Costs computed from a run's ``time/`` metrics: wall-clock seconds per 1,000 frames of the whole
+run (collection, updates, evaluation), and of its updates alone (the mean of the logged batches'
+update times after the warm-up, over ``control.frames_per_batch``)."""
+DEFAULT_AGAINST_METRICS = ("eval/normalized_score", *DERIVED_METRICS)
+"""What ``--against`` draws by default, those that some run has."""
+
+log = logging.getLogger("marl_gn")
+
+
+def final_value(run: Run, metric: str) -> float | None:
+    """A run's value of ``metric``: a derived cost, or the metric's last value.
+
+    Logged metrics count only when the run got to its last frame (``control.total_frames``) and
+    the value there is finite; None otherwise.
+
+    Example:
+        >>> from pathlib import Path
+        >>> from marl_gn.config import load_recipe
+        >>> cfg = load_recipe({}, ["control.total_frames=200", "control.warmup_frames=100",
+        ...                        "control.frames_per_batch=100"])
+        >>> metrics = {"eval/return": [(100, -20.0), (200, -10.0)],
+        ...            "time/elapsed_s": [(100, 1.0), (200, 4.0)],
+        ...            "time/update_s": [(100, 0.0), (200, 0.5)]}
+        >>> run = Run(Path("r"), cfg, metrics, "train")
+        >>> final_value(run, "eval/return"), final_value(run, "time/s_per_kframe")
+        (-10.0, 20.0)
+        >>> final_value(run, "time/update_s_per_kframe")  # 0.5 s per batch of 100 frames
+        5.0
+    """
+    if metric in DERIVED_METRICS:
+        return DERIVED_METRICS[metric](run)
+    series = run.metrics.get(metric)
+    if not series:
+        return None
+    step, value = max(series, key=lambda sv: sv[0])
+    if step < run.config.control.total_frames or not math.isfinite(value):
+        return None
+    return value
+
+
+def _x_value(run: Run, key: str) -> float:
+    try:
+        value = recipe_value(run.config, key)
+    except RecipeError:
+        raise RecipeError(f"unknown recipe key {key!r}", source="--against") from None
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise RecipeError(f"{key!r} is {value!r} in {run.path}, not a number", source="--against")
+    return float(value)
+
+
+def against_curves(
+    runs: Sequence[Run],
+    key: str,
+    keys: Sequence[str] | None = None,
+    metrics: Sequence[str] | None = None,
+) -> list[Curve]:
+    """One :class:`~marl_gn.analysis.curves.Curve` per metric and group: final values against
+    ``key``.
+
+    Args:
+        runs (sequence of Run): Training runs.
+        key (str): A numeric dotted recipe key, the x axis (``env.num_agents``).
+        keys (sequence of str, optional): Group-by keys (default: :func:`default_group_keys`
+            without ``key``).
+        metrics (sequence of str, optional): Logged metrics or :data:`DERIVED_METRICS` (default:
+            those of :data:`DEFAULT_AGAINST_METRICS` that some run has).
+
+    Returns:
+        list of Curve: ``steps`` the key's values (sorted), ``seeds`` the runs of each point,
+        ``runs`` every run used. A run without a value (stopped early, not logged) is left out
+        with a warning.
+
+    Raises:
+        RecipeError: ``key`` unknown or not a number, or a metric asked for that no run has.
+    """
+    for run in runs:
+        _x_value(run, key)
+    if keys is None:
+        keys = [k for k in default_group_keys(runs) if k != key]
+    if metrics is None:
+        metrics = [
+            m for m in DEFAULT_AGAINST_METRICS if any(final_value(r, m) is not None for r in runs)
+        ]
+    curves = []
+    for metric in metrics:
+        if not any(final_value(r, metric) is not None for r in runs):
+            raise RecipeError(f"no finished run has a value of {metric!r}", source="--metrics")
+        for label, members in group_runs(runs, keys).items():
+            curve = _curve(label, metric, key, members)
+            if curve is not None:
+                curves.append(curve)
+    return curves
+
+
+def _curve(label: str, metric: str, key: str, members: Sequence[Run]) -> Curve | None:
+    points: dict[float, list[tuple[Run, float]]] = {}
+    for run in members:
+        value = final_value(run, metric)
+        if value is None:
+            log.warning("%s: %s has no final %s, left out", label, run.path, metric)
+            continue
+        points.setdefault(_x_value(run, key), []).append((run, value))
+    if not points:
+        return None
+    xs = sorted(points)
+    bands = [bootstrap_ci([v for _, v in points[x]]) for x in xs]
+    mean, low, high = (
+        np.array([float(getattr(b, f)) for b in bands]) for f in ("mean", "low", "high")
+    )
+    used = tuple(run.path for x in xs for run, _ in points[x])
+    seeds = np.array([len(points[x]) for x in xs], dtype=np.int64)
+    return Curve(label, metric, np.array(xs), None, mean, low, high, used, seeds)
+
+
+def against_figure(curves: Sequence[Curve], key: str):
+    """One panel per metric against ``key``: per group, the means joined by a line, with 95%
+    error bars; ``time/`` metrics on a log axis, and ``key`` too when its values span 10x or more.
+
+    Returns:
+        matplotlib.figure.Figure: Close it with ``plt.close(fig)`` or
+        :func:`marl_gn.analysis.plots.save_figure`.
+    """
+    from marl_gn.analysis.plots import _colors  # plots imports this module
+    from marl_gn.runs.figures import pyplot
+
+    plt = pyplot()
+    metrics = list(dict.fromkeys(c.metric for c in curves))
+    fig, axes = plt.subplots(1, len(metrics), figsize=(5 * len(metrics), 3.8), squeeze=False)
+    colors = _colors(curves)
+    xs = np.concatenate([c.steps for c in curves])
+    for ax, metric in zip(axes[0], metrics, strict=True):
+        for c in (c for c in curves if c.metric == metric):
+            err = np.stack([c.mean - c.low, c.high - c.mean])
+            seeds = "/".join(str(s) for s in c.seeds) if c.seeds is not None else c.n_seeds
+            ax.errorbar(
+                c.steps, c.mean, yerr=err, color=colors[c.group], marker="o", capsize=3,
+                label=f"{c.group} (seeds {seeds})",
+            )  # fmt: skip
+        if xs.min() > 0 and xs.max() >= 10 * xs.min():
+            ax.set_xscale("log")
+            ticks = sorted(set(xs.tolist()))
+            ax.set_xticks(ticks, [f"{t:g}" for t in ticks])
+        if metric.startswith("time/"):
+            ax.set_yscale("log")
+        ax.set_xlabel(key)
+        ax.set_title(metric, fontsize=10)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    return fig
