@@ -26,7 +26,7 @@ import torch
 from torch import Tensor
 
 from marl_gn.envs.base import MPEEnvBase
-from marl_gn.envs.tasks import get_task, group_indices
+from marl_gn.envs.tasks import check_task_kwargs, get_task, group_indices
 
 # mpe2 draws with pygame; rgb_array frames need no display, but pygame must not look for one.
 os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
@@ -53,14 +53,7 @@ def make_mpe2_raw_env(task: str, num_agents: int | None, max_steps: int, **task_
     spec = get_task(task)
     module = importlib.import_module(f"mpe2.{spec.mpe2_module}")
     accepted = set(inspect.signature(module.raw_env.__init__).parameters) - {"self"}
-    for name in task_kwargs:
-        if name in _RESERVED:
-            raise ValueError(f"task_kwargs: {name!r} is set by make_env, do not pass it")
-        if name not in accepted:
-            raise ValueError(
-                f"task_kwargs: mpe2 {spec.mpe2_module} has no argument {name!r}; "
-                f"accepted: {sorted(accepted - set(_RESERVED))}"
-            )
+    check_task_kwargs(task_kwargs, _RESERVED, accepted, owner=f"mpe2 {spec.mpe2_module}")
     kwargs = {**spec.size_kwargs(num_agents, "pettingzoo"), **task_kwargs}
     return module.raw_env(
         max_cycles=max_steps, continuous_actions=True, render_mode="rgb_array", **kwargs

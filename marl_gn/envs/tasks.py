@@ -18,7 +18,7 @@ Example:
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Collection, Iterable
 from dataclasses import dataclass
 
 from marl_gn import keys
@@ -163,6 +163,43 @@ def get_task(task: str) -> TaskSpec:
     if task not in TASKS:
         raise ValueError(f"task: unknown MPE task {task!r}; choose one of {sorted(TASKS)}")
     return TASKS[task]
+
+
+def check_task_kwargs(
+    task_kwargs: Iterable[str],
+    reserved: Collection[str],
+    accepted: Collection[str] | None = None,
+    *,
+    owner: str = "the task",
+    hint: str = "",
+) -> None:
+    """Refuse the ``task_kwargs`` that a backend's factory sets itself or that it does not take.
+
+    Args:
+        task_kwargs (iterable of str): The argument names given.
+        reserved (collection of str): Names the factory sets (``max_cycles``).
+        accepted (collection of str, optional): The names the backend takes; None: any.
+        owner (str): Who lacks an unknown name, for the message (``"mpe2 simple_spread_v3"``).
+        hint (str): Appended to the unknown-name message.
+
+    Raises:
+        ValueError: A reserved or unknown name.
+
+    Example:
+        >>> check_task_kwargs(["local_ratio"], ["max_cycles"], {"local_ratio", "N"})
+        >>> check_task_kwargs(["foo"], ["max_cycles"], {"N"}, owner="mpe2 simple_spread_v3")
+        Traceback (most recent call last):
+        ...
+        ValueError: task_kwargs: mpe2 simple_spread_v3 has no argument 'foo' (accepted: ['N'])
+    """
+    for name in task_kwargs:
+        if name in reserved:
+            raise ValueError(f"task_kwargs: {name!r} is set by make_env, do not pass it")
+        if accepted is not None and name not in accepted:
+            known = sorted(set(accepted) - set(reserved))
+            raise ValueError(
+                f"task_kwargs: {owner} has no argument {name!r} (accepted: {known}){hint}"
+            )
 
 
 def group_indices(spec: TaskSpec, agent_names: list[str]) -> dict[str, list[int]]:

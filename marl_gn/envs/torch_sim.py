@@ -32,6 +32,7 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
+from marl_gn.envs.tasks import check_task_kwargs
 from marl_gn.envs.torch_random import BatchRandom
 
 # mpe2 World defaults (core.py) and SimpleEnv._set_action's sensitivity when accel is unset.
@@ -167,14 +168,13 @@ def world_spec(task: str, size: int | None, **task_kwargs) -> WorldSpec:
         ValueError: An argument this backend does not implement, or a value mpe2 refuses.
     """
     accepted = TASK_KWARGS[task]
-    for name in task_kwargs:
-        if name in _RESERVED:
-            raise ValueError(f"task_kwargs: {name!r} is set by make_env, do not pass it")
-        if name not in accepted:
-            raise ValueError(
-                f"task_kwargs: the torch backend's {task} has no argument {name!r} (accepted: "
-                f"{sorted(accepted)}); mpe2's other options run on backend='pettingzoo'"
-            )
+    check_task_kwargs(
+        task_kwargs,
+        _RESERVED,
+        accepted,
+        owner=f"the torch backend's {task}",
+        hint="; mpe2's other options run on backend='pettingzoo'",
+    )
     kw = {**accepted, **task_kwargs}
     end = {"terminate_on_success": bool(kw.get("terminate_on_success", False))}
     if task == "simple_spread":

@@ -30,7 +30,7 @@ from torch import Tensor
 
 from marl_gn.envs.base import MPEEnvBase
 from marl_gn.envs.render import draw_circles
-from marl_gn.envs.tasks import get_task, group_indices
+from marl_gn.envs.tasks import check_task_kwargs, get_task, group_indices
 
 
 def _shared_random_state(vmas) -> list:
@@ -100,9 +100,7 @@ class VmasMPEEnv(MPEEnvBase):
     ) -> None:
         spec = get_task(task)
         vmas = import_vmas()
-        for name in task_kwargs:
-            if name in _RESERVED:
-                raise ValueError(f"task_kwargs: {name!r} is set by make_env, do not pass it")
+        check_task_kwargs(task_kwargs, _RESERVED)
         kwargs = {**spec.size_kwargs(num_agents, "vmas"), **task_kwargs}
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")

@@ -4,6 +4,7 @@ import pytest
 import torch
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
+import commandline
 from commandline import overridden
 from marl_gn.config import load_recipe
 from marl_gn.control.algorithm import build_algorithm
@@ -11,21 +12,7 @@ from marl_gn.control.builders import build_env
 from marl_gn.envs import RandomPolicy
 from marl_gn.modules import gn_hidden_primer
 
-TINY = [
-    "env.num_envs=2",
-    "control.total_frames=300",
-    "control.frames_per_batch=50",
-    "control.warmup_frames=100",
-    "control.updates_per_batch=1",
-    "control.batch_size=32",
-    "control.replay.size=1000",
-    "control.network.num_cells=16",
-    "control.eval.every_frames=100",
-    "control.eval.episodes=2",
-    "control.checkpoint.every_frames=100",
-    "control.log_every_frames=50",
-    "logger.console=false",
-]
+TINY = overridden(commandline.TINY, ["control.total_frames=300", "control.updates_per_batch=1"])
 
 
 def tiny_recipe(*overrides):
