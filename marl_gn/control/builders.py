@@ -18,6 +18,7 @@ from marl_gn.control.algorithm import MultiAgentDDPG, group_dims
 from marl_gn.envs import make_env
 from marl_gn.errors import ResourceError
 from marl_gn.modules import gn_hidden_primer
+from marl_gn.modules.critic import critic_input_size
 
 
 def build_env(
@@ -103,43 +104,56 @@ def available_memory(device: str) -> int | None:
 def network_bytes(cfg: RecipeConfig, env: TransformedEnv) -> int:
     """About the bytes of every actor and critic, counting each weight 5 times (online, target,
     gradient, Adam's two moments): what grows with N in MADDPG, whose critics read every agent's
-    observation and action."""
+    observation and action. The GN module (a few thousand weights) is left out."""
     c, (cells, depth) = cfg.control, (cfg.control.network.num_cells, cfg.control.network.depth)
     dims = group_dims(env)
-    joint = sum(n * (obs + act) for n, obs, act in dims.values())
     hidden = c.embedding.hidden_size if c.algorithm == "gn_maddpg" else 0
 
     def mlp(inputs: int, outputs: int) -> int:
         return inputs * cells + (depth - 1) * cells * cells + cells * outputs
 
     weights = 0
-    for n, obs, act in dims.values():
-        critic_in = joint if c.algorithm == "maddpg" else obs + act + hidden
+    for g, (n, obs, act) in dims.items():
+        critic_in = critic_input_size(c.algorithm, g, dims, hidden)
         weights += (1 if c.share_params else n) * (mlp(critic_in, 1) + mlp(obs + hidden, act))
     return 5 * 4 * weights
 
 
+def update_bytes(cfg: RecipeConfig, env: TransformedEnv) -> int:
+    """About the bytes of one update's critic inputs: ``control.batch_size`` rows of every
+    agent's critic input for the sampled states, their next states and the actor loss (3 copies,
+    float32). MADDPG's grows with N^2 per row: at N = 100 on simple_spread, 25 GiB per copy."""
+    c, dims = cfg.control, group_dims(env)
+    hidden = c.embedding.hidden_size if c.algorithm == "gn_maddpg" else 0
+    rows = sum(n * critic_input_size(c.algorithm, g, dims, hidden) for g, (n, _, _) in dims.items())
+    return 3 * 4 * c.batch_size * rows
+
+
 def check_memory(cfg: RecipeConfig, env: TransformedEnv) -> int:
-    """Refuse a replay buffer and networks that cannot fit in the memory available (the buffer
-    is allocated whole at the first write); returns the estimate in bytes.
+    """Refuse a replay buffer, networks and update that cannot fit in the memory available (the
+    buffer is allocated whole at the first write); returns the estimate in bytes.
 
     Raises:
         ResourceError: The estimate exceeds the memory available on ``cfg.device``; the
-            message gives both.
+            message gives its parts.
     """
     row = replay_row_bytes(cfg, env)
     buffer, networks = cfg.control.replay.size * row, network_bytes(cfg, env)
-    have = available_memory(cfg.device)
-    if have is not None and buffer + networks > have:
+    update = update_bytes(cfg, env)
+    have, need = available_memory(cfg.device), buffer + networks + update
+    if have is not None and need > have:
         n = sum(len(idx) for idx in env.base_env.group_map.values())
+        parts = {"control.replay.size": buffer, "control.network.num_cells": networks}
+        key = max({**parts, "control.batch_size": update}.items(), key=lambda kv: kv[1])[0]
         raise ResourceError(
-            f"control.replay.size: training needs about {(buffer + networks) / 2**30:.1f} GiB "
+            f"{key}: training needs about {need / 2**30:.1f} GiB "
             f"(the replay buffer {buffer / 2**30:.1f} GiB: {cfg.control.replay.size} transitions "
-            f"of {row / 2**10:.1f} KiB with {n} agents; the networks {networks / 2**30:.1f} GiB) "
-            f"and {cfg.device} has {have / 2**30:.1f} GiB available; lower control.replay.size, "
+            f"of {row / 2**10:.1f} KiB with {n} agents; the networks {networks / 2**30:.1f} GiB; "
+            f"one update's critic inputs {update / 2**30:.1f} GiB) and {cfg.device} has "
+            f"{have / 2**30:.1f} GiB available; lower control.replay.size, control.batch_size, "
             "env.num_agents or control.network.num_cells"
         )
-    return buffer + networks
+    return need
 
 
 def build_replay_buffer(cfg: RecipeConfig) -> TensorDictReplayBuffer:

@@ -177,7 +177,7 @@ def build_training(cfg: RecipeConfig, run_dir: str | Path) -> Training:
         )
     setup_runtime(cfg)  # seed, deterministic, threads
     env = build_env(cfg, init_tracker=c.exploration.kind == "ou")
-    log.info("replay buffer and networks: about %.1f MiB", check_memory(cfg, env) / 2**20)
+    log.info("replay buffer, networks and update: about %.1f MiB", check_memory(cfg, env) / 2**20)
     algo = build_algorithm(cfg, env)
     hidden = algo.embedding.hidden_size if algo.embedding is not None else None
     if hidden is not None:

@@ -1,0 +1,41 @@
+"""The memory estimate made before training: the networks' weights and one update's critic inputs
+against the real ones, and the one-line refusal that names the part that does not fit."""
+
+import pytest
+
+from marl_gn.control import builders
+from marl_gn.control.builders import build_env, check_memory, network_bytes, update_bytes
+from marl_gn.errors import ResourceError
+from marl_gn.modules import keys as mkeys
+
+
+@pytest.mark.parametrize("algorithm", ["ddpg", "maddpg", "gn_maddpg"])
+def test_estimates_match_the_built_networks_and_critic_inputs(algorithm, built):
+    cfg, algo, batch = built(algorithm, "env.num_agents=4", "control.share_params=false")
+    weights = sum(p.numel() for g in algo.groups for p in algo.actor_parameters(g))
+    weights += sum(p.numel() for g in algo.groups for p in algo.critic_parameters(g))
+    weights -= sum(p.numel() for p in algo.embedding_parameters())  # a few thousand, left out
+    env = build_env(cfg)
+    assert network_bytes(cfg, env) == pytest.approx(5 * 4 * weights, rel=0.1)
+    # the critic input of the sampled rows, as the critic builds it
+    (group,) = algo.groups
+    out = algo.losses[group].value_network(batch[: cfg.control.batch_size].clone())
+    rows = out.get((group, mkeys.CRITIC_INPUT)).numel()
+    assert update_bytes(cfg, env) == 3 * 4 * rows
+
+
+def test_maddpg_grows_with_n_squared_and_a_batch_that_does_not_fit_is_refused(tiny, monkeypatch):
+    sizes = {}
+    for n in (3, 30):
+        cfg = tiny("control.algorithm=maddpg", f"env.num_agents={n}")
+        sizes[n] = update_bytes(cfg, build_env(cfg))
+    assert sizes[30] / sizes[3] > 100  # N^2 rows of a joint input that grows with N
+    cfg = tiny("control.algorithm=maddpg", "env.num_agents=30", "control.batch_size=1000")
+    env = build_env(cfg)
+    need = check_memory(cfg, env)
+    monkeypatch.setattr(builders, "available_memory", lambda device: need - 1)
+    with pytest.raises(ResourceError) as err:
+        check_memory(cfg, env)
+    message = str(err.value)
+    assert message.startswith("control.batch_size: training needs about")
+    assert "one update's critic inputs" in message and "available" in message
