@@ -7,6 +7,8 @@ prediction layer's expert (``predict.policy: checkpoint``) use them.
 
 from __future__ import annotations
 
+import dataclasses
+import logging
 from pathlib import Path
 
 from marl_gn.config import RecipeError, load_recipe
@@ -18,6 +20,19 @@ from marl_gn.runs.run_dir import RECIPE_FILE
 POLICY_PREFIXES = ("actors.", "embedding.")
 """The ``state_dict`` entries of a policy (the rest are critics, targets and noise)."""
 
+log = logging.getLogger("marl_gn")
+
+
+def _graph_at(cfg, num_agents: int):
+    """``cfg`` with a k-NN embedding's ``k`` cut to ``num_agents - 1`` where it exceeds it: the
+    k-NN graph that reaches every agent is the full graph, as at any larger k."""
+    e = cfg.control.embedding
+    if cfg.control.algorithm != "gn_maddpg" or e.graph != "knn" or e.k <= num_agents - 1:
+        return cfg
+    log.info("%d agents: the k-NN embedding (k = %d) is the full graph", num_agents, e.k)
+    embedding = dataclasses.replace(e, k=max(num_agents - 1, 1))
+    return dataclasses.replace(cfg, control=dataclasses.replace(cfg.control, embedding=embedding))
+
 
 def load_policy(cfg, state: dict, num_agents: int | None = None):
     """The trained learner with its policy weights from a checkpoint, possibly at another N.
@@ -28,7 +43,8 @@ def load_policy(cfg, state: dict, num_agents: int | None = None):
         num_agents (int | None): Build for this many agents instead of ``env.num_agents``.
 
     Returns:
-        MultiAgentDDPG: With the actors' (and GN embedding's) trained weights.
+        MultiAgentDDPG: With the actors' (and GN embedding's) trained weights. A k-NN embedding
+        (``control.embedding.graph: knn``) at fewer than ``k + 1`` agents is the full graph.
 
     Raises:
         RecipeError: The policy's inputs or parameters depend on the number of agents it was
@@ -52,6 +68,7 @@ def load_policy(cfg, state: dict, num_agents: int | None = None):
                     "at any N",
                     source="--num-agents",
                 )
+        cfg = _graph_at(cfg, num_agents)
     algo = build_algorithm(cfg, env)
     own = algo.state_dict()
     policy = {k: v for k, v in state["algo"].items() if k.startswith(POLICY_PREFIXES)}

@@ -66,6 +66,19 @@ def test_a_policy_on_the_local_observation_evaluates_at_any_n(
     assert "agents: 5" in out.stdout and "eval/normalized_score:" in out.stdout
 
 
+def test_a_knn_embedding_runs_at_fewer_agents_than_k_as_the_full_graph(tiny_overrides, tmp_path):
+    knn = ["control.policy_obs=local", "control.embedding.graph=knn", "control.embedding.k=3"]
+    cfg = load_recipe("quickstart", [*tiny_overrides, "env.num_agents=4", *knn])
+    train(cfg, tmp_path)
+    state = load_checkpoint(tmp_path / CHECKPOINT_FILE)
+    assert load_policy(cfg, state, num_agents=6).embedding.k == 3
+    small = load_policy(cfg, state, num_agents=3)
+    # every other agent: the full graph (tests/modules/test_embedding.py: the same embedding)
+    assert small.embedding.graph == "knn" and small.embedding.k == 2
+    for name, value in small.embedding.state_dict().items():
+        assert torch.equal(value, state["algo"][f"embedding.{name}"])
+
+
 def test_local_observation_is_refused_where_it_is_not_defined(tiny_overrides):
     from marl_gn.config import check_control
 
