@@ -58,8 +58,8 @@ log = logging.getLogger("marl_gn")
 def final_value(run: Run, metric: str) -> float | None:
     """A run's value of ``metric``: a derived cost, or the metric's last value.
 
-    Logged metrics count only when the run got to its last frame (``control.total_frames``) and
-    the value there is finite; None otherwise.
+    Only a run that got to its last frame (``control.total_frames``) has values, and a logged
+    metric only where its last value is there and finite; None otherwise.
 
     Example:
         >>> from pathlib import Path
@@ -75,8 +75,10 @@ def final_value(run: Run, metric: str) -> float | None:
         >>> final_value(run, "time/update_s_per_kframe")  # 0.5 s per batch of 100 frames
         5.0
     """
+    elapsed = run.metrics.get(TIME_METRIC, ())
     if metric in DERIVED_METRICS:
-        return DERIVED_METRICS[metric](run)
+        finished = elapsed and max(s for s, _ in elapsed) >= run.config.control.total_frames
+        return DERIVED_METRICS[metric](run) if finished else None
     series = run.metrics.get(metric)
     if not series:
         return None
@@ -168,6 +170,8 @@ def against_figure(curves: Sequence[Curve], key: str):
         matplotlib.figure.Figure: Close it with ``plt.close(fig)`` or
         :func:`marl_gn.analysis.plots.save_figure`.
     """
+    from matplotlib.ticker import FuncFormatter, NullFormatter
+
     from marl_gn.analysis.plots import _colors  # plots imports this module
     from marl_gn.runs.figures import pyplot
 
@@ -186,10 +190,13 @@ def against_figure(curves: Sequence[Curve], key: str):
             )  # fmt: skip
         if xs.min() > 0 and xs.max() >= 10 * xs.min():
             ax.set_xscale("log")
+            ax.xaxis.set_minor_formatter(NullFormatter())
             ticks = sorted(set(xs.tolist()))
             ax.set_xticks(ticks, [f"{t:g}" for t in ticks])
         if metric.startswith("time/"):
             ax.set_yscale("log")
+            ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+            ax.yaxis.set_minor_formatter(NullFormatter())
         ax.set_xlabel(key)
         ax.set_title(metric, fontsize=10)
         ax.grid(alpha=0.3)

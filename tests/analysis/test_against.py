@@ -74,7 +74,8 @@ def test_a_run_short_of_its_frames_is_left_out_with_a_warning(tmp_path, caplog):
     runs = grid(tmp_path)
     short = write_run(tmp_path / "maddpg" / "n3_short", seed=2, score=9.0, last=200)
     runs = load_runs([tmp_path])
-    assert final_value(next(r for r in runs if r.path == short), "eval/normalized_score") is None
+    run = next(r for r in runs if r.path == short)
+    assert all(final_value(run, m) is None for m in ("eval/normalized_score", "time/s_per_kframe"))
     with caplog.at_level(logging.WARNING, logger="marl_gn"):
         curves = against_curves(runs, "env.num_agents", metrics=["eval/normalized_score"])
     maddpg = next(c for c in curves if c.group == "maddpg")
