@@ -191,12 +191,14 @@ def against_figure(curves: Sequence[Curve], key: str):
         if xs.min() > 0 and xs.max() >= 10 * xs.min():
             ax.set_xscale("log")
             ax.xaxis.set_minor_formatter(NullFormatter())
-            ticks = sorted(set(xs.tolist()))
-            ax.set_xticks(ticks, [f"{t:g}" for t in ticks])
+        ticks = sorted(set(xs.tolist()))
+        ax.set_xticks(ticks, [f"{t:g}" for t in ticks])
         if metric.startswith("time/"):
             ax.set_yscale("log")
-            ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
-            ax.yaxis.set_minor_formatter(NullFormatter())
+            plain = FuncFormatter(lambda v, _: f"{v:g}")
+            ys = np.concatenate([c.mean for c in curves if c.metric == metric])
+            ax.yaxis.set_major_formatter(plain)  # within a decade: label the minor ticks too
+            ax.yaxis.set_minor_formatter(plain if ys.max() < 10 * ys.min() else NullFormatter())
         ax.set_xlabel(key)
         ax.set_title(metric, fontsize=10)
         ax.grid(alpha=0.3)
