@@ -66,6 +66,14 @@ class MLP(nn.Sequential):
         self.sizes = sizes
         self.reset_parameters()
 
+    def after_first(self, x: Tensor) -> Tensor:
+        """The layers after the first linear one, on the first layer's output ``x`` (for callers
+        that compute the first layer themselves, as :class:`~marl_gn.graph.GNBlock` does per
+        node)."""
+        for layer in list(self)[1:]:
+            x = layer(x)
+        return x
+
     def reset_parameters(self) -> None:
         """Re-initialise every linear layer (PyTorch's default initialisation)."""
         for layer in self:

@@ -158,6 +158,43 @@ def test_k_steps_reach_at_most_k_hops_on_a_path(steps: int, helpers) -> None:
     assert changed == [i <= steps for i in range(n)]
 
 
+@pytest.mark.parametrize("num_layers", [1, 2, 3])
+def test_edge_update_per_node_equals_phi_e_on_the_concatenation(num_layers: int) -> None:
+    """The first layer of phi_e computed per node, then gathered, is phi_e([e, v_r, v_s, u])."""
+    block = full_block(num_layers=num_layers)
+    x, pos, u = inputs((), 5)
+    index = knn_graph(pos, 3)
+    e = edge_features(pos, index)
+    u_node = u.expand(5, -1)
+    receiver, sender = block._node_projections(x, u_node)
+    got = block.edge_update(None, None, e, None, receiver[index[1]], sender[index[0]])
+    want = block.phi_e(torch.cat([e, x[index[1]], x[index[0]], u_node[index[1]]], dim=-1))
+    torch.testing.assert_close(got, want, rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("k", [2, 3, 4])
+def test_both_edge_paths_give_the_same_block(k: int, monkeypatch) -> None:
+    """Graphs with PER_NODE_DEGREE or more edges per node take the per-node path (k >= 3 here);
+    forcing the concatenation everywhere changes nothing but rounding."""
+    import marl_gn.graph.block as block_module
+
+    block = full_block()
+    x, pos, u = inputs((4,), 5)
+    index = knn_graph(pos, k)
+    attr = edge_features(pos, index)
+    calls = []
+    projections = block._node_projections
+    monkeypatch.setattr(block, "_node_projections", lambda *a: calls.append(1) or projections(*a))
+    out, u_out = block(x, index, attr, u)
+    assert bool(calls) == (k >= 3)
+    monkeypatch.setattr(block_module, "PER_NODE_DEGREE", 10**9)
+    ref, u_ref = block(x, index, attr, u)
+    torch.testing.assert_close(out, ref, rtol=1e-12, atol=1e-12)
+    torch.testing.assert_close(u_out, u_ref, rtol=1e-12, atol=1e-12)
+    if k < 3:  # below the threshold the very same path, bit for bit
+        assert torch.equal(out, ref)
+
+
 def test_gradients_reach_every_parameter() -> None:
     block = full_block()
     x, pos, u = inputs((5,), 3)
