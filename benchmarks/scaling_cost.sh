@@ -29,7 +29,8 @@ for n in $ns; do
     # shellcheck disable=SC2086
     if ! $marl_gn train "${algo}_spread" env.num_agents="$n" $common $extra run.dir="$dir" \
       --no-progress > /dev/null 2> "$out/stderr.txt"; then  # refused: too large for this machine
-      mkdir -p "$dir" && tail -1 "$out/stderr.txt" > "$dir/REFUSED"
+      if ! grep -q "^marl-gn: error:" "$out/stderr.txt"; then cat "$out/stderr.txt" >&2; exit 1; fi
+      mkdir -p "$dir" && grep "^marl-gn: error:" "$out/stderr.txt" > "$dir/REFUSED"
     fi
   done
 done

@@ -13,20 +13,24 @@
 #   local N FRAMES   gn_maddpg, policy_obs local, k-NN embedding (k = 4), seed 0
 #   maddpg N FRAMES  maddpg alone, seed 0 (N = 30: as far as its time allows)
 #   transfer RUN     evaluate RUN (a local-observation policy) at N = 3 ... 100
+#   collect DEST     copy the runs' data (recipes, metrics, sweep summaries; no checkpoints) to DEST
 set -euo pipefail
 MARL_GN=${MARL_GN:-.venv/bin/marl-gn}
 ROOT=${ROOT:-runs/scaling}
 SEEDS=${SEEDS:-"0 1 2"}
 common=(threads=1 logger.console=false)
 
-train() {  # train DIR RECIPE OVERRIDES...; a run that fails is kept, marked FAILED
+train() {  # train DIR RECIPE OVERRIDES...; DONE on success, a failed run kept and marked FAILED
   local dir=$1; shift
-  if [[ -f $dir/learning_curve.png ]]; then echo "done: $dir"; return; fi
+  if [[ -f $dir/DONE ]]; then echo "done: $dir"; return; fi
   if [[ -f $dir/FAILED ]]; then echo "failed before: $dir"; return; fi
   rm -rf "$dir"
   echo "$(date +%T) train $dir"
-  "$MARL_GN" train "$@" "${common[@]}" "run.dir=$dir" --no-progress > /dev/null ||
-    { echo "$(date +%T) failed: $dir"; mkdir -p "$dir"; touch "$dir/FAILED"; }
+  if "$MARL_GN" train "$@" "${common[@]}" "run.dir=$dir" --no-progress > /dev/null; then
+    touch "$dir/DONE"
+  else
+    echo "$(date +%T) failed: $dir"; mkdir -p "$dir"; touch "$dir/FAILED"
+  fi
 }
 
 schedule() {  # the quickstart's schedule at N agents and FRAMES frames
@@ -61,7 +65,7 @@ sweep() {  # sweep N FRAMES LAUNCHER
   local n=$1 frames=$2 dir=$ROOT/n$1/sweep
   if [[ ! -f $dir/summary.csv ]]; then
     # shellcheck disable=SC2046
-    "$MARL_GN" sweep quickstart --seeds "$(tr ' ' , <<< "$SEEDS")" \
+    "$MARL_GN" sweep quickstart --seeds "$(tr -s ' ' , <<< "$SEEDS")" \
       control.algorithm=ddpg,maddpg,gn_maddpg $(schedule "$n" "$frames") "${common[@]}" \
       --launcher "$3" --dir "$dir"
   fi
@@ -90,8 +94,15 @@ transfer() {  # transfer RUN: its policy at every N, 100 episodes each
   local run=$1
   for n in 3 6 10 30 100; do
     echo "N = $n"
-    "$MARL_GN" evaluate "$run" --num-agents "$n" --episodes 100
+    "$MARL_GN" evaluate "$run" --num-agents "$n" --episodes 100 || echo "N = $n failed"
   done
+}
+
+collect() {  # collect DEST
+  (cd "$ROOT" && find . -path ./.submitit -prune -o -path '*/.submitit' -prune -o -type f \
+    \( -name metrics.csv -o -name recipe.yaml -o -name stage.yaml -o -name job.yaml \
+    -o -name 'summary.*' -o -name sweep.yaml -o -name FAILED \) -print) |
+    while read -r f; do mkdir -p "$1/$(dirname "$f")"; cp "$ROOT/$f" "$1/$f"; done
 }
 
 while (( $# )); do
@@ -101,6 +112,7 @@ while (( $# )); do
     local) local_gn "$2" "$3"; shift 3 ;;
     maddpg) maddpg_only "$2" "$3"; shift 3 ;;
     transfer) transfer "$2"; shift 2 ;;
+    collect) collect "$2"; shift 2 ;;
     *) echo "unknown part: $1" >&2; exit 2 ;;
   esac
 done

@@ -23,7 +23,8 @@ from marl_gn.analysis.stats import bootstrap_ci
 from marl_gn.config import RecipeError
 
 UPDATE_TIME_METRIC = "time/update_s"
-"""Seconds of the last collected batch's updates, logged with every training log."""
+"""Seconds of the last collected batch's replay write and updates, logged with every training
+log."""
 
 
 def _seconds_per_kframe(run: Run) -> float | None:
@@ -36,7 +37,7 @@ def _seconds_per_kframe(run: Run) -> float | None:
 
 def _update_seconds_per_kframe(run: Run) -> float | None:
     c = run.config.control
-    logged = [v for s, v in run.metrics.get(UPDATE_TIME_METRIC, ()) if s > c.warmup_frames]
+    logged = [v for s, v in run.metrics.get(UPDATE_TIME_METRIC, ()) if s >= c.warmup_frames]
     if not logged:
         return None
     return 1000.0 * float(np.mean(logged)) / c.frames_per_batch
@@ -47,8 +48,8 @@ DERIVED_METRICS: dict[str, Callable[[Run], float | None]] = {
     "time/update_s_per_kframe": _update_seconds_per_kframe,
 }
 """Costs computed from a run's ``time/`` metrics: wall-clock seconds per 1,000 frames of the whole
-run (collection, updates, evaluation), and of its updates alone (the mean of the logged batches'
-update times after the warm-up, over ``control.frames_per_batch``)."""
+run (collection, updates, evaluation), and of its learning step alone (the mean of the logged
+batches' replay write and updates from the warm-up on, over ``control.frames_per_batch``)."""
 DEFAULT_AGAINST_METRICS = ("eval/normalized_score", *DERIVED_METRICS)
 """What ``--against`` draws by default, those that some run has."""
 
@@ -68,7 +69,7 @@ def final_value(run: Run, metric: str) -> float | None:
         ...                        "control.frames_per_batch=100"])
         >>> metrics = {"eval/return": [(100, -20.0), (200, -10.0)],
         ...            "time/elapsed_s": [(100, 1.0), (200, 4.0)],
-        ...            "time/update_s": [(100, 0.0), (200, 0.5)]}
+        ...            "time/update_s": [(100, 0.5), (200, 0.5)]}
         >>> run = Run(Path("r"), cfg, metrics, "train")
         >>> final_value(run, "eval/return"), final_value(run, "time/s_per_kframe")
         (-10.0, 20.0)
@@ -121,7 +122,8 @@ def against_curves(
         with a warning.
 
     Raises:
-        RecipeError: ``key`` unknown or not a number, or a metric asked for that no run has.
+        RecipeError: ``key`` unknown or not a number, no finished run, or a metric asked for
+            that no finished run has.
     """
     for run in runs:
         _x_value(run, key)
@@ -131,6 +133,11 @@ def against_curves(
         metrics = [
             m for m in DEFAULT_AGAINST_METRICS if any(final_value(r, m) is not None for r in runs)
         ]
+        if not metrics:
+            raise RecipeError(
+                "no training run got to its last frame (control.total_frames): nothing to draw",
+                source="--against",
+            )
     curves = []
     for metric in metrics:
         if not any(final_value(r, metric) is not None for r in runs):

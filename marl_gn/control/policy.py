@@ -23,14 +23,24 @@ POLICY_PREFIXES = ("actors.", "embedding.")
 log = logging.getLogger("marl_gn")
 
 
-def _graph_at(cfg, num_agents: int):
-    """``cfg`` with a k-NN embedding's ``k`` cut to ``num_agents - 1`` where it exceeds it: the
-    k-NN graph that reaches every agent is the full graph, as at any larger k."""
+def _graph_at(cfg, env):
+    """``cfg`` with a k-NN embedding's ``k`` cut to ``n - 1`` for the ``n`` agents of ``env``
+    where it exceeds it: the k-NN graph that reaches every agent is the full graph, as at any
+    larger k.
+
+    Raises:
+        RecipeError: A k-NN embedding with fewer than 2 agents (no neighbour at all).
+    """
     e = cfg.control.embedding
-    if cfg.control.algorithm != "gn_maddpg" or e.graph != "knn" or e.k <= num_agents - 1:
+    n = sum(len(agents) for agents in env.base_env.group_map.values())
+    if cfg.control.algorithm != "gn_maddpg" or e.graph != "knn" or e.k <= n - 1:
         return cfg
-    log.info("%d agents: the k-NN embedding (k = %d) is the full graph", num_agents, e.k)
-    embedding = dataclasses.replace(e, k=max(num_agents - 1, 1))
+    if n < 2:
+        raise RecipeError(
+            f"a k-NN embedding needs at least 2 agents, got {n}", source="--num-agents"
+        )
+    log.info("%d agents: the k-NN embedding (k = %d) is the full graph", n, e.k)
+    embedding = dataclasses.replace(e, k=n - 1)
     return dataclasses.replace(cfg, control=dataclasses.replace(cfg.control, embedding=embedding))
 
 
@@ -68,7 +78,7 @@ def load_policy(cfg, state: dict, num_agents: int | None = None):
                     "at any N",
                     source="--num-agents",
                 )
-        cfg = _graph_at(cfg, num_agents)
+        cfg = _graph_at(cfg, env)
     algo = build_algorithm(cfg, env)
     own = algo.state_dict()
     policy = {k: v for k, v in state["algo"].items() if k.startswith(POLICY_PREFIXES)}

@@ -19,7 +19,8 @@ PER_NODE_DEGREE = 3
 node (the same numbers to float rounding): about N - 1 times fewer multiplications and no
 edge-wide concatenation on a fully connected graph of N nodes, 2.2x faster forward and backward
 at N = 10 and 2.6x at N = 30 (batch 512); at 2 edges per node (N = 3) no faster, so sparser
-graphs keep the concatenation, bit for bit."""
+graphs keep the concatenation, bit for bit. The choice is made per call from the batch's edges
+and nodes, so a radius graph can take either path from one batch to the next."""
 
 
 def _check_aggr(name: str, value: object, owner: str) -> None:

@@ -35,7 +35,7 @@ def write_run(path, *, algorithm="maddpg", agents=3, seed=0, score=0.5, last=FRA
         for step in range(100, last + 1, 100):
             metrics = {
                 "time/elapsed_s": cost * step / 100,
-                "time/update_s": 0.0 if step <= 100 else 0.5 * cost,
+                "time/update_s": 0.5 * cost,  # from the warm-up (100 frames) on
                 "eval/normalized_score": score * step / FRAMES,
             }
             logger.log(metrics, step=step)
@@ -109,7 +109,10 @@ def test_plot_runs_against_writes_figure_and_points(tmp_path):
 
 
 def test_against_refuses_what_it_cannot_draw(tmp_path):
-    runs = grid(tmp_path)
+    short = load_runs([write_run(tmp_path / "short" / "a", last=200)])
+    with pytest.raises(RecipeError, match="--against: no training run got to its last frame"):
+        against_curves(short, "env.num_agents")
+    runs = grid(tmp_path / "grid")
     with pytest.raises(
         RecipeError, match="--against: 'control.algorithm' is '(gn_)?maddpg' in .*, not a number"
     ):

@@ -32,7 +32,9 @@ def test_maddpg_grows_with_n_squared_and_a_batch_that_does_not_fit_is_refused(ti
     assert sizes[30] / sizes[3] > 100  # N^2 rows of a joint input that grows with N
     cfg = tiny("control.algorithm=maddpg", "env.num_agents=30", "control.batch_size=1000")
     env = build_env(cfg)
+    monkeypatch.setattr(builders, "available_memory", lambda device: None)  # no check
     need = check_memory(cfg, env)
+    assert need > update_bytes(cfg, env) > 0
     monkeypatch.setattr(builders, "available_memory", lambda device: need - 1)
     with pytest.raises(ResourceError) as err:
         check_memory(cfg, env)

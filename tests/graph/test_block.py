@@ -185,14 +185,35 @@ def test_both_edge_paths_give_the_same_block(k: int, monkeypatch) -> None:
     calls = []
     projections = block._node_projections
     monkeypatch.setattr(block, "_node_projections", lambda *a: calls.append(1) or projections(*a))
-    out, u_out = block(x, index, attr, u)
+
+    def run():
+        block.zero_grad()
+        out, u_out = block(x, index, attr, u)
+        (out.square().sum() + u_out.square().sum()).backward()
+        return out, u_out, {n: p.grad.clone() for n, p in block.named_parameters()}
+
+    out, u_out, grads = run()
     assert bool(calls) == (k >= 3)
     monkeypatch.setattr(block_module, "PER_NODE_DEGREE", 10**9)
-    ref, u_ref = block(x, index, attr, u)
+    ref, u_ref, ref_grads = run()
     torch.testing.assert_close(out, ref, rtol=1e-12, atol=1e-12)
     torch.testing.assert_close(u_out, u_ref, rtol=1e-12, atol=1e-12)
+    torch.testing.assert_close(grads, ref_grads, rtol=1e-10, atol=1e-10)
     if k < 3:  # below the threshold the very same path, bit for bit
         assert torch.equal(out, ref)
+
+
+def test_per_node_path_on_a_graph_without_edges(monkeypatch) -> None:
+    import marl_gn.graph.block as block_module
+
+    monkeypatch.setattr(block_module, "PER_NODE_DEGREE", 0)  # 0 edges >= 0: per node
+    block = full_block()
+    x, _, u = inputs((), 4)
+    none = torch.empty(2, 0, dtype=torch.long)
+    out, u_out = block(x, none, torch.empty(0, 3, dtype=torch.float64), u)
+    monkeypatch.setattr(block_module, "PER_NODE_DEGREE", 10**9)
+    ref, u_ref = block(x, none, torch.empty(0, 3, dtype=torch.float64), u)
+    assert torch.equal(out, ref) and torch.equal(u_out, u_ref)
 
 
 def test_gradients_reach_every_parameter() -> None:
