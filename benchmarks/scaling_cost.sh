@@ -14,7 +14,7 @@ mkdir -p "$out"
 ns=${*:-3 10 30}
 marl_gn=${MARL_GN:-marl-gn}
 common="env.backend=torch env.num_envs=4 control.total_frames=6000 control.warmup_frames=2000
-  control.frames_per_batch=100 control.updates_per_batch=1 control.replay.size=100000
+  control.frames_per_batch=100 control.updates_per_batch=1
   control.eval.every_frames=6000 control.eval.episodes=4 control.checkpoint.every_frames=1000000
   control.log_every_frames=100 threads=1 logger.console=false"
 for n in $ns; do
@@ -23,7 +23,8 @@ for n in $ns; do
     if [ "$algo" = gn_maddpg ] && [ "$n" -gt 10 ]; then
       extra="control.embedding.graph=knn control.embedding.k=4"
     fi
-    if [ "$n" -ge 100 ]; then extra="$extra control.replay.size=20000"; fi
+    if [ "$n" -ge 100 ]; then extra="$extra control.replay.size=20000"
+    else extra="$extra control.replay.size=100000"; fi
     dir="$out/${algo}_n$n"
     rm -rf "$dir"
     # shellcheck disable=SC2086
