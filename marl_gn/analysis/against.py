@@ -171,7 +171,8 @@ def _curve(label: str, metric: str, key: str, members: Sequence[Run]) -> Curve |
 
 def against_figure(curves: Sequence[Curve], key: str):
     """One panel per metric against ``key``: per group, the means joined by a line, with 95%
-    error bars; ``time/`` metrics on a log axis, and ``key`` too when its values span 10x or more.
+    error bars, labelled with the seeds of each point (``k seeds`` where every point has k);
+    ``time/`` metrics on a log axis, and ``key`` too when its values span 10x or more.
 
     Returns:
         matplotlib.figure.Figure: Close it with ``plt.close(fig)`` or
@@ -190,10 +191,15 @@ def against_figure(curves: Sequence[Curve], key: str):
     for ax, metric in zip(axes[0], metrics, strict=True):
         for c in (c for c in curves if c.metric == metric):
             err = np.stack([c.mean - c.low, c.high - c.mean])
-            seeds = "/".join(str(s) for s in c.seeds) if c.seeds is not None else c.n_seeds
+            counts = sorted(set(c.seeds.tolist())) if c.seeds is not None else [c.n_seeds]
+            seeds = (
+                f"{counts[0]} seed{'s' if counts[0] > 1 else ''}"
+                if len(counts) == 1
+                else "seeds " + "/".join(str(n) for n in c.seeds)
+            )
             ax.errorbar(
                 c.steps, c.mean, yerr=err, color=colors[c.group], marker="o", capsize=3,
-                label=f"{c.group} (seeds {seeds})",
+                label=f"{c.group} ({seeds})",
             )  # fmt: skip
         if xs.min() > 0 and xs.max() >= 10 * xs.min():
             ax.set_xscale("log")

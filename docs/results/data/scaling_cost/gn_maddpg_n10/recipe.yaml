@@ -21,7 +21,7 @@ logger:
   console: false
 run:
   root: runs
-  dir: /tmp/snapp/runs/scaling_cost/gn_maddpg_n10
+  dir: /work/runs_scaling_cost/gn_maddpg_n10
 control:
   algorithm: gn_maddpg
   action: tanh
@@ -44,6 +44,7 @@ control:
     num_steps: 1
     graph: full
     k: 4
+    radius: 0.5
     edge_features: false
     lr: null
     pretrain:

@@ -21,7 +21,7 @@ logger:
   console: false
 run:
   root: runs
-  dir: /tmp/snapp/runs/scaling_cost/maddpg_n3
+  dir: /work/runs_scaling_cost/maddpg_n3
 control:
   algorithm: maddpg
   action: tanh
@@ -44,6 +44,7 @@ control:
     num_steps: 1
     graph: full
     k: 4
+    radius: 0.5
     edge_features: false
     lr: null
     pretrain:
