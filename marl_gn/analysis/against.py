@@ -6,7 +6,7 @@ the run's last frame (``control.total_frames``), or one of the training costs
 curves (:func:`marl_gn.analysis.grouping.group_runs`, the key itself left out of the label), and
 every value of the key gets the mean over its seeds with a 95% bootstrap interval: a
 :class:`~marl_gn.analysis.curves.Curve` whose ``steps`` are the key's values and ``seeds`` the
-seeds of each point. :func:`against_figure` draws them.
+seeds of each point. :func:`marl_gn.analysis.plots.against_figure` draws them.
 """
 
 from __future__ import annotations
@@ -167,54 +167,3 @@ def _curve(label: str, metric: str, key: str, members: Sequence[Run]) -> Curve |
     used = tuple(run.path for x in xs for run, _ in points[x])
     seeds = np.array([len(points[x]) for x in xs], dtype=np.int64)
     return Curve(label, metric, np.array(xs), None, mean, low, high, used, seeds)
-
-
-def against_figure(curves: Sequence[Curve], key: str):
-    """One panel per metric against ``key``: per group, the means joined by a line, with 95%
-    error bars, labelled with the seeds of each point (``k seeds`` where every point has k);
-    ``time/`` metrics on a log axis, and ``key`` too when its values span 10x or more.
-
-    Returns:
-        matplotlib.figure.Figure: Close it with ``plt.close(fig)`` or
-        :func:`marl_gn.analysis.plots.save_figure`.
-    """
-    from matplotlib.ticker import FuncFormatter, NullFormatter
-
-    from marl_gn.analysis.plots import _colors  # plots imports this module
-    from marl_gn.runs.figures import pyplot
-
-    plt = pyplot()
-    metrics = list(dict.fromkeys(c.metric for c in curves))
-    fig, axes = plt.subplots(1, len(metrics), figsize=(5 * len(metrics), 3.8), squeeze=False)
-    colors = _colors(curves)
-    xs = np.concatenate([c.steps for c in curves])
-    for ax, metric in zip(axes[0], metrics, strict=True):
-        for c in (c for c in curves if c.metric == metric):
-            err = np.stack([c.mean - c.low, c.high - c.mean])
-            counts = sorted(set(c.seeds.tolist())) if c.seeds is not None else [c.n_seeds]
-            seeds = (
-                f"{counts[0]} seed{'s' if counts[0] > 1 else ''}"
-                if len(counts) == 1
-                else "seeds " + "/".join(str(n) for n in c.seeds)
-            )
-            ax.errorbar(
-                c.steps, c.mean, yerr=err, color=colors[c.group], marker="o", capsize=3,
-                label=f"{c.group} ({seeds})",
-            )  # fmt: skip
-        if xs.min() > 0 and xs.max() >= 10 * xs.min():
-            ax.set_xscale("log")
-            ax.xaxis.set_minor_formatter(NullFormatter())
-        ticks = sorted(set(xs.tolist()))
-        ax.set_xticks(ticks, [f"{t:g}" for t in ticks])
-        if metric.startswith("time/"):
-            ax.set_yscale("log")
-            plain = FuncFormatter(lambda v, _: f"{v:g}")
-            ys = np.concatenate([c.mean for c in curves if c.metric == metric])
-            ax.yaxis.set_major_formatter(plain)  # within a decade: label the minor ticks too
-            ax.yaxis.set_minor_formatter(plain if ys.max() < 10 * ys.min() else NullFormatter())
-        ax.set_xlabel(key)
-        ax.set_title(metric, fontsize=10)
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
-    fig.tight_layout()
-    return fig

@@ -3,7 +3,8 @@
 ``marl-gn plot RUN_DIR...`` is :func:`plot_runs`: :mod:`marl_gn.analysis.curves` finds, groups and
 summarizes the runs (:class:`~marl_gn.analysis.curves.Curve`), which are written to ``curves.csv``
 and drawn by :func:`learning_curve_figure` (training runs: against frames and against wall-clock
-time) and :func:`horizon_figure` (prediction runs: position error against the horizon).
+time), :func:`horizon_figure` (prediction runs: position error against the horizon) and
+:func:`against_figure` (final values against a recipe key, :mod:`marl_gn.analysis.against`).
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
-from marl_gn.analysis.against import against_curves, against_figure
+from marl_gn.analysis.against import against_curves
 from marl_gn.analysis.curves import (
     CURVES_FILE,
     DEFAULT_METRICS,
@@ -114,6 +115,54 @@ def horizon_figure(curves: Sequence[Curve]):
         ax.set_xticks(sorted(horizons), [str(h) for h in sorted(horizons)])
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
+def against_figure(curves: Sequence[Curve], key: str):
+    """One panel per metric against ``key``: per group, the means joined by a line, with 95%
+    error bars, labelled with the seeds of each point (``k seeds`` where every point has k);
+    ``time/`` metrics on a log axis, and ``key`` too when its values span 10x or more.
+
+    Returns:
+        matplotlib.figure.Figure: Close it with ``plt.close(fig)`` or
+        :func:`save_figure`.
+    """
+    from matplotlib.ticker import FuncFormatter, NullFormatter
+
+    plt = pyplot()
+    metrics = list(dict.fromkeys(c.metric for c in curves))
+    fig, axes = plt.subplots(1, len(metrics), figsize=(5 * len(metrics), 3.8), squeeze=False)
+    colors = _colors(curves)
+    xs = np.concatenate([c.steps for c in curves])
+    for ax, metric in zip(axes[0], metrics, strict=True):
+        for c in (c for c in curves if c.metric == metric):
+            err = np.stack([c.mean - c.low, c.high - c.mean])
+            counts = sorted(set(c.seeds.tolist())) if c.seeds is not None else [c.n_seeds]
+            seeds = (
+                f"{counts[0]} seed{'s' if counts[0] > 1 else ''}"
+                if len(counts) == 1
+                else "seeds " + "/".join(str(n) for n in c.seeds)
+            )
+            ax.errorbar(
+                c.steps, c.mean, yerr=err, color=colors[c.group], marker="o", capsize=3,
+                label=f"{c.group} ({seeds})",
+            )  # fmt: skip
+        if xs.min() > 0 and xs.max() >= 10 * xs.min():
+            ax.set_xscale("log")
+            ax.xaxis.set_minor_formatter(NullFormatter())
+        ticks = sorted(set(xs.tolist()))
+        ax.set_xticks(ticks, [f"{t:g}" for t in ticks])
+        if metric.startswith("time/"):
+            ax.set_yscale("log")
+            plain = FuncFormatter(lambda v, _: f"{v:g}")
+            ys = np.concatenate([c.mean for c in curves if c.metric == metric])
+            ax.yaxis.set_major_formatter(plain)  # within a decade: label the minor ticks too
+            ax.yaxis.set_minor_formatter(plain if ys.max() < 10 * ys.min() else NullFormatter())
+        ax.set_xlabel(key)
+        ax.set_title(metric, fontsize=10)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
     fig.tight_layout()
     return fig
 

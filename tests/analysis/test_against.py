@@ -8,9 +8,9 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 
-from marl_gn.analysis.against import against_curves, against_figure, final_value
+from marl_gn.analysis.against import against_curves, final_value
 from marl_gn.analysis.grouping import load_runs
-from marl_gn.analysis.plots import plot_runs
+from marl_gn.analysis.plots import against_figure, plot_runs
 from marl_gn.cli import main
 from marl_gn.config import LoggerConfig, RecipeError, load_recipe, save_recipe
 from marl_gn.runs import MetricLogger
