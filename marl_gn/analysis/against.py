@@ -76,8 +76,8 @@ def final_value(run: Run, metric: str) -> float | None:
         >>> final_value(run, "time/update_s_per_kframe")  # 0.5 s per batch of 100 frames
         5.0
     """
-    elapsed = run.metrics.get(TIME_METRIC, ())
     if metric in DERIVED_METRICS:
+        elapsed = run.metrics.get(TIME_METRIC, ())
         finished = elapsed and max(s for s, _ in elapsed) >= run.config.control.total_frames
         return DERIVED_METRICS[metric](run) if finished else None
     series = run.metrics.get(metric)

@@ -196,7 +196,7 @@ def plot_runs(
 
     Training runs give the learning-curve figure at ``out`` (PNG, and SVG beside it), or with
     ``against`` their final values against that recipe key
-    (:func:`marl_gn.analysis.against.against_figure`); prediction runs give the horizon figure,
+    (:func:`against_figure`); prediction runs give the horizon figure,
     at ``out`` too when there are no training runs, else at ``<out stem>_prediction.png``. Every
     curve goes to ``curves.csv`` beside ``out``.
 

@@ -101,20 +101,29 @@ def available_memory(device: str) -> int | None:
             return None
 
 
+def _critic_inputs(cfg: RecipeConfig, env: TransformedEnv) -> tuple[dict, int]:
+    """``(n_agents, obs_dim, act_dim, critic_input_size)`` per group, and the GN embedding's size
+    (0 without one) as the policy and critic see it."""
+    dims = group_dims(env)
+    hidden = cfg.control.embedding.hidden_size if cfg.control.algorithm == "gn_maddpg" else 0
+    return {
+        g: (n, obs, act, critic_input_size(cfg.control.algorithm, g, dims, hidden))
+        for g, (n, obs, act) in dims.items()
+    }, hidden
+
+
 def network_bytes(cfg: RecipeConfig, env: TransformedEnv) -> int:
     """About the bytes of every actor and critic, counting each weight 5 times (online, target,
     gradient, Adam's two moments): what grows with N in MADDPG, whose critics read every agent's
     observation and action. The GN module (a few thousand weights) is left out."""
     c, (cells, depth) = cfg.control, (cfg.control.network.num_cells, cfg.control.network.depth)
-    dims = group_dims(env)
-    hidden = c.embedding.hidden_size if c.algorithm == "gn_maddpg" else 0
+    inputs, hidden = _critic_inputs(cfg, env)
 
     def mlp(inputs: int, outputs: int) -> int:
         return inputs * cells + (depth - 1) * cells * cells + cells * outputs
 
     weights = 0
-    for g, (n, obs, act) in dims.items():
-        critic_in = critic_input_size(c.algorithm, g, dims, hidden)
+    for n, obs, act, critic_in in inputs.values():
         weights += (1 if c.share_params else n) * (mlp(critic_in, 1) + mlp(obs + hidden, act))
     return 5 * 4 * weights
 
@@ -123,10 +132,9 @@ def update_bytes(cfg: RecipeConfig, env: TransformedEnv) -> int:
     """About the bytes of one update's critic inputs: ``control.batch_size`` rows of every
     agent's critic input for the sampled states, their next states and the actor loss (3 copies,
     float32). MADDPG's grows with N^2 per row: at N = 100 on simple_spread, 25 GiB per copy."""
-    c, dims = cfg.control, group_dims(env)
-    hidden = c.embedding.hidden_size if c.algorithm == "gn_maddpg" else 0
-    rows = sum(n * critic_input_size(c.algorithm, g, dims, hidden) for g, (n, _, _) in dims.items())
-    return 3 * 4 * c.batch_size * rows
+    inputs, _ = _critic_inputs(cfg, env)
+    rows = sum(n * critic_in for n, _, _, critic_in in inputs.values())
+    return 3 * 4 * cfg.control.batch_size * rows
 
 
 def check_memory(cfg: RecipeConfig, env: TransformedEnv) -> int:
