@@ -221,7 +221,9 @@ def learner(algorithm: str, n: int, backend: str, num_envs: int, batch_size: int
     from marl_gn.config import load_recipe
     from marl_gn.control import build_algorithm, build_env, build_optimizers, build_replay_buffer
     from marl_gn.modules import gn_hidden_primer
+    from marl_gn.runs import mark_absent_modules
 
+    mark_absent_modules()  # as the trainer's setup_runtime does
     cfg = load_recipe(
         {},
         [

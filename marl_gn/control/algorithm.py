@@ -48,6 +48,24 @@ class Detach(nn.Module):
         return x.detach()
 
 
+class FlatSoftUpdate(SoftUpdate):
+    """TorchRL's ``SoftUpdate`` that moves the targets with one ``torch._foreach_lerp_`` over
+    the parameter leaves.
+
+    ``SoftUpdate`` lerps ``target.data`` towards ``source.data`` as TensorDicts, which builds and
+    locks two new TensorDicts per network on every step (about 1 ms of a 20 ms update at N = 3).
+    The same ``lerp`` over the same leaves, the same numbers bit for bit; the checks and the
+    state of ``SoftUpdate`` are unchanged.
+    """
+
+    def _step(self, p_source, p_target) -> None:
+        if not isinstance(p_source, TensorDictBase):
+            return super()._step(p_source, p_target)
+        sources = [x.data for x in p_source.values(True, True)]
+        targets = [x.data for x in p_target.values(True, True)]
+        torch._foreach_lerp_(targets, sources, 1 - self.eps)
+
+
 class MultiAgentDDPG(nn.Module):
     """Actors, critics, target networks, losses and noise of every group; one ``state_dict``.
 
@@ -79,7 +97,7 @@ class MultiAgentDDPG(nn.Module):
         self.losses = nn.ModuleDict(losses)
         self.explorations = nn.ModuleDict(explorations)
         self.embedding = embedding
-        self.updaters = {g: SoftUpdate(loss, tau=tau) for g, loss in losses.items()}
+        self.updaters = {g: FlatSoftUpdate(loss, tau=tau) for g, loss in losses.items()}
         self._compiled: dict[str, Callable] | None = None
         # E_t from node states comes before the actors; from node states and the executed
         # actions (noise included), after them

@@ -3,8 +3,9 @@
 The actor of agent ``i`` is :math:`\\mu_i(o_i)` or, when the policy sees the GN embedding,
 :math:`\\mu_i(o_i, E_i)`. Two action forms (``control.action``):
 
-- ``tanh`` (default): TorchRL's ``TanhDelta`` maps :math:`\\tanh` onto the action box
-  ``[low, high]`` (``[0, 1]^5`` for mpe2); exploration adds noise to it;
+- ``tanh`` (default): :class:`TanhBounds`, the deterministic sample of TorchRL's ``TanhDelta``,
+  maps :math:`\\tanh` onto the action box ``[low, high]`` (``[0, 1]^5`` for mpe2); exploration
+  adds noise to it;
 - ``gumbel_softmax`` (openai/maddpg): the network's 5 outputs are logits and the action is the
   Gumbel-softmax sample :math:`\\mathrm{softmax}(u - \\log(-\\log \\epsilon))`,
   :math:`\\epsilon \\sim U(0, 1)`, a soft one-hot vector, drawn while collecting and in the
@@ -28,7 +29,8 @@ from __future__ import annotations
 import torch
 from tensordict.nn import TensorDictModule, TensorDictSequential
 from torch import Tensor, nn
-from torchrl.modules import MLP, MultiAgentMLP, ProbabilisticActor, TanhDelta
+from torchrl.modules import MLP, MultiAgentMLP
+from torchrl.modules.distributions.utils import safetanh_noeps
 
 from marl_gn import keys
 from marl_gn.modules import keys as mkeys
@@ -62,6 +64,88 @@ class GumbelSoftmax(nn.Module):
         return (logits - torch.log(-torch.log(u))).softmax(-1)
 
 
+class TanhBounds(nn.Module):
+    """The action of TorchRL's ``TanhDelta`` on ``[low, high]``, without building a distribution.
+
+    A ``ProbabilisticActor`` with ``TanhDelta`` builds the distribution object on every call and
+    takes its sample; for a delta the sample is a function of the parameter, and this module
+    computes it with the same operations in the same order, so the actions and their gradients are
+    the same bit for bit (``tests/modules/test_actor.py``)::
+
+        loc = p + (high - low) / 2 + low
+        action = (high + low) / 2 + (high - low) / 2 * tanh(loc)
+
+    (TorchRL shifts ``p`` by ``(high - low) / 2 + low`` before the tanh; with ``safe``, its
+    ``safetanh_noeps`` keeps the tanh off +-1 by the dtype's resolution.) One difference: under
+    ``ExplorationType.RANDOM`` TorchRL draws the delta's sample without a gradient; this module is
+    differentiable always (the losses, which run under the default type, are unchanged).
+
+    Args:
+        low (Tensor): Lower bound ``[act]``.
+        high (Tensor): Upper bound ``[act]``, above ``low``.
+        safe (bool, default True): TorchRL's safe tanh; ``False`` for ``torch.tanh``.
+
+    Example:
+        >>> head = TanhBounds(torch.zeros(2), torch.ones(2))
+        >>> head(torch.tensor([[-0.5, 30.0]]))
+        tensor([[0.5000, 1.0000]])
+    """
+
+    def __init__(self, low: Tensor, high: Tensor, *, safe: bool = True) -> None:
+        super().__init__()
+        if not bool((high > low).all()):
+            raise ValueError(f"action bounds: high {high.tolist()} must exceed low {low.tolist()}")
+        self.safe = safe
+        # Plain attributes, not buffers: TorchRL's losses gather every buffer into their parameter
+        # TensorDicts (and checkpoints), and the bounds come from the environment's spec, as
+        # TanhDelta's do. `_apply` moves them with the module.
+        self.low, self.shift, self.mid = low.clone(), (high - low) / 2, (high + low) / 2
+
+    def _apply(self, fn, recurse: bool = True):
+        self.low, self.shift, self.mid = fn(self.low), fn(self.shift), fn(self.mid)
+        return super()._apply(fn, recurse)
+
+    def forward(self, param: Tensor) -> Tensor:
+        loc = param + self.shift + self.low
+        y = safetanh_noeps(loc) if self.safe else loc.tanh()
+        return self.mid + self.shift * y
+
+
+class MultiAgentStackedMLP(MultiAgentMLP):
+    """TorchRL's ``MultiAgentMLP`` whose per-agent networks run as batched matrix products.
+
+    With per-agent parameters (``share_params=False``, decentralized), ``MultiAgentMLP`` runs its
+    network under ``torch.vmap``, swapping the stacked parameters into an empty network on every
+    call. This subclass reads the same stacked parameters (the same ``state_dict``, the same
+    initialization) and computes every layer as one ``matmul`` over the agents, ``[N, B, in] @
+    [N, in, out] + b``: the same numbers bit for bit, and about 1 ms less per forward and backward
+    at N = 3, batch 1024 on this machine. Any other configuration runs ``MultiAgentMLP``'s own
+    forward.
+
+    Args:
+        *args, **kwargs: As ``MultiAgentMLP``.
+    """
+
+    def forward(self, *inputs: Tensor) -> Tensor:
+        if self.share_params or self.centralized or self.agent_dim != -2:
+            return super().forward(*inputs)
+        x = torch.cat(inputs, -1) if len(inputs) > 1 else inputs[0]
+        if x.shape[-2] != self.n_agents:
+            raise ValueError(
+                f"Multi-agent network expected input with shape[-2]={self.n_agents}, got {x.shape}"
+            )
+        lead = x.shape[:-2]
+        h = x.reshape(-1, *x.shape[-2:]).transpose(0, 1)  # [N, B, in]
+        for name, layer in self._empty_net.named_children():
+            if isinstance(layer, nn.Linear):
+                weight, bias = self.params[name, "weight"], self.params.get((name, "bias"), None)
+                h = torch.matmul(h, weight.transpose(-1, -2))
+                h = h if bias is None else h + bias.unsqueeze(-2)
+            else:
+                h = layer(h)
+        return h.transpose(0, 1).reshape(*lead, self.n_agents, h.shape[-1])
+
+
 class Concat(nn.Module):
     """Concatenate its inputs along the last dimension (the feature dimension)."""
 
@@ -83,7 +167,8 @@ def agent_mlp(
 
     Shared, decentralized parameters use a plain TorchRL ``MLP`` on the last dimension, which works
     for any number of agents (a GN policy can then be evaluated at another ``N``); otherwise
-    TorchRL's ``MultiAgentMLP`` (``vmap`` over stacked per-agent parameters).
+    TorchRL's ``MultiAgentMLP`` (per-agent parameters stacked), whose per-agent case
+    :class:`MultiAgentStackedMLP` runs as batched matrix products.
 
     Args:
         in_features (int): Inputs per agent.
@@ -105,7 +190,7 @@ def agent_mlp(
             depth=depth,
             activation_class=nn.ReLU,
         )
-    return MultiAgentMLP(
+    return MultiAgentStackedMLP(
         n_agent_inputs=in_features,
         n_agent_outputs=out_features,
         n_agents=n_agents,
@@ -138,7 +223,7 @@ def make_actor(
     depth: int = 2,
     safe_tanh: bool = True,
 ) -> TensorDictSequential:
-    """Deterministic actor of one group: per-agent MLP, then ``TanhDelta`` onto the bounds.
+    """Deterministic actor of one group: per-agent MLP, then :class:`TanhBounds` onto the bounds.
 
     Args:
         group (str): Group name, e.g. ``"agents"``.
@@ -158,8 +243,7 @@ def make_actor(
         num_cells (int, default 64): Hidden width.
         depth (int, default 2): Hidden layers.
         safe_tanh (bool, default True): ``TanhDelta``'s ``safe`` (tanh kept off +-1); ``False``
-            where the actor is compiled (TorchRL refuses the safe tanh under ``torch.compile``
-            with torch 2.14: its version check reads 2.14 as older than 2.6).
+            for a plain tanh, as where the actor is compiled.
 
     Returns:
         TensorDictSequential: Reads ``(group, obs_key)`` (and ``(group, "embedding")``),
@@ -199,12 +283,9 @@ def make_actor(
         return TensorDictSequential(
             *steps, TensorDictModule(GumbelSoftmax(), in_keys=[param_key], out_keys=[out])
         )
-    head = ProbabilisticActor(
-        TensorDictModule(nn.Identity(), in_keys=[param_key], out_keys=[param_key]),
-        in_keys={"param": param_key},
+    head = TensorDictModule(
+        TanhBounds(low, high, safe=safe_tanh),
+        in_keys=[param_key],
         out_keys=[keys.group_key(group, keys.ACTION)],
-        distribution_class=TanhDelta,
-        distribution_kwargs={"low": low, "high": high, "safe": safe_tanh},
-        return_log_prob=False,
     )
     return TensorDictSequential(*steps, head)

@@ -170,6 +170,7 @@ class GNEmbedding(TensorDictModuleBase):
             (keys.NEXT, x, mkeys.GN_HIDDEN) for x in g
         ]
         self._param_names = [name.rpartition(".") for name, _ in model.named_parameters()]
+        self._param_slots: list[tuple[torch.nn.Module, str]] | None = None
         self._passes: list[_Pass] | None = None
 
     @contextmanager
@@ -191,9 +192,11 @@ class GNEmbedding(TensorDictModuleBase):
 
     def _current_params(self) -> list[torch.Tensor]:
         # after TensorDict.to_module the module holds the swapped-in tensors as attributes
-        return [
-            getattr(self.model.get_submodule(prefix), leaf) for prefix, _, leaf in self._param_names
-        ]
+        if self._param_slots is None:  # the submodules are fixed; only their attributes swap
+            self._param_slots = [
+                (self.model.get_submodule(prefix), leaf) for prefix, _, leaf in self._param_names
+            ]
+        return [getattr(module, leaf) for module, leaf in self._param_slots]
 
     def _sources(self, tensordict: TensorDictBase) -> list[torch.Tensor]:
         return [tensordict.get(k) for k in self.in_keys]

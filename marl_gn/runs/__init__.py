@@ -10,7 +10,12 @@
 
 from marl_gn.runs.metrics import MetricLogger, check_metric_name, read_metrics
 from marl_gn.runs.run_dir import create_run_dir, run_dir_for, setup_logging, timestamped_dir
-from marl_gn.runs.seeding import preserved_random_state, seed_everything, setup_runtime
+from marl_gn.runs.seeding import (
+    mark_absent_modules,
+    preserved_random_state,
+    seed_everything,
+    setup_runtime,
+)
 from marl_gn.runs.signals import StopOnSignal
 from marl_gn.runs.video import write_video
 from marl_gn.runs.wandb_mode import resolve_wandb_mode
@@ -20,6 +25,7 @@ __all__ = [
     "StopOnSignal",
     "check_metric_name",
     "create_run_dir",
+    "mark_absent_modules",
     "preserved_random_state",
     "read_metrics",
     "resolve_wandb_mode",

@@ -1,11 +1,13 @@
-"""One seed for Python, NumPy and torch (environments are seeded by ``make_env``), and blocks that
-leave those global streams as they found them."""
+"""One seed for Python, NumPy and torch (environments are seeded by ``make_env``), blocks that
+leave those global streams as they found them, and the process-wide settings of a run."""
 
 from __future__ import annotations
 
 import contextlib
+import importlib.util
 import os
 import random
+import sys
 from collections.abc import Iterator
 
 import numpy as np
@@ -44,8 +46,42 @@ def seed_everything(seed: int, *, deterministic: bool = False) -> torch.Generato
     return torch.Generator().manual_seed(seed)
 
 
+SEARCHED_MODULES = ("pandas",)
+"""Optional modules that tensordict looks up on every ``TensorDictModule`` output
+(``TensorDict.from_any`` calls ``importlib.util.find_spec("pandas")``)."""
+
+
+def mark_absent_modules(names=SEARCHED_MODULES) -> list[str]:
+    """Record in ``sys.modules`` that the modules ``names`` that are not installed are absent.
+
+    ``importlib.util.find_spec`` of a module that is not installed searches every entry of
+    ``sys.path`` each time it is asked (about 80 us here); tensordict asks it for pandas on every
+    ``TensorDictModule`` output, which was 4-6% of a training step without pandas. ``None`` in
+    ``sys.modules`` is Python's own marker of a module that cannot be imported: ``find_spec`` then
+    answers ``None`` at once and ``import`` raises ``ModuleNotFoundError``, as before. Installed
+    modules are left alone.
+
+    Args:
+        names (Iterable[str], default ("pandas",)): Top-level module names.
+
+    Returns:
+        list[str]: The names marked absent by this call.
+
+    Example:
+        >>> mark_absent_modules(["numpy"])  # installed: untouched
+        []
+    """
+    marked = []
+    for name in names:
+        if name not in sys.modules and importlib.util.find_spec(name) is None:
+            sys.modules[name] = None  # type: ignore[assignment]
+            marked.append(name)
+    return marked
+
+
 def setup_runtime(config) -> torch.Generator:
-    """Apply a recipe's process-wide settings: ``seed``, ``deterministic`` and ``threads``.
+    """Apply a recipe's process-wide settings: ``seed``, ``deterministic`` and ``threads``, and
+    :func:`mark_absent_modules`.
 
     Args:
         config (RecipeConfig): the resolved recipe.
@@ -55,6 +91,7 @@ def setup_runtime(config) -> torch.Generator:
     """
     if config.threads is not None:
         torch.set_num_threads(config.threads)
+    mark_absent_modules()
     return seed_everything(config.seed, deterministic=config.deterministic)
 
 

@@ -156,3 +156,27 @@ def test_a_compiled_update_gives_the_eager_losses(built, monkeypatch, algorithm)
         assert a.keys() == b.keys()
         assert all(b[k] == pytest.approx(a[k], rel=1e-4, abs=1e-6) for k in a)
     assert all(torch.allclose(eager_state[k], compiled_state[k], atol=1e-5) for k in eager_state)
+
+
+@pytest.mark.parametrize("algorithm", ALGORITHMS)
+def test_the_flat_soft_update_is_torchrl_soft_update_bit_for_bit(built, algorithm):
+    from torchrl.objectives import SoftUpdate
+
+    _, algo, _ = built(algorithm, "control.tau=0.3")
+    updater = algo.updaters[keys.AGENTS]
+    with torch.no_grad():
+        for p in algo.losses[keys.AGENTS].parameters():  # online networks away from the targets
+            p.add_(torch.randn_like(p))
+    want = {}
+    for key, source in updater._sources.items():
+        target = updater._targets.get(f"target_{key}").data.clone()
+        SoftUpdate._step(updater, source, target)  # TorchRL's own step on a copy
+        want[key] = target
+    updater.step()
+    for key, target in want.items():
+        got = updater._targets.get(f"target_{key}").data
+        assert sorted(got.keys(True, True)) == sorted(target.keys(True, True))
+        assert all(torch.equal(got[k], target[k]) for k in target.keys(True, True))
+        assert not all(
+            torch.equal(got[k], updater._sources[key][k]) for k in target.keys(True, True)
+        )

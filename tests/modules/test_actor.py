@@ -112,3 +112,70 @@ def test_gumbel_softmax_actions_are_soft_one_hot_samples_and_softmax_in_evaluati
             share_params=True,
             action="gumbel_softmax",
         )
+
+
+@pytest.mark.parametrize("safe", [True, False])
+@pytest.mark.parametrize("bounds", [(0.0, 1.0), (-1.0, 1.0), (-2.0, 3.0)])
+def test_tanh_bounds_is_torchrl_tanh_delta_bit_for_bit(safe, bounds):
+    from tensordict.nn import TensorDictModule
+    from torch import nn
+    from torchrl.modules import ProbabilisticActor, TanhDelta
+
+    from marl_gn.modules.actor import TanhBounds
+
+    low, high = torch.full((5,), bounds[0]), torch.full((5,), bounds[1])
+    reference = ProbabilisticActor(
+        TensorDictModule(nn.Identity(), in_keys=["p"], out_keys=["p"]),
+        in_keys={"param": "p"},
+        out_keys=["a"],
+        distribution_class=TanhDelta,
+        distribution_kwargs={"low": low, "high": high, "safe": safe},
+    )
+    head = TanhBounds(low, high, safe=safe)
+    p = torch.cat([20 * torch.randn(64, 5), torch.randn(64, 5)]).requires_grad_()
+    got = head(p)
+    with set_exploration_type(ExplorationType.RANDOM):  # collection: the same values
+        assert torch.equal(got, reference(TensorDict({"p": p}, [128]))["a"])
+    want = reference(TensorDict({"p": p}, [128]))["a"]  # the losses: values and gradients
+    assert torch.equal(got, want)
+    g_want, g_got = (torch.autograd.grad(y.square().sum(), p) for y in (want, got))
+    assert torch.equal(g_got[0], g_want[0])
+    assert not list(head.state_dict()) and not list(head.buffers())
+    assert head.double()(p.double()).dtype == torch.float64  # the bounds move with the module
+
+
+def test_tanh_bounds_refuses_empty_box():
+    from marl_gn.modules.actor import TanhBounds
+
+    with pytest.raises(ValueError, match="must exceed"):
+        TanhBounds(torch.ones(2), torch.ones(2))
+
+
+@pytest.mark.parametrize("lead", [(), (7,), (2, 5)])
+def test_stacked_multi_agent_mlp_is_torchrl_vmap_bit_for_bit(lead):
+    from torch import nn
+    from torchrl.modules import MultiAgentMLP
+
+    from marl_gn.modules.actor import MultiAgentStackedMLP
+
+    kwargs = dict(
+        n_agent_inputs=11, n_agent_outputs=4, n_agents=3, centralized=False, share_params=False
+    )
+    torch.manual_seed(0)
+    reference = MultiAgentMLP(**kwargs, num_cells=32, depth=2, activation_class=nn.Tanh)
+    stacked = MultiAgentStackedMLP(**kwargs, num_cells=32, depth=2, activation_class=nn.Tanh)
+    stacked.load_state_dict(reference.state_dict())
+    x = torch.randn(*lead, 3, 11)
+    outs = [m(x) for m in (reference, stacked)]
+    assert outs[1].shape == (*lead, 3, 4) and torch.equal(outs[0], outs[1])
+    grads = [
+        torch.autograd.grad(y.square().sum(), list(m.parameters()))
+        for m, y in zip((reference, stacked), outs, strict=True)
+    ]
+    assert all(torch.equal(a, b) for a, b in zip(*grads, strict=True))
+    # agent i's output reads agent i's input only
+    y = stacked(x.clone().index_fill_(-2, torch.tensor([1]), 5.0))
+    assert torch.equal(y[..., [0, 2], :], outs[1][..., [0, 2], :])
+    assert not torch.equal(y[..., 1, :], outs[1][..., 1, :])
+    with pytest.raises(ValueError, match="shape"):
+        stacked(torch.randn(4, 2, 11))

@@ -47,3 +47,22 @@ def test_setup_runtime_applies_threads_and_seed():
         assert torch.equal(a, torch.rand(()))
     finally:
         torch.set_num_threads(before)
+
+
+def test_mark_absent_modules_marks_only_what_is_not_installed(monkeypatch):
+    import importlib.util
+    import sys
+
+    from marl_gn.runs import mark_absent_modules
+
+    name = "marl_gn_test_no_such_module"
+    monkeypatch.delitem(sys.modules, name, raising=False)
+    monkeypatch.delitem(sys.modules, "numpy", raising=False)  # re-imported below if needed
+    monkeypatch.setitem(sys.modules, "numpy", np)
+    assert mark_absent_modules([name, "numpy"]) == [name]
+    assert sys.modules[name] is None and sys.modules["numpy"] is np
+    assert importlib.util.find_spec(name) is None
+    with pytest.raises(ModuleNotFoundError):
+        __import__(name)
+    assert mark_absent_modules([name]) == []  # already marked
+    monkeypatch.delitem(sys.modules, name)
