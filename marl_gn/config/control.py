@@ -233,9 +233,8 @@ class ControlConfig:
     """Gradient norm clip of actor and critic, separately."""
     compile: bool = False
     """``torch.compile`` every group's loss (TorchRL's ``DDPGLoss``: actor, critic, GN embedding,
-    TD target; inductor, default mode). The actors then use ``TanhDelta(safe=False)`` (TorchRL
-    refuses its safe tanh under compile with torch 2.14), which differs from the eager actors only
-    where tanh rounds to +-1. ``ddpg`` and ``maddpg`` only: for ``gn_maddpg`` the compiled loss
+    TD target; inductor, default mode), the same losses as eager to float tolerance. ``ddpg``
+    and ``maddpg`` only: for ``gn_maddpg`` the compiled loss
     gave the GN module another gradient than the eager one, and the recipe is refused. Off by
     default: on the 2 CPU cores of December 2026 compiling takes minutes and the eager update
     measured as fast or faster (docs/control.md)."""

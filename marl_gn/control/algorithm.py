@@ -258,7 +258,6 @@ def build_algorithm(recipe: RecipeConfig, env) -> MultiAgentDDPG:
             embedding_dim=embedding.hidden_size if sees_e else 0,
             embedding_key=mkeys.GN_HIDDEN if after else mkeys.EMBEDDING,
             action=cfg.action,
-            safe_tanh=not cfg.compile,
             **net,
         )
         actors[g] = TensorDictSequential(local, actor) if local is not None else actor

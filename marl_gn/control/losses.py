@@ -25,6 +25,9 @@ from marl_gn.modules import keys as mkeys
 ACTOR_UPDATES = ("own", "joint")
 """``control.actor_update``: the loss class of each."""
 
+ACTOR_PARAM_OUT = "actor_param"
+"""Key of :class:`OwnActionDDPGLoss`'s output with the actors' pre-activation outputs."""
+
 
 class OwnActionDDPGLoss(DDPGLoss):
     """``DDPGLoss`` whose actor loss evaluates ``Q_i`` at agent i's policy action and the other
@@ -35,7 +38,10 @@ class OwnActionDDPGLoss(DDPGLoss):
         group (str): The group whose actors this loss trains (keyword-only).
 
     The actor writes ``(group, "action")``; this loss moves that to ``(group, "policy_action")``
-    and puts the replayed actions back, so that the critic sees both.
+    and puts the replayed actions back, so that the critic sees both. Its output also holds
+    ``"actor_param"``, the actors' pre-activation outputs of that same pass ``[*B, N, act]``, from
+    which the update computes the actor regularization, as openai/maddpg's ``p_reg`` reads the
+    ``flatparam`` of the policy pass of its loss (one actor pass per update, not two).
     """
 
     def __init__(self, *args, group: str, **kwargs) -> None:
@@ -43,6 +49,7 @@ class OwnActionDDPGLoss(DDPGLoss):
         self.group = group
         self._action = keys.group_key(group, keys.ACTION)
         self._policy_action = keys.group_key(group, mkeys.POLICY_ACTION)
+        self._actor_param = keys.group_key(group, mkeys.ACTOR_PARAM)
 
     def loss_actor(self, tensordict: TensorDictBase):
         weights = self._maybe_get_priority_weight(tensordict)
@@ -52,6 +59,7 @@ class OwnActionDDPGLoss(DDPGLoss):
         replayed = td_copy.get(self._action)
         with self.actor_network_params.to_module(self.actor_network, preserve_module_state=False):
             td_copy = self.actor_network(td_copy)
+        param = td_copy.get(self._actor_param)
         td_copy.set(self._policy_action, td_copy.get(self._action))
         td_copy.set(self._action, replayed)
         with self._cached_detached_value_params.to_module(
@@ -68,4 +76,4 @@ class OwnActionDDPGLoss(DDPGLoss):
             "target_actor_network_params",
             "actor_network_params",
         )
-        return loss_actor, {}
+        return loss_actor, {ACTOR_PARAM_OUT: param}

@@ -12,6 +12,7 @@ from tensordict import TensorDictBase
 
 from marl_gn import keys
 from marl_gn.control.algorithm import MultiAgentDDPG
+from marl_gn.control.losses import ACTOR_PARAM_OUT
 
 PRIORITY_WEIGHT = "priority_weight"  # written by TorchRL's prioritized replay buffer
 
@@ -66,7 +67,7 @@ def update_step(
         metrics = {"train/loss_actor": loss_actor, "train/loss_value": loss_value}
         total = loss_actor + loss_value
         if actor_reg > 0:
-            params = [algo.actor_param(g, batch).square().mean() for g in algo.groups]
+            params = [_actor_param(algo, g, out, batch).square().mean() for g, out in outs.items()]
             metrics["train/actor_reg"] = sum(params)
             total = total + actor_reg * metrics["train/actor_reg"]
     if aux_weight > 0 and algo.embedding is not None:
@@ -91,3 +92,10 @@ def update_step(
     metrics = {k: v.item() for k, v in metrics.items()}
     metrics["train/td_error"] = td_error.mean().item()
     return metrics, td_error
+
+
+def _actor_param(algo: MultiAgentDDPG, group: str, out, batch: TensorDictBase) -> torch.Tensor:
+    """The actors' pre-activation outputs: from the actor loss's own pass where the loss gives
+    them (:class:`~marl_gn.control.losses.OwnActionDDPGLoss`), else from a pass of their own."""
+    param = out.get(ACTOR_PARAM_OUT, None)
+    return algo.actor_param(group, batch) if param is None else param

@@ -1,6 +1,9 @@
 """TensorDict modules for multi-agent DDPG with Graph Networks, importable into any TorchRL code.
 
-* :func:`make_actor`: deterministic per-agent actors (``TanhDelta`` onto the action bounds).
+* :func:`make_actor`: deterministic per-agent actors (:class:`TanhBounds`: TorchRL's ``TanhDelta``
+  sample onto the action bounds).
+* :class:`MultiAgentStackedMLP`: TorchRL's ``MultiAgentMLP`` with per-agent weights run as batched
+  matrix products.
 * :func:`make_exploration`: annealed additive Gaussian or Ornstein-Uhlenbeck noise.
 * :class:`GNEmbedding`: the recurrent GN module over all agents, writing the embedding ``E``;
   :func:`gn_hidden_primer` carries its hidden graph across steps; :func:`build_gn_model` makes or
@@ -13,7 +16,14 @@
 See ``docs/control.md``.
 """
 
-from marl_gn.modules.actor import Concat, agent_bounds, agent_mlp, make_actor
+from marl_gn.modules.actor import (
+    Concat,
+    MultiAgentStackedMLP,
+    TanhBounds,
+    agent_bounds,
+    agent_mlp,
+    make_actor,
+)
 from marl_gn.modules.critic import CRITIC_VIEWS, CriticView, critic_input_size, make_critic
 from marl_gn.modules.embedding import EMBEDDING_MODES, GNEmbedding, build_gn_model, gn_hidden_primer
 from marl_gn.modules.exploration import EXPLORATION_KINDS, make_exploration
@@ -27,6 +37,8 @@ __all__ = [
     "CriticView",
     "GNEmbedding",
     "LocalObservation",
+    "MultiAgentStackedMLP",
+    "TanhBounds",
     "agent_bounds",
     "agent_mlp",
     "build_gn_model",

@@ -88,6 +88,21 @@ def test_actor_regularization_pulls_the_pre_tanh_outputs_towards_zero(built):
     assert algo.actor_param("agents", batch).square().mean() < before
 
 
+@pytest.mark.parametrize("actor_update", ["own", "joint"])
+def test_the_actor_regularization_reads_the_actor_loss_pass(built, monkeypatch, actor_update):
+    # openai/maddpg's p_reg reads the policy pass of its loss; TorchRL's joint DDPGLoss gives no
+    # such output, so that update runs the actors once more
+    cfg, algo, batch = built("maddpg", f"control.actor_update={actor_update}")
+    optimizers = build_optimizers(cfg, algo)
+    before = algo.actor_param("agents", batch).square().mean().item()
+    calls = []
+    actor_param = algo.actor_param
+    monkeypatch.setattr(algo, "actor_param", lambda *a: calls.append(a) or actor_param(*a))
+    out, _ = update_step(algo, optimizers, batch.clone(), max_grad_norm=10.0, actor_reg=1.0)
+    assert out["train/actor_reg"] == pytest.approx(before, rel=1e-6)
+    assert len(calls) == (0 if actor_update == "own" else 1)
+
+
 @pytest.mark.parametrize(
     ("setting", "expected"),
     [(["control.embedding.lr=null"], 0.01), (["control.embedding.lr=0.0005"], 5e-4)],
@@ -110,8 +125,9 @@ def _count_gn_passes(algo):
 @pytest.mark.parametrize(
     ("overrides", "shared", "alone"),
     [
-        # critic loss and target actor; the target critic, actor loss and actor_reg reuse them
-        ((), 2, 6),
+        # critic loss and target actor; the target critic and the actor loss reuse them (the
+        # actor regularization reads the actor loss's pass)
+        ((), 2, 5),
         # E on actions: the actor's own-action E is its own batched pass; the policy reads h
         (("control.embedding.inputs=node_state_action",), 3, 4),
     ],
