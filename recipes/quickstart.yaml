@@ -1,4 +1,4 @@
-# Quickstart: GN-MADDPG on Cooperative Navigation (simple_spread) with 3 agents, about 8-12 minutes
+# Quickstart: GN-MADDPG on Cooperative Navigation (simple_spread) with 3 agents, about 5 minutes
 # on 2 CPU cores (`make train`). Each critic sees its own observation and action and the GN
 # embedding E_i of all agents' node states; the GN module is trained with the critics.
 # Compared with the openai/maddpg settings (recipes/gn_maddpg_spread.yaml) it collects from 8
