@@ -61,6 +61,10 @@ class FlatSoftUpdate(SoftUpdate):
     def _step(self, p_source, p_target) -> None:
         if not isinstance(p_source, TensorDictBase):
             return super()._step(p_source, p_target)
+        if not getattr(self, "_orders_checked", False):  # the lerp pairs the leaves by position
+            if list(p_source.keys(True, True)) != list(p_target.keys(True, True)):
+                raise RuntimeError("soft update: online and target parameters differ in order")
+            self._orders_checked = True
         sources = [x.data for x in p_source.values(True, True)]
         targets = [x.data for x in p_target.values(True, True)]
         torch._foreach_lerp_(targets, sources, 1 - self.eps)

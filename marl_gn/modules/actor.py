@@ -75,10 +75,17 @@ class TanhBounds(nn.Module):
         loc = p + (high - low) / 2 + low
         action = (high + low) / 2 + (high - low) / 2 * tanh(loc)
 
-    (TorchRL shifts ``p`` by ``(high - low) / 2 + low`` before the tanh; with ``safe``, its
-    ``safetanh_noeps`` keeps the tanh off +-1 by the dtype's resolution.) One difference: under
-    ``ExplorationType.RANDOM`` TorchRL draws the delta's sample without a gradient; this module is
-    differentiable always (the losses, which run under the default type, are unchanged).
+    (TorchRL 0.14 shifts ``p`` by ``(high - low) / 2 + low`` before the tanh, for every box: its
+    test of a non-trivial box reads the function ``is_compiling`` as true, so ``[-1, 1]`` is
+    shifted too, ``p + 1 - 1``; this module does the same, and the test against TorchRL's sample
+    covers ``[-1, 1]``. With ``safe``, TorchRL's ``safetanh_noeps`` keeps the tanh off +-1 by the
+    dtype's resolution.) Under ``ExplorationType.RANDOM`` the actions are the same too; only
+    there TorchRL draws the delta's sample without a gradient, where this module keeps one (the
+    losses run under the default type, with gradients in both).
+
+    The bounds follow the module (``.to``, ``.double()``) and, where it was not moved, the
+    input's device. They are plain tensors, not buffers, so ``to_empty`` would leave them
+    uninitialized: build the module on its device instead.
 
     Args:
         low (Tensor): Lower bound ``[act]``.
@@ -101,11 +108,17 @@ class TanhBounds(nn.Module):
         # TanhDelta's do. `_apply` moves them with the module.
         self.low, self.shift, self.mid = low.clone(), (high - low) / 2, (high + low) / 2
 
+    def bounds(self) -> tuple[Tensor, Tensor, Tensor]:
+        """``(low, (high - low) / 2, (high + low) / 2)``, as used in :meth:`forward`."""
+        return self.low, self.shift, self.mid
+
     def _apply(self, fn, recurse: bool = True):
-        self.low, self.shift, self.mid = fn(self.low), fn(self.shift), fn(self.mid)
+        self.low, self.shift, self.mid = (fn(t) for t in self.bounds())
         return super()._apply(fn, recurse)
 
     def forward(self, param: Tensor) -> Tensor:
+        if param.device != self.low.device:  # e.g. a TorchRL loss moved, not this module
+            self.low, self.shift, self.mid = (t.to(param.device) for t in self.bounds())
         loc = param + self.shift + self.low
         y = safetanh_noeps(loc) if self.safe else loc.tanh()
         return self.mid + self.shift * y
@@ -120,14 +133,29 @@ class MultiAgentStackedMLP(MultiAgentMLP):
     initialization) and computes every layer as one ``matmul`` over the agents, ``[N, B, in] @
     [N, in, out] + b``: the same numbers bit for bit, and about 1 ms less per forward and backward
     at N = 3, batch 1024 on this machine. Any other configuration runs ``MultiAgentMLP``'s own
-    forward.
+    forward: shared parameters, a centralized network, another ``agent_dim``, and networks with
+    layers other than ``nn.Linear`` and parameter-free deterministic ones (normalization,
+    ``PReLU``, dropout, a custom ``layer_class``).
 
     Args:
         *args, **kwargs: As ``MultiAgentMLP``.
     """
 
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        # the empty network's own tensors are gone; `params` holds every layer's, by layer name
+        with_params = {key[0] for key in self.params.keys(True, True)}
+        self._stacked = (
+            isinstance(self._empty_net, nn.Sequential)
+            and not (self.share_params or self.centralized or self.agent_dim != -2)
+            and all(
+                _stackable(layer, name in with_params)
+                for name, layer in self._empty_net.named_children()
+            )
+        )
+
     def forward(self, *inputs: Tensor) -> Tensor:
-        if self.share_params or self.centralized or self.agent_dim != -2:
+        if not self._stacked:
             return super().forward(*inputs)
         x = torch.cat(inputs, -1) if len(inputs) > 1 else inputs[0]
         if x.shape[-2] != self.n_agents:
@@ -144,6 +172,14 @@ class MultiAgentStackedMLP(MultiAgentMLP):
             else:
                 h = layer(h)
         return h.transpose(0, 1).reshape(*lead, self.n_agents, h.shape[-1])
+
+
+def _stackable(layer: nn.Module, has_params: bool) -> bool:
+    """A layer :class:`MultiAgentStackedMLP` computes itself (``nn.Linear``) or applies as is
+    to ``[N, B, F]`` (no parameters, no randomness)."""
+    if type(layer) is nn.Linear:
+        return True
+    return not has_params and not isinstance(layer, nn.modules.dropout._DropoutNd)
 
 
 class Concat(nn.Module):
@@ -242,8 +278,8 @@ def make_actor(
             ``gumbel_softmax`` needs the action box ``[0, 1]`` (mpe2).
         num_cells (int, default 64): Hidden width.
         depth (int, default 2): Hidden layers.
-        safe_tanh (bool, default True): ``TanhDelta``'s ``safe`` (tanh kept off +-1); ``False``
-            for a plain tanh, as where the actor is compiled.
+        safe_tanh (bool, default True): :class:`TanhBounds`' ``safe`` (TorchRL's safe tanh,
+            kept off +-1); ``False`` for a plain tanh.
 
     Returns:
         TensorDictSequential: Reads ``(group, obs_key)`` (and ``(group, "embedding")``),

@@ -59,7 +59,8 @@ def mark_absent_modules(names=SEARCHED_MODULES) -> list[str]:
     ``TensorDictModule`` output, which was 4-6% of a training step without pandas. ``None`` in
     ``sys.modules`` is Python's own marker of a module that cannot be imported: ``find_spec`` then
     answers ``None`` at once and ``import`` raises ``ModuleNotFoundError``, as before. Installed
-    modules are left alone.
+    modules are left alone. ``name in sys.modules`` is then true (with the value ``None``), and
+    processes started later do not inherit the mark (they only search again).
 
     Args:
         names (Iterable[str], default ("pandas",)): Top-level module names.

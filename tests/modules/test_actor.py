@@ -3,6 +3,7 @@
 import pytest
 import torch
 from tensordict import TensorDict
+from torch import nn
 from torchrl.data import Bounded, Composite
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
@@ -141,7 +142,10 @@ def test_tanh_bounds_is_torchrl_tanh_delta_bit_for_bit(safe, bounds):
     g_want, g_got = (torch.autograd.grad(y.square().sum(), p) for y in (want, got))
     assert torch.equal(g_got[0], g_want[0])
     assert not list(head.state_dict()) and not list(head.buffers())
-    assert head.double()(p.double()).dtype == torch.float64  # the bounds move with the module
+    assert head.double().low.dtype == torch.float64  # the bounds move with the module
+    assert head.to("meta").shift.device.type == "meta"
+    moved = TanhBounds(low, high, safe=safe)  # and follow an input elsewhere (a moved loss)
+    assert moved(p.detach().to("meta")).device.type == "meta" and moved.mid.device.type == "meta"
 
 
 def test_tanh_bounds_refuses_empty_box():
@@ -179,3 +183,31 @@ def test_stacked_multi_agent_mlp_is_torchrl_vmap_bit_for_bit(lead):
     assert not torch.equal(y[..., 1, :], outs[1][..., 1, :])
     with pytest.raises(ValueError, match="shape"):
         stacked(torch.randn(4, 2, 11))
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "stacked"),
+    [
+        ({}, True),
+        ({"bias_last_layer": False}, True),
+        ({"share_params": True}, False),
+        ({"centralized": True}, False),
+        ({"activation_class": nn.PReLU}, False),  # a layer with parameters
+        ({"norm_class": nn.LayerNorm, "norm_kwargs": {"normalized_shape": 16}}, False),
+        ({"dropout": 0.1}, False),
+    ],
+)
+def test_stacked_multi_agent_mlp_falls_back_where_it_cannot_stack(kwargs, stacked):
+    from torchrl.modules import MultiAgentMLP
+
+    from marl_gn.modules.actor import MultiAgentStackedMLP
+
+    base = dict(n_agent_inputs=7, n_agent_outputs=3, n_agents=3, num_cells=16, depth=2)
+    base.update({"centralized": False, "share_params": False, **kwargs})
+    torch.manual_seed(0)
+    reference, model = MultiAgentMLP(**base), MultiAgentStackedMLP(**base)
+    model.load_state_dict(reference.state_dict())
+    reference.eval(), model.eval()  # dropout off: the two draw differently
+    assert model._stacked is stacked
+    x = torch.randn(5, 3, 7)
+    assert torch.equal(model(x), reference(x))

@@ -57,8 +57,6 @@ def test_mark_absent_modules_marks_only_what_is_not_installed(monkeypatch):
 
     name = "marl_gn_test_no_such_module"
     monkeypatch.delitem(sys.modules, name, raising=False)
-    monkeypatch.delitem(sys.modules, "numpy", raising=False)  # re-imported below if needed
-    monkeypatch.setitem(sys.modules, "numpy", np)
     assert mark_absent_modules([name, "numpy"]) == [name]
     assert sys.modules[name] is None and sys.modules["numpy"] is np
     assert importlib.util.find_spec(name) is None
