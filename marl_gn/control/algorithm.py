@@ -58,10 +58,12 @@ class FlatSoftUpdate(SoftUpdate):
     state of ``SoftUpdate`` are unchanged.
     """
 
+    _orders_checked = False  # the lerp pairs the leaves by position: checked on the first step
+
     def _step(self, p_source, p_target) -> None:
         if not isinstance(p_source, TensorDictBase):
             return super()._step(p_source, p_target)
-        if not getattr(self, "_orders_checked", False):  # the lerp pairs the leaves by position
+        if not self._orders_checked:
             if list(p_source.keys(True, True)) != list(p_target.keys(True, True)):
                 raise RuntimeError("soft update: online and target parameters differ in order")
             self._orders_checked = True

@@ -157,15 +157,11 @@ class MultiAgentStackedMLP(MultiAgentMLP):
     def forward(self, *inputs: Tensor) -> Tensor:
         if not self._stacked:
             return super().forward(*inputs)
-        x = torch.cat(inputs, -1) if len(inputs) > 1 else inputs[0]
-        if x.shape[-2] != self.n_agents:
-            raise ValueError(
-                f"Multi-agent network expected input with shape[-2]={self.n_agents}, got {x.shape}"
-            )
+        x = self._pre_forward_check(torch.cat(inputs, -1) if len(inputs) > 1 else inputs[0])
         lead = x.shape[:-2]
         h = x.reshape(-1, *x.shape[-2:]).transpose(0, 1)  # [N, B, in]
         for name, layer in self._empty_net.named_children():
-            if isinstance(layer, nn.Linear):
+            if type(layer) is nn.Linear:  # as _stackable
                 weight, bias = self.params[name, "weight"], self.params.get((name, "bias"), None)
                 h = torch.matmul(h, weight.transpose(-1, -2))
                 h = h if bias is None else h + bias.unsqueeze(-2)

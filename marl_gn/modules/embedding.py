@@ -169,8 +169,10 @@ class GNEmbedding(TensorDictModuleBase):
         self.out_keys = [keys.group_key(x, mkeys.EMBEDDING) for x in g] + [
             (keys.NEXT, x, mkeys.GN_HIDDEN) for x in g
         ]
-        self._param_names = [name.rpartition(".") for name, _ in model.named_parameters()]
-        self._param_slots: list[tuple[torch.nn.Module, str]] | None = None
+        # (submodule, attribute) of every parameter: after TensorDict.to_module the submodules
+        # hold the swapped-in tensors under these names
+        names = [name.rpartition(".") for name, _ in model.named_parameters()]
+        self._param_slots = [(model.get_submodule(prefix), leaf) for prefix, _, leaf in names]
         self._passes: list[_Pass] | None = None
 
     @contextmanager
@@ -191,11 +193,6 @@ class GNEmbedding(TensorDictModuleBase):
             self._passes = None
 
     def _current_params(self) -> list[torch.Tensor]:
-        # after TensorDict.to_module the module holds the swapped-in tensors as attributes
-        if self._param_slots is None:  # the submodules are fixed; only their attributes swap
-            self._param_slots = [
-                (self.model.get_submodule(prefix), leaf) for prefix, _, leaf in self._param_names
-            ]
         return [getattr(module, leaf) for module, leaf in self._param_slots]
 
     def _sources(self, tensordict: TensorDictBase) -> list[torch.Tensor]:
