@@ -1,0 +1,216 @@
+"""The learning-quality study of docs/results.md (issue 22): cells of recipe overrides, seeds, tables.
+
+A *study* is a recipe, a schedule and a set of *cells*, each a list of ``key=value`` overrides (one
+technique on or off, an algorithm, a number of agents). ``run`` trains every (cell, seed) as one
+``marl-gn train`` run folder, ``ROOT/STUDY/CELL/seedK``, two at a time by default (one per core,
+torch 1 thread each), skipping what is finished (a ``DONE`` marker) so that the study can be stopped
+and started again and loses at most the runs in flight. ``table`` prints (or writes) the final
+score of every cell over its seeds: mean and 95% percentile-bootstrap interval
+(:func:`marl_gn.analysis.stats.bootstrap_ci`), the 100-episode final evaluation where the run has
+one (``final/normalized_score``), else its last periodic one. ``collect`` copies the runs' data
+(recipes and metrics, no checkpoints) into the repository.
+
+Usage:
+    python benchmarks/tuning_study.py list
+    python benchmarks/tuning_study.py run n3_ablation --seeds 0 1 2 --jobs 2
+    python benchmarks/tuning_study.py run n3_ablation --cells tuned no_td3
+    python benchmarks/tuning_study.py table n3_ablation --out docs/results/tuning/n3_ablation.md
+    python benchmarks/tuning_study.py collect n3_ablation docs/results/data/tuning
+"""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+import subprocess
+import sys
+import time
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path("runs/tuning")
+MARL_GN = [sys.executable, "-m", "marl_gn.cli"]
+COMMON = ["threads=1", "logger.console=false", "control.checkpoint.save_buffer=false"]
+
+
+def schedule(frames: int, *, num_agents: int) -> list[str]:
+    """The quickstart's schedule stretched to ``frames``: ten evaluations, noise annealed over
+    60% of the frames, one checkpoint at the end."""
+    return [
+        f"env.num_agents={num_agents}",
+        f"control.total_frames={frames}",
+        f"control.eval.every_frames={frames // 10}",
+        f"control.exploration.annealing_frames={frames * 6 // 10}",
+        f"control.checkpoint.every_frames={frames}",
+    ]
+
+
+@dataclass
+class Study:
+    """A recipe, a schedule and cells of overrides.
+
+    Attributes:
+        recipe (str): The recipe every cell starts from.
+        base (list[str]): Overrides of every cell (the schedule).
+        cells (dict[str, list[str]]): Cell name to its own overrides.
+        seeds (tuple[int, ...]): Default seeds.
+    """
+
+    recipe: str
+    base: list[str]
+    cells: dict[str, list[str]]
+    seeds: tuple[int, ...] = (0, 1, 2)
+    doc: str = field(default="")
+
+
+STUDIES: dict[str, Study] = {
+    "n3_probe": Study(
+        "quickstart",
+        [],
+        {
+            "quickstart": [],
+            "local": ["control.policy_obs=local"],
+            "lr1e-3": ["control.actor_lr=0.001", "control.critic_lr=0.001"],
+            "updates16": ["control.updates_per_batch=16"],
+            "width128": ["control.network.num_cells=128"],
+            "maddpg": ["control.algorithm=maddpg"],
+            "ddpg": ["control.algorithm=ddpg"],
+            "joint_actor": ["control.actor_update=joint"],
+        },
+        seeds=(0,),
+        doc="one seed per cell: which existing setting moves the quickstart (N = 3)",
+    ),
+}
+
+
+def run_dir(root: Path, study: str, cell: str, seed: int) -> Path:
+    """``ROOT/STUDY/CELL/seedK``."""
+    return root / study / cell / f"seed{seed}"
+
+
+def train_one(root: Path, name: str, study: Study, cell: str, seed: int) -> str:
+    """Train one (cell, seed) unless it is done; a failed run is kept and marked ``FAILED``."""
+    out = run_dir(root, name, cell, seed)
+    if (out / "DONE").exists():
+        return f"done before: {out}"
+    if out.exists():
+        shutil.rmtree(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    args = [*study.base, *study.cells[cell], f"seed={seed}", *COMMON, f"run.dir={out}"]
+    t0 = time.perf_counter()
+    proc = subprocess.run(
+        [*MARL_GN, "train", study.recipe, *args, "--no-progress"],
+        capture_output=True,
+        text=True,
+    )
+    (out.parent / f"seed{seed}.log").write_text(proc.stdout + proc.stderr)
+    if proc.returncode != 0:
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "FAILED").touch()
+        return f"FAILED ({proc.returncode}): {out}"
+    (out / "DONE").touch()
+    return f"{time.perf_counter() - t0:.0f} s: {out}: {proc.stdout.strip().splitlines()[-2:]}"
+
+
+def final_score(path: Path) -> tuple[float | None, str]:
+    """The run's final normalized score and where it comes from (``final/`` or ``eval/``)."""
+    from marl_gn.runs import read_metrics
+
+    metrics = read_metrics(path)
+    for key in ("final/normalized_score", "eval/normalized_score"):
+        if metrics.get(key):
+            return metrics[key][-1][1], key.split("/")[0]
+    return None, ""
+
+
+def table(root: Path, name: str, study: Study, seeds) -> str:
+    """Markdown table: every cell's final score over its finished seeds, mean and 95% interval."""
+    from marl_gn.analysis.stats import bootstrap_ci
+
+    lines = [
+        "| cell | overrides | seeds | final score, mean [95% CI] | per seed |",
+        "| --- | --- | --- | --- | --- |",
+    ]
+    for cell, overrides in study.cells.items():
+        scores, source = [], set()
+        for seed in seeds:
+            out = run_dir(root, name, cell, seed)
+            if (out / "DONE").exists():
+                score, src = final_score(out)
+                if score is not None:
+                    scores.append(score)
+                    source.add(src)
+        if not scores:
+            continue
+        ci = bootstrap_ci(np.array(scores))
+        shown = " ".join(overrides) or "(the study's base)"
+        src = "/".join(sorted(source))
+        lines.append(
+            f"| {cell} | `{shown}` | {len(scores)} ({src}) | {float(ci.mean):.2f} "
+            f"[{float(ci.low):.2f}, {float(ci.high):.2f}] | "
+            + ", ".join(f"{s:.2f}" for s in scores)
+            + " |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def collect(root: Path, name: str, dest: Path) -> int:
+    """Copy every finished run's ``recipe.yaml`` and ``metrics.csv`` to ``dest/STUDY/...``."""
+    count = 0
+    for done in sorted((root / name).glob("*/seed*/DONE")):
+        src = done.parent
+        target = dest / name / src.relative_to(root / name)
+        target.mkdir(parents=True, exist_ok=True)
+        for f in ("recipe.yaml", "metrics.csv"):
+            if (src / f).exists():
+                shutil.copy2(src / f, target / f)
+        count += 1
+    return count
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    p.add_argument("action", choices=("list", "run", "table", "collect"))
+    p.add_argument("study", nargs="?")
+    p.add_argument("dest", nargs="?", help="collect: the destination folder")
+    p.add_argument("--root", type=Path, default=ROOT)
+    p.add_argument("--seeds", type=int, nargs="+")
+    p.add_argument("--cells", nargs="+", help="only these cells")
+    p.add_argument("--jobs", type=int, default=2)
+    p.add_argument("--out", type=Path, help="table: write it there too")
+    a = p.parse_args(argv)
+    if a.action == "list":
+        for name, s in STUDIES.items():
+            print(f"{name}: {s.recipe}, cells {', '.join(s.cells)}; {s.doc}")
+        return 0
+    if a.study not in STUDIES:
+        p.error(f"unknown study {a.study!r}; choose one of {sorted(STUDIES)}")
+    study = STUDIES[a.study]
+    seeds = a.seeds or study.seeds
+    cells = a.cells or list(study.cells)
+    unknown = sorted(set(cells) - set(study.cells))
+    if unknown:
+        p.error(f"unknown cells {unknown}; the study has {list(study.cells)}")
+    if a.action == "run":
+        jobs = [(cell, seed) for seed in seeds for cell in cells]
+        with ThreadPoolExecutor(a.jobs) as pool:
+            for line in pool.map(lambda j: train_one(a.root, a.study, study, *j), jobs):
+                print(line, flush=True)
+    elif a.action == "table":
+        text = table(a.root, a.study, study, seeds)
+        print(text)
+        if a.out:
+            a.out.parent.mkdir(parents=True, exist_ok=True)
+            a.out.write_text(text)
+    else:
+        if a.dest is None:
+            p.error("collect needs a destination folder")
+        print(f"{collect(a.root, a.study, Path(a.dest))} runs copied to {a.dest}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
