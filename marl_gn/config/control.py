@@ -78,7 +78,9 @@ class EmbeddingConfig:
     k: int = setting(4, ge=1)
     """Neighbours per agent of ``graph: knn`` (at most N - 1, which gives the full graph)."""
     radius: float = setting(0.5, gt=0)
-    """Reach of ``graph: radius``, in world units (agents start in [-1, 1]^2)."""
+    """Reach of ``graph: radius``, in world units (agents start in [-1, 1]^2, or [-s, s]^2 with
+    the torch backend's ``env.task_kwargs.world_scale``; with ``constant_density`` a radius keeps
+    its mean number of neighbours at every N)."""
     edge_features: bool = False
     """Give every edge the sender's position relative to the receiver and their distance (3
     numbers), for a new (``joint``) GN module."""

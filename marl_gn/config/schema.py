@@ -60,7 +60,8 @@ class EnvConfig:
     max_steps: int = setting(25, ge=1)
     """Episode length in steps (MPE default 25)."""
     task_kwargs: dict[str, Any] = field(default_factory=dict)
-    """Extra keyword arguments of the task, passed to the simulator as they are."""
+    """Extra keyword arguments of the task, passed to the simulator as they are (the torch
+    backend's simple_spread also takes ``world_scale`` and ``constant_density``, docs/envs.md)."""
 
 
 @dataclass

@@ -24,6 +24,8 @@ from dataclasses import dataclass
 from marl_gn import keys
 
 BACKENDS = ("pettingzoo", "vmas", "torch")
+# task_kwargs that are the torch backend's own options, not mpe2's, with the task that takes them.
+TORCH_ONLY_KWARGS = {"world_scale": "simple_spread", "constant_density": "simple_spread"}
 
 
 @dataclass(frozen=True)
@@ -175,6 +177,9 @@ def check_task_kwargs(
 ) -> None:
     """Refuse the ``task_kwargs`` that a backend's factory sets itself or that it does not take.
 
+    A name of :data:`TORCH_ONLY_KWARGS` outside ``accepted`` (or with ``accepted`` None) is
+    refused with a message that points to the torch backend.
+
     Args:
         task_kwargs (iterable of str): The argument names given.
         reserved (collection of str): Names the factory sets (``max_cycles``).
@@ -191,10 +196,19 @@ def check_task_kwargs(
         Traceback (most recent call last):
         ...
         ValueError: task_kwargs: mpe2 simple_spread_v3 has no argument 'foo' (accepted: ['N'])
+        >>> check_task_kwargs(["world_scale"], [], owner="VMAS")  # doctest: +ELLIPSIS
+        Traceback (most recent call last):
+        ...
+        ValueError: task_kwargs: world_scale is an option of the torch backend's simple_spread ...
     """
     for name in task_kwargs:
         if name in reserved:
             raise ValueError(f"task_kwargs: {name!r} is set by make_env, do not pass it")
+        if name in TORCH_ONLY_KWARGS and (accepted is None or name not in accepted):
+            raise ValueError(
+                f"task_kwargs: {name} is an option of the torch backend's "
+                f"{TORCH_ONLY_KWARGS[name]} (backend='torch'); {owner} does not take it"
+            )
         if accepted is not None and name not in accepted:
             known = sorted(set(accepted) - set(reserved))
             raise ValueError(

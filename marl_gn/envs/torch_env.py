@@ -55,14 +55,18 @@ class TorchMPEEnv(MPEEnvBase):
         **task_kwargs: The mpe2 arguments this backend implements
             (``marl_gn.envs.torch_sim.TASK_KWARGS``: ``local_ratio`` and
             ``terminate_on_success`` for simple_spread; ``num_good``, ``num_obstacles`` and
-            ``terminate_on_success`` for simple_tag).
+            ``terminate_on_success`` for simple_tag), and simple_spread's own ``world_scale``
+            (float, default 1.0: mpe2's world; starts drawn in ``[-s, s]^2``) or
+            ``constant_density`` (bool, default False; True: ``s = sqrt(N / 3)``, the density
+            of mpe2's ``N = 3`` world at every ``N``; ``world.spec.world_scale`` holds ``s``).
 
     Attributes:
         world (TorchWorld): The simulator state.
 
     Raises:
         ValueError: A ``task_kwargs`` entry this backend does not implement, or a bad value
-            (``local_ratio`` outside [0, 1], ``num_good < 1``, an unknown ``dtype``).
+            (``local_ratio`` outside [0, 1], ``num_good < 1``, ``world_scale <= 0``, both
+            ``world_scale`` and ``constant_density``, an unknown ``dtype``).
 
     Shapes:
         See :class:`~marl_gn.envs.base.MPEEnvBase`; the batch is ``[num_envs]``.

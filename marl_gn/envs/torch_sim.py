@@ -27,6 +27,7 @@ Example:
 from __future__ import annotations
 
 import functools
+import math
 from dataclasses import dataclass
 
 import torch
@@ -57,7 +58,10 @@ class WorldSpec:
         landmark_size (tuple[float, ...]): Landmark radii.
         landmark_collide (tuple[bool, ...]): Landmarks that take part in contact forces.
         landmark_range (float): Landmarks start uniform in ``[-range, range]^2`` (agents in
-            ``[-1, 1]^2``).
+            ``[-1, 1]^2``), before ``world_scale``.
+        world_scale (float): Starts are drawn in a world this many times wider: agents in
+            ``[-s, s]^2``, landmarks in ``[-s range, s range]^2`` (simple_spread's ``world_scale``
+            and ``constant_density``); 1: mpe2's world.
         dim_c (int): Communication channels.
         num_goals (int): The goal landmark is drawn uniform in ``[0, num_goals)``; 0: no goal.
         local_ratio (float | None): simple_spread's weight of the local reward; ``None``: none.
@@ -76,6 +80,7 @@ class WorldSpec:
     landmark_size: tuple[float, ...]
     landmark_collide: tuple[bool, ...]
     landmark_range: float = 1.0
+    world_scale: float = 1.0
     dim_c: int = 2
     num_goals: int = 0
     local_ratio: float | None = None
@@ -105,9 +110,15 @@ class WorldSpec:
         return (MOVE_DIM if self.movable[i] else 0) + (0 if self.silent[i] else self.dim_c)
 
 
-# mpe2 arguments the torch backend implements, per task, with their defaults.
+# The arguments the torch backend takes, per task, with their defaults: mpe2's that it implements
+# and its own (TORCH_ONLY_KWARGS: simple_spread's world size).
 TASK_KWARGS = {
-    "simple_spread": {"local_ratio": 0.5, "terminate_on_success": False},
+    "simple_spread": {
+        "local_ratio": 0.5,
+        "terminate_on_success": False,
+        "world_scale": 1.0,
+        "constant_density": False,
+    },
     "simple_speaker_listener": {},
     "simple_tag": {"num_good": 1, "num_obstacles": 2, "terminate_on_success": False},
     "simple_adversary": {},
@@ -115,6 +126,7 @@ TASK_KWARGS = {
 }
 _RESERVED = ("continuous_actions", "max_cycles", "render_mode")
 INF = float("inf")
+DENSITY_REFERENCE_N = 3  # constant_density keeps the density of mpe2's simple_spread at this N
 
 
 @dataclass(frozen=True)
@@ -153,6 +165,45 @@ def _check_int(kw: dict, name: str, low: int) -> int:
     return value
 
 
+def spread_world_scale(num_agents: int, task_kwargs: dict) -> float:
+    """simple_spread's world scale ``s`` from its ``world_scale`` or ``constant_density`` argument.
+
+    ``constant_density=True`` gives ``s = sqrt(N / 3)``: ``N`` agents and ``N`` landmarks on
+    ``(2 s)^2 = 4 N / 3``, the density of mpe2's world at ``N = 3`` whatever ``N``.
+
+    Args:
+        num_agents (int): ``N``.
+        task_kwargs (dict): The arguments given (neither: ``s = 1``, mpe2's world).
+
+    Returns:
+        float: ``s``; starts are drawn in ``[-s, s]^2``.
+
+    Raises:
+        ValueError: Both arguments given, ``world_scale`` not a finite number > 0, or
+            ``constant_density`` not a bool.
+
+    Example:
+        >>> spread_world_scale(12, {"constant_density": True})
+        2.0
+        >>> spread_world_scale(12, {"world_scale": 1.5})
+        1.5
+    """
+    scale = task_kwargs.get("world_scale", 1.0)
+    dense = task_kwargs.get("constant_density", False)
+    if not isinstance(dense, bool):
+        raise ValueError(f"task_kwargs: constant_density must be true or false, got {dense!r}")
+    if dense and "world_scale" in task_kwargs:
+        raise ValueError(
+            "task_kwargs: give world_scale or constant_density, not both "
+            "(constant_density sets world_scale = sqrt(N / 3))"
+        )
+    if dense:
+        return math.sqrt(num_agents / DENSITY_REFERENCE_N)
+    if isinstance(scale, bool) or not isinstance(scale, int | float) or not 0 < scale < INF:
+        raise ValueError(f"task_kwargs: world_scale must be a number > 0, got {scale!r}")
+    return float(scale)
+
+
 def world_spec(task: str, size: int | None, **task_kwargs) -> WorldSpec:
     """The world of ``task`` as mpe2's ``make_world`` builds it.
 
@@ -182,7 +233,8 @@ def world_spec(task: str, size: int | None, **task_kwargs) -> WorldSpec:
         if isinstance(lr, bool) or not isinstance(lr, int | float) or not 0.0 <= lr <= 1.0:
             raise ValueError(f"task_kwargs: local_ratio must be in [0, 1], got {lr!r}")
         roles = [("agents", n, Role(0.15))]
-        return _spec(task, roles, (n, 0.05, False), local_ratio=float(lr), **end)
+        scale = spread_world_scale(n, task_kwargs)
+        return _spec(task, roles, (n, 0.05, False), local_ratio=float(lr), world_scale=scale, **end)
     if task == "simple_speaker_listener":
         roles = [
             ("speaker", 1, Role(0.075, movable=False, silent=False, collide=False)),
@@ -334,7 +386,8 @@ class TorchWorld:
 
     def reset(self, mask: Tensor, random: BatchRandom) -> None:
         """mpe2's ``reset_world`` where ``mask`` is true: agents uniform in ``[-1, 1]^2``,
-        landmarks in ``[-r, r]^2``, zero velocities and communication, a uniform goal.
+        landmarks in ``[-r, r]^2`` (both times ``world_scale``), zero velocities and
+        communication, a uniform goal.
 
         Args:
             mask (Tensor): bool ``[B]``, the environments to reset.
@@ -346,6 +399,8 @@ class TorchWorld:
         xy = u[:, :-1].to(self.dtype).view(-1, a + lm, 2)
         pos = xy[:, :a] * 2 - 1
         landmarks = xy[:, a:] * (2 * s.landmark_range) - s.landmark_range
+        if s.world_scale != 1.0:  # skipped in mpe2's world: its draws stay bit for bit
+            pos, landmarks = pos * s.world_scale, landmarks * s.world_scale
         self.pos = torch.where(m, pos, self.pos)
         self.landmark_pos = torch.where(m, landmarks, self.landmark_pos)
         self.vel = self.vel.masked_fill(m, 0.0)

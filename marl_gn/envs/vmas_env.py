@@ -100,7 +100,7 @@ class VmasMPEEnv(MPEEnvBase):
     ) -> None:
         spec = get_task(task)
         vmas = import_vmas()
-        check_task_kwargs(task_kwargs, _RESERVED)
+        check_task_kwargs(task_kwargs, _RESERVED, owner=f"VMAS {spec.vmas_scenario}")
         kwargs = {**spec.size_kwargs(num_agents, "vmas"), **task_kwargs}
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always")
