@@ -6,9 +6,12 @@ A checkpoint is a plain ``torch.save`` file that loads with ``torch.load(weights
      "state_dict": {...}, "meta": {...}}
 
 ``model_name`` picks the class from :data:`GRAPH_MODELS`, ``model_kwargs`` are its constructor
-arguments, ``meta`` holds plain values describing the training (task, number of agents, target).
+arguments, ``meta`` holds plain values describing the training (task, number of agents, target,
+the ``scale`` of a state predictor's outputs and, for the recurrent ``gn`` model, the statistics
+of its hidden node state under :data:`EMBEDDING_MEAN` and :data:`EMBEDDING_STD`).
 ``marl-gn predict`` writes them; the GN embedding of the control layer loads them in ``frozen`` or
-``finetune`` mode.
+``finetune`` mode. Checkpoints written before the statistics were stored still load; they only
+lack those two entries.
 """
 
 from __future__ import annotations
@@ -27,6 +30,11 @@ from marl_gn.graph.module import GNModule
 from marl_gn.io import atomic_save, load_torch_file
 
 FORMAT = "marl_gn.predictor/1"
+EMBEDDING_MEAN = "embedding_mean"
+"""``meta`` entry: per-dimension mean ``[H]`` of a ``gn`` model's hidden node state (the
+embedding ``E``) over its training data, a list of floats."""
+EMBEDDING_STD = "embedding_std"
+"""``meta`` entry: per-dimension standard deviation ``[H]`` of the same, a list of floats."""
 
 GRAPH_MODELS: dict[str, type[nn.Module]] = {
     "gn": GNModule,

@@ -124,3 +124,39 @@ def state_step(predictor: Predictor, scale: Tensor) -> StepFn:
         return state + out * scale, hidden
 
     return step
+
+
+@torch.no_grad()
+def embedding_statistics(predictor: Predictor, x: Tensor) -> tuple[Tensor, Tensor]:
+    """Per-dimension mean and standard deviation of a recurrent model's hidden node state.
+
+    The hidden graph is carried from zeros at the first step of each episode through all its
+    steps, as the control layer carries it (:class:`~marl_gn.modules.GNEmbedding`), with the
+    true inputs at every step; the statistics pool every episode, step and agent:
+
+    .. math::
+        \\mu_k = \\operatorname{mean}_{e, t, i} h^t_{e, i, k}, \\qquad
+        \\sigma_k = \\big(\\operatorname{mean}_{e, t, i} (h^t_{e, i, k} - \\mu_k)^2\\big)^{1/2}
+
+    Args:
+        predictor (Predictor): A recurrent (``gn``) predictor.
+        x (Tensor): Its inputs over whole episodes, ``[E, T, N, in_features]``.
+
+    Returns:
+        (Tensor, Tensor): ``mean`` and ``std`` (population, no correction), each ``[H]``.
+
+    Example:
+        >>> p = Predictor("gn", model_kwargs("gn", num_agents=3, in_features=9, out_features=4))
+        >>> mean, std = embedding_statistics(p, torch.randn(2, 5, 3, 9))
+        >>> mean.shape, std.shape
+        (torch.Size([8]), torch.Size([8]))
+    """
+    if not predictor.recurrent:
+        raise ValueError(f"embedding_statistics: the {predictor.name!r} model has no hidden graph")
+    hidden, seen = None, []
+    for t in range(x.shape[1]):
+        _, hidden = predictor(x[:, t], hidden)
+        seen.append(hidden)
+    h = torch.stack(seen, dim=1).reshape(-1, seen[0].shape[-1])
+    std, mean = torch.std_mean(h, dim=0, correction=0)
+    return mean, std

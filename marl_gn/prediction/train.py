@@ -20,7 +20,7 @@ from torch import Tensor
 from tqdm.auto import tqdm
 
 from marl_gn.config import RecipeConfig, check_predict, recipe_to_dict
-from marl_gn.graph.checkpoint import save_predictor
+from marl_gn.graph.checkpoint import EMBEDDING_MEAN, EMBEDDING_STD, save_predictor
 from marl_gn.prediction.data import Trajectories, collect_trajectories, make_data_policy
 from marl_gn.prediction.evaluate import (
     action_metrics,
@@ -28,7 +28,7 @@ from marl_gn.prediction.evaluate import (
     rollout_all,
     state_metrics,
 )
-from marl_gn.prediction.models import Predictor, model_kwargs, state_step
+from marl_gn.prediction.models import Predictor, embedding_statistics, model_kwargs, state_step
 from marl_gn.prediction.report import write_outputs
 from marl_gn.prediction.rollout import HORIZONS, rollout
 from marl_gn.runs.metrics import MetricLogger, run_tags
@@ -37,6 +37,9 @@ from marl_gn.runs.seeding import setup_runtime
 log = logging.getLogger("marl_gn")
 
 PREDICTOR_FILE = "predictor.pt"
+STATS_EPISODES = 64
+"""Episodes of the current training data over which a ``gn`` model's embedding statistics are
+computed at each save (at most; one pass of the model per step, without gradients)."""
 
 
 @dataclass
@@ -54,6 +57,27 @@ def action_features(setup: PredictionSetup, data: Trajectories) -> tuple[Tensor,
     """Inputs and expert actions of every step for action prediction, ``[E, T, N, F]``."""
     x = data.state if setup.inputs == "node_state" else data.observation
     return x, data.action
+
+
+def model_inputs(setup: PredictionSetup, data: Trajectories) -> Tensor:
+    """What the model reads at every step of ``data``, ``[E, T, N, in_features]``: ``[s_t, a_t]``
+    for state prediction, the action predictor's inputs (:func:`action_features`) otherwise."""
+    if setup.target == "state":
+        return torch.cat([data.state, data.action], dim=-1)
+    return action_features(setup, data)[0]
+
+
+def embedding_meta(predictor: Predictor, setup: PredictionSetup, data: Trajectories) -> dict:
+    """The statistics of a ``gn`` model's embedding ``E`` over (at most :data:`STATS_EPISODES`
+    episodes of) its training data, as checkpoint ``meta`` entries; empty for the other models.
+
+    The control layer reads them to standardize ``E`` (``control.embedding.normalize:
+    checkpoint``). They come from the data alone, with no random draw, so they change nothing of
+    the training."""
+    if not predictor.recurrent:
+        return {}
+    mean, std = embedding_statistics(predictor, model_inputs(setup, data)[:STATS_EPISODES])
+    return {EMBEDDING_MEAN: mean.tolist(), EMBEDDING_STD: std.tolist()}
 
 
 def window_loss(predictor: Predictor, x: Tensor, y: Tensor) -> Tensor:
@@ -214,6 +238,16 @@ def _train(cfg: RecipeConfig, run_dir: Path, logger: MetricLogger, progress: boo
         predictor.train()
         return out
 
+    def save(iterations: int) -> Path:
+        stats = embedding_meta(predictor, setup, data)  # over the data it trains on now
+        return save_predictor(
+            run_dir / PREDICTOR_FILE,
+            predictor.net,
+            model_name=predictor.name,
+            model_kwargs=kwargs,
+            meta={**meta, "iterations": iterations, **stats},
+        )
+
     generator = torch.Generator().manual_seed(cfg.seed)
     bar = tqdm(range(1, p.iterations + 1), disable=not progress, desc="predict", unit="it")
     running, last_log = 0.0, time.perf_counter()
@@ -246,24 +280,12 @@ def _train(cfg: RecipeConfig, run_dir: Path, logger: MetricLogger, progress: boo
         if it % p.eval_every == 0 and it != p.iterations:
             logger.log(_scalars(evaluate(full=False)), step=it)
         if it % p.checkpoint_every == 0:
-            save_predictor(
-                run_dir / PREDICTOR_FILE,
-                predictor.net,
-                model_name=predictor.name,
-                model_kwargs=kwargs,
-                meta={**meta, "iterations": it},
-            )
+            save(it)
     bar.close()
 
     final = evaluate(full=True)
     logger.log(_scalars(final), step=p.iterations)
-    path = save_predictor(
-        run_dir / PREDICTOR_FILE,
-        predictor.net,
-        model_name=predictor.name,
-        model_kwargs=kwargs,
-        meta={**meta, "iterations": p.iterations},
-    )
+    path = save(p.iterations)
     result = PredictResult(run_dir, path, _scalars(final))
     if p.target == "state":
         predictor.eval()

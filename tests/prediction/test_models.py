@@ -5,6 +5,7 @@ from marl_gn.prediction.models import (
     MODEL_NAMES,
     PREDICTOR_MODELS,
     Predictor,
+    embedding_statistics,
     model_kwargs,
     state_step,
 )
@@ -83,3 +84,19 @@ def test_unknown_model():
         model_kwargs("cnn", num_agents=3, in_features=9, out_features=4)
     with pytest.raises(ValueError, match=r"unknown model 'cnn' \(allowed: gn, in, mlp\)"):
         Predictor("cnn", {})
+
+
+def test_embedding_statistics_pool_the_hidden_state_carried_through_each_episode(spread_data):
+    data = spread_data[3]
+    p = make("gn", 3).float()
+    x = torch.cat([data.state, data.action], -1)  # [E, T, N, 9]
+    mean, std = embedding_statistics(p, x)
+    hidden, seen = None, []  # by hand: from zeros at t = 0, carried through every step
+    for t in range(x.shape[1]):
+        _, hidden = p.net(x[:, t], hidden)
+        seen.append(hidden)
+    h = torch.cat([s.reshape(-1, 8) for s in seen])
+    torch.testing.assert_close(mean, h.mean(0))
+    torch.testing.assert_close(std, ((h - h.mean(0)) ** 2).mean(0).sqrt())
+    with pytest.raises(ValueError, match="the 'in' model has no hidden graph"):
+        embedding_statistics(make("in", 3), x.double())

@@ -4,8 +4,10 @@ import torch
 from commandline import overridden
 from marl_gn.config import RecipeError, load_recipe
 from marl_gn.graph.checkpoint import load_predictor
-from marl_gn.prediction.train import PREDICTOR_FILE, train_predictor
+from marl_gn.prediction.data import collect_trajectories, make_data_policy
+from marl_gn.prediction.train import PREDICTOR_FILE, _make_envs, train_predictor
 from marl_gn.runs import read_metrics
+from marl_gn.runs.seeding import setup_runtime
 
 TINY = [
     "env.max_steps=25",
@@ -56,6 +58,30 @@ def test_saved_predictor_rebuilds_with_its_metadata(tmp_path):
     assert info["meta"]["target"] == "state" and len(info["meta"]["scale"]) == 4
     out, hidden = model(torch.zeros(5, 3, 9))
     assert out.shape == (5, 3, 4) and hidden.shape == (5, 3, 8)
+    # the statistics of E over its training data (one collection: refresh_every > iterations)
+    cfg = load_recipe("predict_state_gn", overridden(TINY, ["predict.iterations=20"]))
+    setup_runtime(cfg)  # the same seeds, envs and random draws as the run
+    train_env, _ = _make_envs(cfg)
+    data = collect_trajectories(train_env, make_data_policy("random", train_env))
+    x = torch.cat([data.state, data.action], -1)
+    h, seen = None, []
+    with torch.no_grad():
+        for t in range(x.shape[1]):
+            h = model(x[:, t], h)[1]
+            seen.append(h)
+    e = torch.stack(seen, 1).reshape(-1, 8)
+    torch.testing.assert_close(torch.tensor(info["meta"]["embedding_mean"]), e.mean(0))
+    torch.testing.assert_close(torch.tensor(info["meta"]["embedding_std"]), e.std(0, correction=0))
+
+
+def test_models_without_a_hidden_graph_store_no_embedding_statistics(spread_data):
+    from marl_gn.prediction.models import Predictor, model_kwargs
+    from marl_gn.prediction.train import PredictionSetup, embedding_meta
+
+    setup = PredictionSetup("state", "node_state", 3, 9, 4)
+    for name, stored in (("in", set()), ("gn", {"embedding_mean", "embedding_std"})):
+        kwargs = model_kwargs(name, num_agents=3, in_features=9, out_features=4)
+        assert set(embedding_meta(Predictor(name, kwargs), setup, spread_data[3])) == stored
 
 
 @pytest.mark.parametrize("inputs", ["node_state", "observation"])
