@@ -15,8 +15,9 @@ from marl_gn.envs.tasks import BACKENDS, TASKS
 from marl_gn.graph.block import AGGREGATIONS
 from marl_gn.graph.checkpoint import GRAPH_MODELS
 from marl_gn.modules.critic import CRITIC_VIEWS
-from marl_gn.modules.embedding import EMBEDDING_MODES
+from marl_gn.modules.embedding_norm import EMBEDDING_NORMS
 from marl_gn.modules.exploration import EXPLORATION_KINDS
+from marl_gn.modules.gn_model import EMBEDDING_MODES
 from marl_gn.prediction.data import POLICIES
 from marl_gn.prediction.models import MODEL_NAMES, PREDICTOR_MODELS
 from marl_gn.prediction.rollout import PROTOCOLS
@@ -36,6 +37,7 @@ PAIRS = [
     ("env.backend", schema.EnvConfig, "backend", BACKENDS),
     ("control.algorithm", ControlConfig, "algorithm", CRITIC_VIEWS),
     ("control.embedding.mode", EmbeddingConfig, "mode", EMBEDDING_MODES),
+    ("control.embedding.normalize", EmbeddingConfig, "normalize", EMBEDDING_NORMS),
     ("control.exploration.kind", ExplorationConfig, "kind", EXPLORATION_KINDS),
     ("predict.model.name", PredictModelConfig, "name", GRAPH_MODELS),
     ("predict.model.aggregation", PredictModelConfig, "aggregation", AGGREGATIONS),
@@ -60,7 +62,7 @@ def test_actor_updates():
 
 
 def test_embedding_inputs():
-    from marl_gn.modules.embedding import EMBEDDING_INPUTS
+    from marl_gn.modules.gn_model import EMBEDDING_INPUTS
 
     assert allowed(EmbeddingConfig, "inputs") == set(EMBEDDING_INPUTS)
 

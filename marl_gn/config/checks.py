@@ -84,6 +84,22 @@ def check_control(cfg: RecipeConfig) -> None:
                 f"needs mode joint: a loaded ({emb.mode}) GN module has no edge inputs",
             )
         )
+    if emb.normalize == "checkpoint" and emb.mode == "joint":
+        problems.append(
+            (
+                "control.embedding.normalize",
+                "'checkpoint' standardizes E with a predictor checkpoint's statistics and needs "
+                "mode frozen or finetune; a new (joint) GN module has none: use layernorm",
+            )
+        )
+    if emb.aux_weight > 0 and emb.mode == "frozen":
+        problems.append(
+            (
+                "control.embedding.aux_weight",
+                "trains the GN module, which mode frozen keeps fixed (the loss would change "
+                "nothing); use mode finetune or joint, or aux_weight 0",
+            )
+        )
     if c.algorithm == "gn_maddpg" and emb.mode != "joint" and not emb.checkpoint and not pre.recipe:
         problems.append(
             (

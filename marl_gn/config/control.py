@@ -90,8 +90,24 @@ class EmbeddingConfig:
     """Pretraining by prediction in the same run (``frozen`` and ``finetune`` without a
     ``checkpoint``)."""
     aux_weight: float = setting(0.0, ge=0)
-    """Weight of an auxiliary one-step state-prediction loss on replay data (the GN decoder
-    predicts the change of every node state), added to the critic loss; 0 turns it off."""
+    """Weight of an auxiliary one-step state-prediction loss on replay data, added to the critic
+    loss; 0 turns it off. The GN decoder predicts the change of every node state in its own
+    units: ``(s_{t+1} - s_t) / scale`` for a loaded (``finetune``) state predictor, as
+    ``marl-gn predict`` trained it (its checkpoint's ``scale``), the change itself for a new
+    (``joint``) module. Refused with ``mode: frozen`` (nothing it could train) and with an action
+    predictor (its decoder predicts actions, not states)."""
+    normalize: Literal["none", "checkpoint", "layernorm"] = "none"
+    """A fixed map of E before the actors and critics read it: ``none``, E as the GN module gives
+    it (the paper); ``checkpoint``, each of its H numbers standardized with the mean and standard
+    deviation that ``marl-gn predict`` stored in the predictor checkpoint (over its training data;
+    loaded modes only, and refused for a checkpoint written before the statistics were stored:
+    run ``marl-gn predict`` again, or use ``layernorm``); ``layernorm``, each agent's E_i over its
+    H numbers, without learnt scale or shift (any mode). The hidden graph carried to t+1 is never
+    mapped; a policy that reads h^{t-1} (an embedding on actions) reads it mapped the same way. A
+    prediction-trained E is the GN block's linear node output: an audit found per-dimension means
+    down to -9.3 and an rms of 6.3 against 0.72 for the observation, 96% of the critic input's
+    energy, and actors saturating within 5 updates. Off by default, also in the shipped pretrained
+    recipes (the paper's recipe, unchanged)."""
 
 
 @dataclass

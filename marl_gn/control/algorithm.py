@@ -27,18 +27,17 @@ from torch import Tensor, nn
 from torchrl.objectives import DDPGLoss, SoftUpdate, ValueEstimators
 
 from marl_gn import keys
-from marl_gn.config import RecipeConfig, RecipeError
+from marl_gn.config import RecipeConfig
+from marl_gn.control.embedding import build_embedding
 from marl_gn.control.losses import OwnActionDDPGLoss
 from marl_gn.modules import (
     GNEmbedding,
     LocalObservation,
-    build_gn_model,
     make_actor,
     make_critic,
     make_exploration,
 )
 from marl_gn.modules import keys as mkeys
-from marl_gn.modules.graphs import EDGE_FEATURES
 
 
 class Detach(nn.Module):
@@ -215,33 +214,7 @@ def build_algorithm(recipe: RecipeConfig, env) -> MultiAgentDDPG:
     gn = cfg.algorithm == "gn_maddpg"
     embedding = None
     if gn:
-        e = cfg.embedding
-        act_dims = {a for _, _, a in dims.values()}
-        if len(act_dims) > 1 and e.inputs == "node_state_action":
-            raise ValueError(f"embedding.inputs: the groups' action sizes differ ({act_dims})")
-        model = build_gn_model(
-            e.mode,
-            checkpoint=e.checkpoint,
-            inputs=e.inputs,
-            action_dim=max(act_dims),
-            hidden_size=e.hidden_size,
-            hidden_features=e.hidden_features,
-            num_steps=e.num_steps,
-            edge_in_features=EDGE_FEATURES if e.edge_features else 0,
-        )
-        n = sum(groups.values())
-        if e.graph == "knn" and e.k > n - 1:
-            raise RecipeError(
-                f"a k-NN graph of {n} agents has k <= {n - 1}", key="control.embedding.k"
-            )
-        embedding = GNEmbedding(
-            model,
-            groups,
-            graph=e.graph,
-            k=e.k if e.graph == "knn" else None,
-            radius=e.radius if e.graph == "radius" else None,
-            edge_features=e.edge_features,
-        )
+        embedding = build_embedding(cfg.embedding, groups, {a for _, _, a in dims.values()})
     sees_e = gn and cfg.policy_sees_embedding
     # an embedding on actions is computed after them: the policy reads h^{t-1} instead of E_t
     after = embedding is not None and embedding.with_action
@@ -263,6 +236,7 @@ def build_algorithm(recipe: RecipeConfig, env) -> MultiAgentDDPG:
             share_params=cfg.share_params,
             embedding_dim=embedding.hidden_size if sees_e else 0,
             embedding_key=mkeys.GN_HIDDEN if after else mkeys.EMBEDDING,
+            embedding_norm=embedding.normalize if sees_e and after else None,
             action=cfg.action,
             **net,
         )

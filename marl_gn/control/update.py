@@ -39,7 +39,10 @@ def update_step(
             group, plus the GN embedding in ``critic``).
         batch (TensorDictBase): Transitions ``[batch_size]`` from the replay buffer.
         max_grad_norm (float): Clip of each parameter group's gradient norm.
-        aux_weight (float, default 0.0): Weight of the GN one-step state-prediction loss.
+        aux_weight (float, default 0.0): Weight of the GN one-step state-prediction loss: the
+            mean squared error of the GN decoder's output against the change of every node
+            state, divided by the embedding's ``state_scale`` where it has one (a loaded state
+            predictor, trained on ``(s_{t+1} - s_t) / scale``).
         actor_reg (float, default 0.0): Weight of ``mean(p^2)`` of the actors' pre-tanh outputs.
         cross_group_targets (bool, default False): Write every group's target action at ``t + 1``
             first (MADDPG critics that see several groups).
@@ -74,7 +77,10 @@ def update_step(
         pred, _ = algo.embedding.step(batch)
         now = torch.cat([batch.get((g, keys.NODE_STATE)) for g in algo.groups], dim=-2)
         nxt = torch.cat([batch.get((keys.NEXT, g, keys.NODE_STATE)) for g in algo.groups], -2)
-        metrics["train/loss_aux"] = (pred - (nxt - now)).square().mean()
+        target, scale = nxt - now, algo.embedding.state_scale
+        if scale is not None:  # in the units the predictor was trained in
+            target = target / scale.to(target)
+        metrics["train/loss_aux"] = (pred - target).square().mean()
         total = total + aux_weight * metrics["train/loss_aux"]
     bad = [k for k, v in metrics.items() if not torch.isfinite(v)]
     if bad:

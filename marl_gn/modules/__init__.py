@@ -7,7 +7,8 @@
 * :func:`make_exploration`: annealed additive Gaussian or Ornstein-Uhlenbeck noise.
 * :class:`GNEmbedding`: the recurrent GN module over all agents, writing the embedding ``E``;
   :func:`gn_hidden_primer` carries its hidden graph across steps; :func:`build_gn_model` makes or
-  loads the GN module (``joint``, ``frozen``, ``finetune``).
+  loads the GN module (``joint``, ``frozen``, ``finetune``), :func:`load_gn_model` loads it with
+  its checkpoint's metadata; :class:`EmbeddingNorm` maps E to the networks' scale.
 * :class:`LocalObservation`: a fixed-size local observation (own state, nearest landmarks and
   teammates), so that a shared policy runs at any number of agents.
 * :func:`make_critic`: per-agent Q networks with the three views ``ddpg``, ``maddpg``,
@@ -18,6 +19,7 @@ See ``docs/control.md``.
 
 from marl_gn.modules.actor import (
     Concat,
+    ConcatNormalized,
     MultiAgentStackedMLP,
     TanhBounds,
     agent_bounds,
@@ -25,16 +27,21 @@ from marl_gn.modules.actor import (
     make_actor,
 )
 from marl_gn.modules.critic import CRITIC_VIEWS, CriticView, critic_input_size, make_critic
-from marl_gn.modules.embedding import EMBEDDING_MODES, GNEmbedding, build_gn_model, gn_hidden_primer
+from marl_gn.modules.embedding import GNEmbedding, gn_hidden_primer
+from marl_gn.modules.embedding_norm import EMBEDDING_NORMS, EmbeddingNorm
 from marl_gn.modules.exploration import EXPLORATION_KINDS, make_exploration
+from marl_gn.modules.gn_model import EMBEDDING_MODES, build_gn_model, load_gn_model
 from marl_gn.modules.local_obs import LocalObservation, local_observation, local_observation_size
 
 __all__ = [
     "CRITIC_VIEWS",
     "EMBEDDING_MODES",
+    "EMBEDDING_NORMS",
     "EXPLORATION_KINDS",
     "Concat",
+    "ConcatNormalized",
     "CriticView",
+    "EmbeddingNorm",
     "GNEmbedding",
     "LocalObservation",
     "MultiAgentStackedMLP",
@@ -44,6 +51,7 @@ __all__ = [
     "build_gn_model",
     "critic_input_size",
     "gn_hidden_primer",
+    "load_gn_model",
     "local_observation",
     "local_observation_size",
     "make_actor",

@@ -185,6 +185,22 @@ class Concat(nn.Module):
         return torch.cat(xs, dim=-1)
 
 
+class ConcatNormalized(Concat):
+    """:class:`Concat` with the last input through ``norm`` first: the policy's view of the
+    hidden graph of ``t - 1``, mapped as the embedding is (:class:`~marl_gn.modules.EmbeddingNorm`).
+
+    Args:
+        norm (nn.Module): The map of the last input (no parameters of its own to train).
+    """
+
+    def __init__(self, norm: nn.Module) -> None:
+        super().__init__()
+        self.norm = norm
+
+    def forward(self, *xs: Tensor) -> Tensor:
+        return super().forward(*xs[:-1], self.norm(xs[-1]))
+
+
 def agent_mlp(
     in_features: int,
     out_features: int,
@@ -249,6 +265,7 @@ def make_actor(
     share_params: bool,
     embedding_dim: int = 0,
     embedding_key: str = mkeys.EMBEDDING,
+    embedding_norm: nn.Module | None = None,
     obs_key: str | None = None,
     action: str = "tanh",
     num_cells: int = 64,
@@ -268,6 +285,10 @@ def make_actor(
         embedding_key (str, default "embedding"): The leaf of the embedding the policy reads;
             ``"gn_hidden"`` for the hidden graph of ``t - 1`` (the policy of an embedding on
             actions, which cannot read ``E_t``: that needs its own action).
+        embedding_norm (nn.Module | None): A map of the embedding before the policy reads it
+            (:class:`ConcatNormalized`): the :class:`~marl_gn.modules.EmbeddingNorm` of the GN
+            embedding for ``"gn_hidden"``, which the environment carries unmapped; ``None`` reads
+            it as it is.
         obs_key (str, optional): The per-agent leaf the policy reads under ``group``; default
             ``"observation"`` (``"local_observation"`` for :class:`LocalObservation`).
         action (str, default "tanh"): ``tanh`` or ``gumbel_softmax`` (:data:`ACTION_FORMS`);
@@ -300,7 +321,8 @@ def make_actor(
     if embedding_dim:
         input_key = keys.group_key(group, mkeys.ACTOR_INPUT)
         in_keys = [obs_key, keys.group_key(group, embedding_key)]
-        steps.append(TensorDictModule(Concat(), in_keys=in_keys, out_keys=[input_key]))
+        concat = Concat() if embedding_norm is None else ConcatNormalized(embedding_norm)
+        steps.append(TensorDictModule(concat, in_keys=in_keys, out_keys=[input_key]))
         obs_key = input_key
     steps.append(TensorDictModule(net, in_keys=[obs_key], out_keys=[param_key]))
     if action not in ACTION_FORMS:

@@ -40,6 +40,15 @@ Example:
     torch.Size([2, 3, 8])
     >>> torch.equal(td["agents", "embedding"], td["next", "agents", "gn_hidden"])
     True
+
+With ``normalize`` (:class:`~marl_gn.modules.embedding_norm.EmbeddingNorm`) the embedding the
+actors and critics read is mapped, the hidden graph carried to ``t + 1`` is not:
+
+    >>> from marl_gn.modules.embedding_norm import EmbeddingNorm
+    >>> gn = GNEmbedding(GNModule(4, 4), {"agents": 3}, normalize=EmbeddingNorm("layernorm", 8))
+    >>> td = gn(td)
+    >>> torch.equal(td["agents", "embedding"], td["next", "agents", "gn_hidden"])
+    False
 """
 
 from __future__ import annotations
@@ -47,7 +56,6 @@ from __future__ import annotations
 from collections.abc import Iterator, Mapping
 from contextlib import contextmanager
 from dataclasses import dataclass
-from pathlib import Path
 
 import torch
 from tensordict import TensorDictBase
@@ -56,15 +64,10 @@ from torchrl.data import Composite, Unbounded
 from torchrl.envs import TensorDictPrimer
 
 from marl_gn import keys
-from marl_gn.errors import FileFormatError
 from marl_gn.graph import GNModule
-from marl_gn.graph.checkpoint import load_predictor
 from marl_gn.modules import keys as mkeys
+from marl_gn.modules.embedding_norm import EmbeddingNorm
 from marl_gn.modules.graphs import EDGE_FEATURES, EMBEDDING_GRAPHS, agent_edges
-
-EMBEDDING_MODES = ("joint", "frozen", "finetune")
-EMBEDDING_INPUTS = ("node_state", "node_state_action")
-"""What a new (``joint``) GN module reads per agent; a loaded one reads what it was trained on."""
 
 
 @dataclass
@@ -108,6 +111,12 @@ class GNEmbedding(TensorDictModuleBase):
             distance gives the full graph.
         edge_features (bool, default False): Edge attributes (:func:`marl_gn.graph.edge_features`,
             :data:`EDGE_FEATURES` numbers); the model needs ``edge_in_features`` of that size.
+        normalize (EmbeddingNorm | None): A fixed map applied to ``E`` before it is written to
+            ``(group, "embedding")`` (the actors' and critics' input), never to the hidden graph
+            written to ``("next", group, "gn_hidden")``; ``None`` writes ``E`` as it is.
+        state_scale (Tensor | None): ``[4]``, for a loaded state predictor: its decoder predicts
+            ``(s_{t+1} - s_t) / state_scale`` (the predictor's ``scale``), the units of the
+            auxiliary loss; ``None`` for a model whose decoder predicts the change itself.
 
     Shapes:
         - reads ``(group, "node_state")``: ``[*B, N_g, 4]``; ``(group, "gn_hidden")``:
@@ -131,6 +140,8 @@ class GNEmbedding(TensorDictModuleBase):
         k: int | None = None,
         radius: float | None = None,
         edge_features: bool = False,
+        normalize: EmbeddingNorm | None = None,
+        state_scale: torch.Tensor | None = None,
     ) -> None:
         super().__init__()
         if not isinstance(getattr(model, "hidden_size", None), int):
@@ -155,7 +166,14 @@ class GNEmbedding(TensorDictModuleBase):
                 f"embedding.edge_features: {edge_features} needs a GN module with "
                 f"edge_in_features={EDGE_FEATURES if edge_features else 0}, this one has {edge_in}"
             )
+        if normalize is not None and normalize.hidden_size != model.hidden_size:
+            raise ValueError(
+                f"embedding.normalize: a map of size {normalize.hidden_size} for an embedding of "
+                f"size {model.hidden_size}"
+            )
         self.model = model
+        self.normalize = normalize
+        self.state_scale = None if state_scale is None else state_scale.detach().clone()
         self.graph, self.k, self.radius, self.edge_features = graph, k, radius, edge_features
         self.groups = dict(groups)
         self.hidden_size = model.hidden_size
@@ -272,6 +290,8 @@ class GNEmbedding(TensorDictModuleBase):
             embedding = part
             if self.with_action and own is not None:  # the actor loss of actor_update: own
                 embedding = self._own_embedding(tensordict, group)
+            if self.normalize is not None:  # what the networks read; h^t is carried as it is
+                embedding = self.normalize(embedding)
             tensordict.set(keys.group_key(group, mkeys.EMBEDDING), embedding)
             tensordict.set((keys.NEXT, group, mkeys.GN_HIDDEN), part)
         return tensordict
@@ -300,78 +320,3 @@ def gn_hidden_primer(
         shape=(num_envs,),
     )
     return TensorDictPrimer(spec, default_value=0.0, expand_specs=False, reset_key=keys.RESET)
-
-
-def build_gn_model(
-    mode: str,
-    *,
-    checkpoint: str | Path | None = None,
-    inputs: str = "node_state",
-    action_dim: int = 5,
-    hidden_size: int = 8,
-    hidden_features: int = 8,
-    num_steps: int = 1,
-    edge_in_features: int = 0,
-) -> GNModule:
-    """The GN module behind the embedding, fresh (``joint``) or from a predictor checkpoint.
-
-    Args:
-        mode (str): ``"joint"`` (new model, trained through the critic loss), ``"frozen"`` (loaded,
-            parameters fixed) or ``"finetune"`` (loaded, trained through the critic loss).
-        checkpoint (str | Path | None): Predictor checkpoint (``marl_gn.graph.checkpoint``)
-            for ``frozen`` and ``finetune``; must hold a ``gn`` model on node states (4 numbers:
-            an action predictor) or on node states and actions (``4 + action_dim``: a
-            next-state predictor).
-        inputs (str, default "node_state"): What a new model reads: ``node_state`` or
-            ``node_state_action`` (:data:`EMBEDDING_INPUTS`).
-        action_dim (int, default 5): The agents' action size (MPE: 5).
-        hidden_size (int, default 8): ``H`` for a new model (the paper's 8).
-        hidden_features (int, default 8): MLP width for a new model.
-        num_steps (int, default 1): Message-passing steps for a new model.
-        edge_in_features (int, default 0): Edge attributes of a new model
-            (:data:`EDGE_FEATURES` with ``edge_features``).
-
-    Returns:
-        GNModule: In train mode, with ``requires_grad`` off in ``frozen`` mode.
-
-    Raises:
-        ValueError: Unknown mode, or no checkpoint for ``frozen``/``finetune``.
-        MissingFileError, FileFormatError: The checkpoint is not there, does not load, or holds
-            another model (:func:`~marl_gn.graph.load_predictor`).
-    """
-    if mode not in EMBEDDING_MODES:
-        raise ValueError(f"embedding.mode: unknown mode {mode!r}; choose one of {EMBEDDING_MODES}")
-    if inputs not in EMBEDDING_INPUTS:
-        raise ValueError(f"embedding.inputs: unknown {inputs!r}; choose one of {EMBEDDING_INPUTS}")
-    sizes = {
-        "node_state": keys.NODE_STATE_DIM,
-        "node_state_action": keys.NODE_STATE_DIM + action_dim,
-    }
-    if mode == "joint":
-        model = GNModule(
-            sizes[inputs],
-            keys.NODE_STATE_DIM,
-            hidden_size=hidden_size,
-            hidden_features=hidden_features,
-            num_steps=num_steps,
-            edge_in_features=edge_in_features,
-        )
-        return model
-    if checkpoint is None:
-        raise ValueError(f"embedding.checkpoint: mode {mode!r} needs a predictor checkpoint")
-    model, info = load_predictor(checkpoint)
-    if (
-        not isinstance(model, GNModule)
-        or model.in_features not in sizes.values()
-        or model.core.edge_in_features
-    ):
-        raise FileFormatError(
-            checkpoint,
-            f"holds a {info['model_name']!r} model with kwargs {info['model_kwargs']}; "
-            f"control.embedding.checkpoint needs a 'gn' model on node states "
-            f"({keys.NODE_STATE_DIM} numbers) or on node states and actions "
-            f"({keys.NODE_STATE_DIM} + {action_dim}), without edge features",
-        )
-    model.train()
-    model.requires_grad_(mode == "finetune")
-    return model

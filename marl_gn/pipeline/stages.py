@@ -28,7 +28,7 @@ from typing import Any
 import yaml
 
 from marl_gn import control  # control.train is looked up at each call (tests replace it)
-from marl_gn.config import LoggerConfig, RecipeConfig, load_recipe
+from marl_gn.config import LoggerConfig, RecipeConfig, RecipeError, load_recipe
 from marl_gn.config.control import PretrainConfig
 from marl_gn.control.checkpoint import CHECKPOINT_FILE
 from marl_gn.control.trainer import TrainResult
@@ -68,7 +68,9 @@ def stage_recipes(cfg: RecipeConfig, run_dir: str | Path) -> StageRecipes:
     the prediction recipe the expert's folder as ``predict.expert``.
 
     Raises:
-        RecipeError: A stage's recipe does not load or does not fit (named by its file).
+        RecipeError: A stage's recipe does not load or does not fit (named by its file), or
+            ``control.embedding.aux_weight`` asks a state-prediction loss of an action
+            predictor's decoder.
     """
     pre, run_dir = cfg.control.embedding.pretrain, Path(run_dir)
     if not pre.recipe:
@@ -96,6 +98,13 @@ def stage_recipes(cfg: RecipeConfig, run_dir: str | Path) -> StageRecipes:
         _last_wins(pre.overrides, common, data, [f"run.dir={run_dir / PRETRAIN_DIR}"]),
         command="predict",
     )
+    if cfg.control.embedding.aux_weight > 0 and pretrain.predict.target != "state":
+        raise RecipeError(
+            f"predicts the change of the node states with the GN decoder, and {pre.recipe} "
+            f"trains an action predictor (predict.target: {pretrain.predict.target}): its "
+            "decoder has no state target; use aux_weight 0",
+            key="control.embedding.aux_weight",
+        )
     emb = replace(  # the control stage proper: the pretrained embedding, no stages of its own
         cfg.control.embedding,
         checkpoint=str(run_dir / PRETRAIN_DIR / PREDICTOR_FILE),

@@ -81,7 +81,7 @@ def test_incompatible_settings_exit_2_before_any_work(tmp_path):
 def test_an_action_and_a_state_predictor_load_as_the_control_embedding(tmp_path, tiny_overrides):
     import torch
 
-    from marl_gn.modules.embedding import build_gn_model
+    from marl_gn.modules import build_gn_model
 
     action_dir, state_dir = tmp_path / "action", tmp_path / "state"
     assert main(["predict", "predict_action_gn", *TINY, f"run.dir={action_dir}"]) == 0
@@ -92,7 +92,7 @@ def test_an_action_and_a_state_predictor_load_as_the_control_embedding(tmp_path,
     assert main(["predict", "predict_state_gn", *TINY, f"run.dir={state_dir}"]) == 0
     state_model = build_gn_model("frozen", checkpoint=state_dir / "predictor.pt")
     assert state_model.in_features == 9  # [node state, action]: an embedding on actions
-    # ... and trains GN-MADDPG frozen end to end
+    # ... and trains GN-MADDPG frozen end to end, E standardized
     run_dir = tmp_path / "control"
     args = [
         "train",
@@ -100,6 +100,7 @@ def test_an_action_and_a_state_predictor_load_as_the_control_embedding(tmp_path,
         *tiny_overrides,
         "control.embedding.mode=frozen",
         f"control.embedding.checkpoint={state_dir / 'predictor.pt'}",
+        "control.embedding.normalize=checkpoint",  # with the statistics marl-gn predict stored
         f"run.dir={run_dir}",
         "--no-progress",
     ]

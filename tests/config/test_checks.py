@@ -20,6 +20,11 @@ CONTROL = [
         "control.embedding.checkpoint",
     ),
     (["control.replay.size=10", "control.batch_size=32"], "control.replay.size"),
+    (
+        ["control.embedding.mode=frozen", "control.embedding.aux_weight=0.1"],
+        "control.embedding.aux_weight",
+    ),
+    (["control.embedding.normalize=checkpoint"], "control.embedding.normalize"),
     (["env.task=simple_tag", "control.policy_obs=local"], "control.policy_obs"),
     (
         ["control.policy_obs=local", "control.local_obs.landmarks=0", "control.local_obs.agents=0"],

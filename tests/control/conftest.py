@@ -50,3 +50,35 @@ def built():
         return cfg, algo, random_batch(cfg, algo)
 
     return make
+
+
+def predictor_checkpoint(path, *, target="state", stats=True, seed=0):
+    """A tiny GN predictor checkpoint as ``marl-gn predict`` writes one, and its data.
+
+    An untrained GN module (state predictor ``[s, a] -> 4`` or action predictor ``s -> 5``),
+    its meta (target, a ``scale`` of the state change) and, with ``stats``, the statistics of E
+    over the data: 4 random-policy episodes of simple_spread with 3 agents (25 steps).
+    """
+    from marl_gn.envs import make_env
+    from marl_gn.graph.checkpoint import save_predictor
+    from marl_gn.prediction import Predictor, collect_trajectories, make_data_policy, model_kwargs
+    from marl_gn.prediction.train import PredictionSetup, embedding_meta
+
+    torch.manual_seed(seed)
+    env = make_env("simple_spread", num_agents=3, num_envs=4, max_steps=25, seed=seed)
+    data = collect_trajectories(env, make_data_policy("random", env))
+    sizes = (9, 4) if target == "state" else (4, 5)
+    setup = PredictionSetup(target, "node_state", 3, *sizes)
+    kwargs = model_kwargs("gn", num_agents=3, in_features=sizes[0], out_features=sizes[1])
+    predictor = Predictor("gn", kwargs)
+    scale = (data.next_state - data.state).std(dim=(0, 1, 2)).clamp_min(1e-6)
+    meta = {"target": target, "scale": scale.tolist()}
+    if stats:
+        meta.update(embedding_meta(predictor, setup, data))
+    save_predictor(path, predictor.net, model_name="gn", model_kwargs=kwargs, meta=meta)
+    return path, data
+
+
+@pytest.fixture
+def tiny_predictor():
+    return predictor_checkpoint

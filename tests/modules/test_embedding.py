@@ -66,33 +66,6 @@ def test_hidden_graph_is_carried_across_steps_reset_and_stored_in_the_buffer():
     assert sample[HID].shape == sample[NEXT_HID].shape == (8, 3, 8)
 
 
-@pytest.mark.parametrize("mode", ["frozen", "finetune"])
-def test_loads_a_predictor_checkpoint(tmp_path, mode):
-    kwargs = {"in_features": 4, "out_features": 4, "hidden_size": 6}
-    saved = GNModule(**kwargs)
-    path = save_predictor(tmp_path / "gn.pt", saved, model_name="gn", model_kwargs=kwargs)
-    model = build_gn_model(mode, checkpoint=path)
-    x = torch.randn(3, 3, 4)
-    assert torch.equal(model(x)[1], saved(x)[1])
-    trainable = [p.requires_grad for p in model.parameters()]
-    assert all(trainable) if mode == "finetune" else not any(trainable)
-
-
-def test_checkpoint_of_another_model_or_missing_is_an_error(tmp_path):
-    from marl_gn.graph import MLPModel
-
-    kwargs = {"num_nodes": 3, "in_features": 4, "out_features": 4}
-    path = save_predictor(
-        tmp_path / "mlp.pt", MLPModel(**kwargs), model_name="mlp", model_kwargs=kwargs
-    )
-    with pytest.raises(ValueError, match="holds a 'mlp' model"):
-        build_gn_model("frozen", checkpoint=path)
-    with pytest.raises(ValueError, match="needs a predictor checkpoint"):
-        build_gn_model("finetune")
-    with pytest.raises(ValueError, match="unknown mode 'fixed'"):
-        build_gn_model("fixed")
-
-
 def _state_action_td(n=3, batch=4, act=5):
     torch.manual_seed(0)
     return TensorDict(
@@ -272,3 +245,26 @@ def test_a_radius_embedding_is_permutation_equivariant():
     )
     expected = gn(td)[G, mkeys.EMBEDDING][:, perm]
     torch.testing.assert_close(gn(shuffled)[G, mkeys.EMBEDDING], expected)
+
+
+def test_a_normalized_embedding_maps_e_and_carries_the_hidden_graph_as_it_is():
+    from marl_gn.modules import EmbeddingNorm
+
+    model = GNModule(9, 4)
+    norm = EmbeddingNorm("checkpoint", 8, mean=torch.randn(8), std=torch.rand(8) + 0.5)
+    td = _state_action_td()
+    plain = GNEmbedding(model, {G: 3})(td.clone())
+    normed = GNEmbedding(model, {G: 3}, normalize=norm)(td.clone())
+    assert torch.equal(normed[NEXT_HID], plain[NEXT_HID])  # h^t, read at t + 1: unchanged
+    assert torch.equal(
+        plain[NEXT_HID],
+        model(torch.cat([td[G, keys.NODE_STATE], td[G, keys.ACTION]], -1), td[HID])[1],
+    )
+    assert torch.equal(normed[G, mkeys.EMBEDDING], norm(plain[G, mkeys.EMBEDDING]))
+    policy = torch.rand(4, 3, 5)  # the actor loss's own-action pass is mapped the same way
+    own = td.clone().set((G, mkeys.POLICY_ACTION), policy)
+    plain_own = GNEmbedding(model, {G: 3})(own.clone())[G, mkeys.EMBEDDING]
+    normed_own = GNEmbedding(model, {G: 3}, normalize=norm)(own.clone())[G, mkeys.EMBEDDING]
+    assert torch.equal(normed_own, norm(plain_own))
+    with pytest.raises(ValueError, match="embedding.normalize: a map of size 4"):
+        GNEmbedding(model, {G: 3}, normalize=EmbeddingNorm("layernorm", 4))

@@ -71,6 +71,18 @@ def test_a_pretrained_recipe_runs_from_marl_gn_train_alone(recipe, tmp_path, mar
         assert torch.equal(state[f"embedding.model.{name}"], value), name
 
 
+def test_an_auxiliary_state_loss_is_refused_for_an_action_predictor_before_any_stage(tmp_path):
+    from marl_gn.config import RecipeError
+
+    aux = ["control.embedding.mode=finetune", "control.embedding.aux_weight=0.1"]
+    stage_recipes(load_recipe("gn_maddpg_pretrained_state", aux, command="train"), tmp_path)
+    cfg = load_recipe("gn_maddpg_pretrained_action", aux, command="train")
+    with pytest.raises(RecipeError, match="trains an action predictor") as info:
+        stage_recipes(cfg, tmp_path)
+    assert info.value.key == "control.embedding.aux_weight"
+    assert not any(tmp_path.iterdir())
+
+
 def test_resume_continues_in_the_stage_where_the_run_stopped(tmp_path, marl_gn):
     """Interrupted in the expert stage, then resumed: the expert continues from its checkpoint,
     the other stages run; a prediction stage that did not finish starts again."""
