@@ -129,6 +129,14 @@ def check_control(cfg: RecipeConfig) -> None:
                 "must be 'none' with control.action: gumbel_softmax (its sample explores)",
             )
         )
+    if c.action == "gumbel_softmax" and c.td3.target_noise > 0:
+        problems.append(
+            (
+                "control.td3.target_noise",
+                "must be 0 with control.action: gumbel_softmax (its target actions are samples "
+                "already, and Gaussian noise would take them off the simplex)",
+            )
+        )
     if c.replay.size < c.batch_size:
         problems.append(("control.replay.size", f"must be at least batch_size = {c.batch_size}"))
     if c.policy_obs == "local" and e.task not in LOCAL_OBS_TASKS:

@@ -164,6 +164,31 @@ class CheckpointConfig:
 
 
 @dataclass
+class TD3Config:
+    """TD3's three changes to the DDPG update (Fujimoto et al. 2018), each its own switch and off
+    by default; all three on the ``maddpg`` view make MATD3 (Ackermann et al. 2019). Actions are
+    in the units of the environment's action box (mpe2: [0, 1]^5, half the width of TD3's
+    [-1, 1])."""
+
+    twin_critics: bool = False
+    """Clipped double Q: a second Q network per agent, regressed on the same target
+    ``r_i + gamma * min(Q1_i', Q2_i')`` (the minimum per agent, of the two target critics at the
+    target actions of t + 1); the actor loss reads Q1. Both heads read the same critic input
+    (for ``gn_maddpg`` the same E_i: one GN embedding, trained by both critics' losses)."""
+    target_noise: float = setting(0.0, ge=0)
+    """Target policy smoothing: the standard deviation of the Gaussian noise added to the target
+    actions at t + 1, clipped to +-``target_noise_clip``, the action then clamped to the action
+    box; 0 turns it off. TD3's 0.2 on [-1, 1] is 0.1 on mpe2's [0, 1]. Not with
+    ``action: gumbel_softmax``, whose target actions are samples already."""
+    target_noise_clip: float = setting(0.25, gt=0)
+    """Bound of the target-smoothing noise (TD3's 0.5 on [-1, 1])."""
+    policy_delay: int = setting(1, ge=1)
+    """Delayed policy updates: the actors learn, and every target network moves by ``tau``, on
+    every ``policy_delay``-th update (the 2nd, 4th... for 2); the critics on every update. 1:
+    every update (DDPG). Counted in the learner's state, so a resumed run keeps the phase."""
+
+
+@dataclass
 class ControlConfig:
     """Multi-agent DDPG with one of three critic views (``marl-gn train``)."""
 
@@ -231,6 +256,8 @@ class ControlConfig:
     saturate into equal opposite pushes, a policy that stands still."""
     max_grad_norm: float = setting(0.5, gt=0)
     """Gradient norm clip of actor and critic, separately."""
+    td3: TD3Config = field(default_factory=TD3Config)
+    """TD3 / MATD3: twin critics, target policy smoothing, delayed policy updates (all off)."""
     compile: bool = False
     """``torch.compile`` every group's loss (TorchRL's ``DDPGLoss``: actor, critic, GN embedding,
     TD target; inductor, default mode), the same losses as eager to float tolerance. ``ddpg``

@@ -4,7 +4,8 @@
 :class:`MultiAgentDDPG`: for every group an actor, a critic (view ``ddpg``, ``maddpg`` or
 ``gn_maddpg``), a TorchRL ``DDPGLoss`` with target actor and critic, a ``SoftUpdate`` and an
 exploration module, plus the shared GN embedding for ``gn_maddpg``. Nothing else differs between
-the three algorithms.
+the three algorithms. ``control.td3`` adds a twin critic head and target smoothing to the losses
+(:mod:`marl_gn.control.td3`) and delays the actor updates (:meth:`MultiAgentDDPG.actor_update_due`).
 
 Example:
     >>> from marl_gn.config import load_recipe
@@ -22,19 +23,22 @@ from contextlib import AbstractContextManager, nullcontext
 
 import torch
 from tensordict import TensorDictBase
-from tensordict.nn import TensorDictModule, TensorDictSequential
+from tensordict.nn import TensorDictModule, TensorDictModuleBase, TensorDictSequential
 from torch import Tensor, nn
 from torchrl.objectives import DDPGLoss, SoftUpdate, ValueEstimators
 
 from marl_gn import keys
 from marl_gn.config import RecipeConfig, RecipeError
 from marl_gn.control.losses import OwnActionDDPGLoss
+from marl_gn.control.td3 import OwnActionTD3Loss, TargetSmoothing, TD3DDPGLoss
 from marl_gn.modules import (
     GNEmbedding,
     LocalObservation,
+    agent_bounds,
     build_gn_model,
     make_actor,
     make_critic,
+    make_critic_head,
     make_exploration,
 )
 from marl_gn.modules import keys as mkeys
@@ -82,6 +86,9 @@ class MultiAgentDDPG(nn.Module):
         explorations (dict[str, nn.Module]): Per group, the exploration noise.
         embedding (GNEmbedding | None): The GN embedding of ``gn_maddpg``.
         tau (float): Soft-update rate of the targets.
+        policy_delay (int, default 1): TD3's delayed policy updates: the actors and the targets
+            move on every ``policy_delay``-th update. Above 1 the updates are counted in the
+            buffer ``update_count`` (in the ``state_dict``, so a resumed run keeps the phase).
 
     Attributes:
         policy (TensorDictSequential): Deterministic policy of every group (embedding first).
@@ -96,8 +103,14 @@ class MultiAgentDDPG(nn.Module):
         explorations: dict[str, nn.Module],
         embedding: GNEmbedding | None,
         tau: float,
+        policy_delay: int = 1,
     ) -> None:
         super().__init__()
+        if policy_delay < 1:
+            raise ValueError(f"td3.policy_delay: must be at least 1, got {policy_delay}")
+        self.policy_delay = policy_delay
+        if policy_delay > 1:  # only then: the state_dict of a DDPG learner stays as it was
+            self.register_buffer("update_count", torch.zeros((), dtype=torch.long))
         self.groups = dict(groups)
         self.actors = nn.ModuleDict(actors)
         self.losses = nn.ModuleDict(losses)
@@ -145,6 +158,18 @@ class MultiAgentDDPG(nn.Module):
         """Every group's loss as the update calls it: compiled after :meth:`compile_losses`."""
         return dict(self.losses) if self._compiled is None else dict(self._compiled)
 
+    def actor_update_due(self) -> bool:
+        """Whether the next update trains the actors and moves the targets: every update, or
+        with TD3's ``policy_delay`` d the d-th, 2d-th... (counting from 1)."""
+        if self.policy_delay == 1:
+            return True
+        return (int(self.update_count) + 1) % self.policy_delay == 0
+
+    def count_update(self) -> None:
+        """Count one update made (for :meth:`actor_update_due`)."""
+        if self.policy_delay > 1:
+            self.update_count += 1
+
     def embedding_parameters(self) -> list[nn.Parameter]:
         """Trainable parameters of the GN embedding (empty without one, or when frozen)."""
         if self.embedding is None:
@@ -156,9 +181,14 @@ class MultiAgentDDPG(nn.Module):
         return [p for p in self.actors[group].parameters() if p.requires_grad]
 
     def critic_parameters(self, group: str) -> list[nn.Parameter]:
-        """Trainable critic parameters of ``group`` (the GN embedding excluded)."""
+        """Trainable critic parameters of ``group`` (the GN embedding excluded; TD3's twin
+        critic included)."""
         shared = {id(p) for p in self.embedding_parameters()}
-        params = self.losses[group].value_network_params.values(True, True)
+        loss = self.losses[group]
+        if isinstance(loss, TD3DDPGLoss):
+            params = loss.critic_params()
+        else:
+            params = loss.value_network_params.values(True, True)
         return [p for p in params if p.requires_grad and id(p) not in shared]
 
     def actor_param(self, group: str, batch: TensorDictBase) -> Tensor:
@@ -170,11 +200,16 @@ class MultiAgentDDPG(nn.Module):
         """Target actions of every group at ``t + 1``, for critics that see other groups.
 
         With one group the value estimator's target actor writes them; with several, a MADDPG
-        critic of group ``g`` also needs the target actions of the other groups.
+        critic of group ``g`` also needs the target actions of the other groups. With TD3's
+        target smoothing they are smoothed here once per update; each group's loss then draws
+        the noise of its own group's target action anew.
         """
         nxt = batch.get(keys.NEXT)
         with torch.no_grad():
             for loss in self.losses.values():
+                if isinstance(loss, TD3DDPGLoss):
+                    loss.target_actions(nxt)
+                    continue
                 with loss.target_actor_network_params.to_module(loss.actor_network):
                     loss.actor_network(nxt)
 
@@ -280,26 +315,9 @@ def build_algorithm(recipe: RecipeConfig, env) -> MultiAgentDDPG:
             embedding=embedding,
             **net,
         )
-        # reduction="none": the loop reduces, with importance weights under prioritized replay
-        own = {"group": g} if cfg.actor_update == "own" else {}
-        loss = (OwnActionDDPGLoss if own else DDPGLoss)(
-            actor_net,
-            critic,
-            delay_actor=True,
-            delay_value=True,
-            reduction="none",
-            use_prioritized_weights=False,
-            **own,
-        )
-        loss.set_keys(
-            state_action_value=keys.group_key(g, mkeys.STATE_ACTION_VALUE),
-            reward=keys.group_key(g, keys.REWARD),
-            done=keys.group_key(g, keys.DONE),
-            terminated=keys.group_key(g, keys.TERMINATED),
-            priority=keys.group_key(g, mkeys.TD_ERROR),
-        )
-        loss.make_value_estimator(ValueEstimators.TD0, gamma=cfg.gamma)
-        losses[g] = loss
+        td3 = _td3_parts(cfg, g, dims, leaf, embedding.hidden_size if gn else 0, net)
+        own = cfg.actor_update == "own"
+        losses[g] = make_group_loss(actor_net, critic, g, gamma=cfg.gamma, own=own, **td3)
         x = cfg.exploration
         noise[g] = make_exploration(
             x.kind,
@@ -309,7 +327,86 @@ def build_algorithm(recipe: RecipeConfig, env) -> MultiAgentDDPG:
             sigma_end=x.sigma_end,
             annealing_frames=max(1, x.annealing_frames // cfg.frames_per_batch),
         )
-    algo = MultiAgentDDPG(groups, actors, losses, noise, embedding, cfg.tau)
+    algo = MultiAgentDDPG(
+        groups, actors, losses, noise, embedding, cfg.tau, policy_delay=cfg.td3.policy_delay
+    )
     if cfg.compile:
         algo.compile_losses()
     return algo
+
+
+def make_group_loss(
+    actor_network: TensorDictModuleBase,
+    value_network: TensorDictModuleBase,
+    group: str,
+    *,
+    gamma: float,
+    own: bool,
+    twin: TensorDictModule | None = None,
+    smoothing: TargetSmoothing | None = None,
+) -> DDPGLoss:
+    """The loss of one group: TorchRL's ``DDPGLoss`` (``own``: :class:`OwnActionDDPGLoss`), or
+    with a twin critic or target smoothing (``control.td3``) their TD3 subclasses; the group's
+    keys set, a TD(0) estimator, targets of actor and critic, no reduction.
+
+    Args:
+        actor_network (TensorDictModuleBase): The actor (and the GN embedding it reads).
+        value_network (TensorDictModuleBase): The critic ``Q_1``.
+        group (str): The group.
+        gamma (float): Discount.
+        own (bool): openai/maddpg's actor update (``control.actor_update: own``).
+        twin (TensorDictModule | None): TD3's second Q head.
+        smoothing (TargetSmoothing | None): TD3's target policy smoothing.
+
+    Returns:
+        DDPGLoss: The loss (``reduction="none"``: the update reduces, with importance weights
+        under prioritized replay).
+    """
+    td3 = {k: v for k, v in (("twin", twin), ("smoothing", smoothing)) if v is not None}
+    if td3:
+        cls = OwnActionTD3Loss if own else TD3DDPGLoss
+    else:
+        cls = OwnActionDDPGLoss if own else DDPGLoss
+    loss = cls(
+        actor_network,
+        value_network,
+        delay_actor=True,
+        delay_value=True,
+        reduction="none",
+        use_prioritized_weights=False,
+        **({"group": group} if own else {}),
+        **td3,
+    )
+    loss.set_keys(
+        state_action_value=keys.group_key(group, mkeys.STATE_ACTION_VALUE),
+        reward=keys.group_key(group, keys.REWARD),
+        done=keys.group_key(group, keys.DONE),
+        terminated=keys.group_key(group, keys.TERMINATED),
+        priority=keys.group_key(group, mkeys.TD_ERROR),
+    )
+    loss.make_value_estimator(ValueEstimators.TD0, gamma=gamma)
+    return loss
+
+
+def _td3_parts(cfg, group: str, dims, action_leaf, embedding_dim: int, net: dict) -> dict:
+    """The twin critic head and the target smoothing of ``control.td3`` for one group, as the
+    keyword arguments of :class:`~marl_gn.control.td3.TD3DDPGLoss`; empty when both are off."""
+    t, parts = cfg.td3, {}
+    if t.twin_critics:  # a second head on the first critic's input: one view, one E
+        parts["twin"] = make_critic_head(
+            cfg.algorithm,
+            group,
+            dims=dims,
+            share_params=cfg.share_params,
+            embedding_dim=embedding_dim,
+            out_leaf=mkeys.TWIN_STATE_ACTION_VALUE,
+            **net,
+        )
+    if t.target_noise > 0:
+        parts["smoothing"] = TargetSmoothing(
+            keys.group_key(group, keys.ACTION),
+            *agent_bounds(action_leaf),
+            sigma=t.target_noise,
+            clip=t.target_noise_clip,
+        )
+    return parts

@@ -115,23 +115,27 @@ def _critic_inputs(cfg: RecipeConfig, env: TransformedEnv) -> tuple[dict, int]:
 def network_bytes(cfg: RecipeConfig, env: TransformedEnv) -> int:
     """About the bytes of every actor and critic, counting each weight 5 times (online, target,
     gradient, Adam's two moments): what grows with N in MADDPG, whose critics read every agent's
-    observation and action. The GN module (a few thousand weights) is left out."""
+    observation and action; TD3's twin critic (``control.td3.twin_critics``) twice. The GN module
+    (a few thousand weights) is left out."""
     c, (cells, depth) = cfg.control, (cfg.control.network.num_cells, cfg.control.network.depth)
     inputs, hidden = _critic_inputs(cfg, env)
+    critics = 2 if c.td3.twin_critics else 1
 
     def mlp(inputs: int, outputs: int) -> int:
         return inputs * cells + (depth - 1) * cells * cells + cells * outputs
 
     weights = 0
     for n, obs, act, critic_in in inputs.values():
-        weights += (1 if c.share_params else n) * (mlp(critic_in, 1) + mlp(obs + hidden, act))
+        heads = critics * mlp(critic_in, 1) + mlp(obs + hidden, act)
+        weights += (1 if c.share_params else n) * heads
     return 5 * 4 * weights
 
 
 def update_bytes(cfg: RecipeConfig, env: TransformedEnv) -> int:
     """About the bytes of one update's critic inputs: ``control.batch_size`` rows of every
     agent's critic input for the sampled states, their next states and the actor loss (3 copies,
-    float32). MADDPG's grows with N^2 per row: at N = 100 on simple_spread, 25 GiB per copy."""
+    float32; TD3's twin critic reads the same ones). MADDPG's grows with N^2 per row: at
+    N = 100 on simple_spread, 25 GiB per copy."""
     inputs, _ = _critic_inputs(cfg, env)
     rows = sum(n * critic_in for n, _, _, critic_in in inputs.values())
     return 3 * 4 * cfg.control.batch_size * rows

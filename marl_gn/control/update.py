@@ -2,7 +2,9 @@
 
 :func:`update_step` is the update of the DDPG family (``loss_actor + loss_value`` of every group's
 TorchRL ``DDPGLoss``, separate Adam optimizers, gradient clipping, soft target update), with the
-optional actor regularization and auxiliary GN state-prediction loss.
+optional actor regularization and auxiliary GN state-prediction loss. With TD3's delayed policy
+updates (``control.td3.policy_delay`` d) an update that is not the d-th computes the critics'
+loss alone and steps the critic optimizer only: no actor loss, no actor step, no soft update.
 """
 
 from __future__ import annotations
@@ -31,7 +33,9 @@ def update_step(
     actor_reg: float = 0.0,
     cross_group_targets: bool = False,
 ) -> tuple[dict[str, float], torch.Tensor]:
-    """One gradient update of every group's actor and critic on ``batch``, then the soft update.
+    """One gradient update of every group's actor and critic on ``batch``, then the soft update
+    (the critics alone on the updates that TD3's ``policy_delay`` skips,
+    :meth:`~marl_gn.control.algorithm.MultiAgentDDPG.actor_update_due`).
 
     Args:
         algo (MultiAgentDDPG): The learner.
@@ -46,7 +50,8 @@ def update_step(
 
     Returns:
         (dict[str, float], Tensor): The metrics ``train/loss_actor``, ``train/loss_value``
-        (summed over groups), ``train/loss_aux`` when used and ``train/td_error``; and the squared
+        (summed over groups; ``train/loss_actor`` and ``train/actor_reg`` only on updates that
+        train the actors), ``train/loss_aux`` when used and ``train/td_error``; and the squared
         TD error of every transition ``[batch_size]`` (mean over agents and groups), the priority
         of prioritized replay.
 
@@ -60,13 +65,19 @@ def update_step(
     def reduce(x: torch.Tensor) -> torch.Tensor:  # [batch, N] -> scalar
         return x.mean() if weight is None else (x * weight.unsqueeze(-1)).mean()
 
+    actors = algo.actor_update_due()
     with algo.shared_passes():  # the GN embedding runs once per distinct input and parameters
-        outs = {g: loss(batch) for g, loss in algo.loss_fns().items()}
-        loss_actor = sum(reduce(out["loss_actor"]) for out in outs.values())
+        if actors:
+            outs = {g: loss(batch) for g, loss in algo.loss_fns().items()}
+        else:  # TD3's delayed policy update: the critics' loss alone
+            outs = {g: _value_loss(loss, batch) for g, loss in algo.losses.items()}
         loss_value = sum(reduce(out["loss_value"]) for out in outs.values())
-        metrics = {"train/loss_actor": loss_actor, "train/loss_value": loss_value}
-        total = loss_actor + loss_value
-        if actor_reg > 0:
+        metrics, total = {"train/loss_value": loss_value}, loss_value
+        if actors:
+            loss_actor = sum(reduce(out["loss_actor"]) for out in outs.values())
+            metrics = {"train/loss_actor": loss_actor, **metrics}
+            total = loss_actor + loss_value
+        if actor_reg > 0 and actors:
             params = [_actor_param(algo, g, out, batch).square().mean() for g, out in outs.items()]
             metrics["train/actor_reg"] = sum(params)
             total = total + actor_reg * metrics["train/actor_reg"]
@@ -83,15 +94,26 @@ def update_step(
     for opt in optimizers.values():
         opt.zero_grad(set_to_none=True)
     total.backward()
-    for opt in optimizers.values():
+    for name, opt in optimizers.items():
+        if name == "actor" and not actors:
+            continue
         for group in opt.param_groups:
             torch.nn.utils.clip_grad_norm_(group["params"], max_grad_norm, foreach=True)
         opt.step()
-    algo.soft_update()
+    if actors:
+        algo.soft_update()
+    algo.count_update()
     td_error = torch.stack([out["td_error"].mean(-1) for out in outs.values()]).mean(0)
     metrics = {k: v.item() for k, v in metrics.items()}
     metrics["train/td_error"] = td_error.mean().item()
     return metrics, td_error
+
+
+def _value_loss(loss, batch: TensorDictBase) -> dict[str, torch.Tensor]:
+    """``loss_value`` and its metadata (``td_error``) of one group's loss, without its actor
+    loss (eager even when the losses are compiled: the delayed updates' critic step)."""
+    loss_value, metadata = loss.loss_value(batch)
+    return {"loss_value": loss_value, **metadata}
 
 
 def _actor_param(algo: MultiAgentDDPG, group: str, out, batch: TensorDictBase) -> torch.Tensor:

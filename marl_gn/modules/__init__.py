@@ -11,7 +11,8 @@
 * :class:`LocalObservation`: a fixed-size local observation (own state, nearest landmarks and
   teammates), so that a shared policy runs at any number of agents.
 * :func:`make_critic`: per-agent Q networks with the three views ``ddpg``, ``maddpg``,
-  ``gn_maddpg`` (:class:`CriticView`).
+  ``gn_maddpg`` (:class:`CriticView`); :func:`make_critic_head`: one more Q head on the same
+  input (TD3's twin critic).
 
 See ``docs/control.md``.
 """
@@ -24,7 +25,13 @@ from marl_gn.modules.actor import (
     agent_mlp,
     make_actor,
 )
-from marl_gn.modules.critic import CRITIC_VIEWS, CriticView, critic_input_size, make_critic
+from marl_gn.modules.critic import (
+    CRITIC_VIEWS,
+    CriticView,
+    critic_input_size,
+    make_critic,
+    make_critic_head,
+)
 from marl_gn.modules.embedding import EMBEDDING_MODES, GNEmbedding, build_gn_model, gn_hidden_primer
 from marl_gn.modules.exploration import EXPLORATION_KINDS, make_exploration
 from marl_gn.modules.local_obs import LocalObservation, local_observation, local_observation_size
@@ -48,5 +55,6 @@ __all__ = [
     "local_observation_size",
     "make_actor",
     "make_critic",
+    "make_critic_head",
     "make_exploration",
 ]

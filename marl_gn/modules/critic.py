@@ -193,6 +193,49 @@ def make_critic(
             raise ValueError("algorithm: the gn_maddpg critic needs a GNEmbedding")
         steps.append(embedding)
         embedding_dim = embedding.hidden_size
+    head = make_critic_head(
+        view,
+        group,
+        dims=dims,
+        share_params=share_params,
+        embedding_dim=embedding_dim,
+        num_cells=num_cells,
+        depth=depth,
+    )
+    return TensorDictSequential(*steps, view_module, head)
+
+
+def make_critic_head(
+    view: str,
+    group: str,
+    *,
+    dims: Mapping[str, tuple[int, int, int]],
+    share_params: bool,
+    embedding_dim: int = 0,
+    num_cells: int = 64,
+    depth: int = 2,
+    out_leaf: str = mkeys.STATE_ACTION_VALUE,
+) -> TensorDictModule:
+    """The per-agent MLP of a critic, from ``(group, "critic_input")`` to a Q value.
+
+    :func:`make_critic` ends with one; TD3's twin critic (``control.td3.twin_critics``) is a
+    second one, ``out_leaf="twin_state_action_value"``, on the same input (the view, and for
+    ``gn_maddpg`` the GN embedding, computed once for both).
+
+    Args:
+        view (str): The critic view (it sets the input size).
+        group (str): The group.
+        dims (Mapping[str, tuple[int, int, int]]): ``(n_agents, obs_dim, act_dim)`` per group.
+        share_params (bool): One Q network for every agent of the group.
+        embedding_dim (int, default 0): ``H`` of the GN embedding (``gn_maddpg``).
+        num_cells (int, default 64): Hidden width.
+        depth (int, default 2): Hidden layers.
+        out_leaf (str, default "state_action_value"): The leaf written under ``group``.
+
+    Returns:
+        TensorDictModule: Reads ``(group, "critic_input")`` ``[*B, N, D]``, writes
+        ``(group, out_leaf)`` ``[*B, N, 1]``.
+    """
     head = agent_mlp(
         critic_input_size(view, group, dims, embedding_dim),
         1,
@@ -201,12 +244,8 @@ def make_critic(
         num_cells=num_cells,
         depth=depth,
     )
-    steps += [
-        view_module,
-        TensorDictModule(
-            head,
-            in_keys=view_module.out_keys,
-            out_keys=[keys.group_key(group, mkeys.STATE_ACTION_VALUE)],
-        ),
-    ]
-    return TensorDictSequential(*steps)
+    return TensorDictModule(
+        head,
+        in_keys=[keys.group_key(group, mkeys.CRITIC_INPUT)],
+        out_keys=[keys.group_key(group, out_leaf)],
+    )

@@ -12,6 +12,8 @@ Every entry is a per-agent leaf under its group, ``(group, LEAF)``; build the ke
                                                         replayed actions (actor_update: own)
     (group, "critic_input")        float32 [*B, N, D]   what agent i's critic sees (the view)
     (group, "state_action_value")  float32 [*B, N, 1]   Q_i
+    (group, "twin_state_action_value")
+                                   float32 [*B, N, 1]   Q2_i, the twin critic (control.td3)
     (group, "td_error")            float32 [*B, N]      squared TD error of Q_i
 
 Example:
@@ -29,4 +31,5 @@ POLICY_ACTION = "policy_action"
 ACTOR_INPUT = "actor_input"
 CRITIC_INPUT = "critic_input"
 STATE_ACTION_VALUE = "state_action_value"
+TWIN_STATE_ACTION_VALUE = "twin_state_action_value"
 TD_ERROR = "td_error"

@@ -12,6 +12,7 @@ CONTROL_RECIPES = [
     "quickstart",
     "ddpg_spread",
     "maddpg_spread",
+    "matd3_spread",
     "gn_maddpg_spread",
     "maddpg_speaker_listener",
     "maddpg_tag",
