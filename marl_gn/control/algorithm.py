@@ -30,15 +30,13 @@ from torchrl.objectives import DDPGLoss, SoftUpdate, ValueEstimators
 from marl_gn import keys
 from marl_gn.config import RecipeConfig, RecipeError
 from marl_gn.control.losses import OwnActionDDPGLoss
-from marl_gn.control.td3 import OwnActionTD3Loss, TargetSmoothing, TD3DDPGLoss
+from marl_gn.control.td3 import OwnActionTD3Loss, TargetSmoothing, TD3DDPGLoss, td3_parts
 from marl_gn.modules import (
     GNEmbedding,
     LocalObservation,
-    agent_bounds,
     build_gn_model,
     make_actor,
     make_critic,
-    make_critic_head,
     make_exploration,
 )
 from marl_gn.modules import keys as mkeys
@@ -315,7 +313,7 @@ def build_algorithm(recipe: RecipeConfig, env) -> MultiAgentDDPG:
             embedding=embedding,
             **net,
         )
-        td3 = _td3_parts(cfg, g, dims, leaf, embedding.hidden_size if gn else 0, net)
+        td3 = td3_parts(cfg, g, dims, leaf, embedding.hidden_size if gn else 0, net)
         own = cfg.actor_update == "own"
         losses[g] = make_group_loss(actor_net, critic, g, gamma=cfg.gamma, own=own, **td3)
         x = cfg.exploration
@@ -386,27 +384,3 @@ def make_group_loss(
     )
     loss.make_value_estimator(ValueEstimators.TD0, gamma=gamma)
     return loss
-
-
-def _td3_parts(cfg, group: str, dims, action_leaf, embedding_dim: int, net: dict) -> dict:
-    """The twin critic head and the target smoothing of ``control.td3`` for one group, as the
-    keyword arguments of :class:`~marl_gn.control.td3.TD3DDPGLoss`; empty when both are off."""
-    t, parts = cfg.td3, {}
-    if t.twin_critics:  # a second head on the first critic's input: one view, one E
-        parts["twin"] = make_critic_head(
-            cfg.algorithm,
-            group,
-            dims=dims,
-            share_params=cfg.share_params,
-            embedding_dim=embedding_dim,
-            out_leaf=mkeys.TWIN_STATE_ACTION_VALUE,
-            **net,
-        )
-    if t.target_noise > 0:
-        parts["smoothing"] = TargetSmoothing(
-            keys.group_key(group, keys.ACTION),
-            *agent_bounds(action_leaf),
-            sigma=t.target_noise,
-            clip=t.target_noise_clip,
-        )
-    return parts

@@ -31,6 +31,8 @@ optimizer (trained by both critics' losses).
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+
 import torch
 from tensordict import TensorDictBase, TensorDictParams
 from tensordict.nn import TensorDictModule, TensorDictModuleBase
@@ -39,7 +41,11 @@ from torchrl.envs.utils import step_mdp
 from torchrl.objectives import DDPGLoss
 from torchrl.objectives.utils import distance_loss
 
+from marl_gn import keys
+from marl_gn.config.control import ControlConfig
 from marl_gn.control.losses import OwnActionDDPGLoss
+from marl_gn.modules import agent_bounds, make_critic_head
+from marl_gn.modules import keys as mkeys
 
 
 class TargetSmoothing(TensorDictModuleBase):
@@ -207,3 +213,46 @@ class OwnActionTD3Loss(TD3DDPGLoss, OwnActionDDPGLoss):
     Args:
         *args, **kwargs: As :class:`TD3DDPGLoss`, plus ``group`` (keyword-only).
     """
+
+
+def td3_parts(
+    cfg: ControlConfig,
+    group: str,
+    dims: Mapping[str, tuple[int, int, int]],
+    action_leaf,
+    embedding_dim: int,
+    net: Mapping[str, int],
+) -> dict[str, TensorDictModuleBase]:
+    """The twin critic head and the target smoothing of ``cfg.td3`` for one group.
+
+    Args:
+        cfg (ControlConfig): The recipe's ``control`` section.
+        group (str): The group.
+        dims (Mapping[str, tuple[int, int, int]]): ``(n_agents, obs_dim, act_dim)`` per group.
+        action_leaf (Bounded): The group's action spec (its box bounds the smoothed actions).
+        embedding_dim (int): ``H`` of the GN embedding (``gn_maddpg``), else 0.
+        net (Mapping[str, int]): ``num_cells`` and ``depth`` of the critics.
+
+    Returns:
+        dict: ``twin`` and ``smoothing`` where on, the keyword arguments of
+        :class:`TD3DDPGLoss`; empty when both are off.
+    """
+    t, parts = cfg.td3, {}
+    if t.twin_critics:  # a second head on the first critic's input: one view, one E
+        parts["twin"] = make_critic_head(
+            cfg.algorithm,
+            group,
+            dims=dims,
+            share_params=cfg.share_params,
+            embedding_dim=embedding_dim,
+            out_leaf=mkeys.TWIN_STATE_ACTION_VALUE,
+            **net,
+        )
+    if t.target_noise > 0:
+        parts["smoothing"] = TargetSmoothing(
+            keys.group_key(group, keys.ACTION),
+            *agent_bounds(action_leaf),
+            sigma=t.target_noise,
+            clip=t.target_noise_clip,
+        )
+    return parts

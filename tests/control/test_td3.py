@@ -89,7 +89,7 @@ def test_the_td3_loss_with_neither_change_is_the_ddpg_loss_to_the_bit(built, alg
     a = _loss(plain, net.actor_network, net.value_network, gamma, **kwargs)(batch.clone())
     b = _loss(mine, net.actor_network, net.value_network, gamma, **kwargs)(batch.clone())
     assert set(a.keys()) <= set(b.keys())
-    for k in a:
+    for k in a.keys():  # noqa: SIM118 (iterating a TensorDict runs over its batch)
         assert torch.equal(a[k], b[k]), k
 
 
