@@ -1,4 +1,4 @@
-"""The learning-quality study of docs/results.md (issue 22): cells of recipe overrides, seeds, tables.
+"""The learning-quality study of docs/results.md (issue 22): cells of overrides, seeds, tables.
 
 A *study* is a recipe, a schedule and a set of *cells*, each a list of ``key=value`` overrides (one
 technique on or off, an algorithm, a number of agents). ``run`` trains every (cell, seed) as one
