@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import logging
 import math
-import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -51,6 +50,7 @@ from marl_gn.control.checkpoint import (
     set_rng_state,
 )
 from marl_gn.control.evaluation import Evaluator
+from marl_gn.control.progress import progress_bar, show_batch
 from marl_gn.control.recording import EpisodeRecorder
 from marl_gn.control.update import NonFiniteLossError, update_step
 from marl_gn.modules.embedding import gn_hidden_primer
@@ -225,7 +225,7 @@ def train(
     run.reseed()
     logger = _logger(run, resume)
     result = TrainResult(run.run_dir, run.counters["frames"], run.counters["updates"])
-    bar = _progress(progress, cfg.control.total_frames, run.counters["frames"])
+    bar = progress_bar(progress, cfg.control.total_frames, run.counters["frames"])
     started = time.perf_counter() - run.counters["elapsed_s"]
     with logger, StopOnSignal() as stop:
         for batch in collector if remaining > 0 else ():  # loop
@@ -239,7 +239,7 @@ def train(
             if _crossed(run, batch, cfg.control.checkpoint.every_frames) or done or stop.requested:
                 with stop.protect():  # a second Ctrl-C waits for the file to be whole
                     run.save(time.perf_counter() - started)
-            _show(bar, batch, metrics)
+            show_batch(bar, batch.numel(), metrics)
             if done or stop.requested:
                 result.interrupted = stop.requested and not done
                 break
@@ -372,26 +372,4 @@ def _finish(run: Training, logger: MetricLogger, result: TrainResult, elapsed_s:
             "train/updates": run.counters["updates"],
             "time/elapsed_s": elapsed_s,
         }
-    )
-
-
-def _show(bar, batch: TensorDictBase, metrics: dict[str, float]) -> None:
-    bar.update(batch.numel())
-    bar.set_postfix(
-        fps=f"{metrics['time/fps']:.0f}",
-        ret=f"{metrics['train/episode_return']:.2f}",
-        refresh=False,
-    )
-
-
-def _progress(enabled: bool, total: int, initial: int):
-    from tqdm import tqdm
-
-    return tqdm(
-        total=total,
-        initial=initial,
-        unit="frame",
-        disable=not enabled,
-        file=sys.stderr,
-        dynamic_ncols=True,
     )
