@@ -3,7 +3,7 @@
 * :func:`make_actor`: deterministic per-agent actors (:class:`TanhBounds`: TorchRL's ``TanhDelta``
   sample onto the action bounds).
 * :class:`MultiAgentStackedMLP`: TorchRL's ``MultiAgentMLP`` with per-agent weights run as batched
-  matrix products.
+  matrix products; :class:`WithAgentId` appends each agent's one-hot index to its input.
 * :func:`make_exploration`: annealed additive Gaussian or Ornstein-Uhlenbeck noise.
 * :class:`GNEmbedding`: the recurrent GN module over all agents, writing the embedding ``E``;
   :func:`gn_hidden_primer` carries its hidden graph across steps; :func:`build_gn_model` makes or
@@ -20,6 +20,7 @@ from marl_gn.modules.actor import (
     Concat,
     MultiAgentStackedMLP,
     TanhBounds,
+    WithAgentId,
     agent_bounds,
     agent_mlp,
     make_actor,
@@ -39,6 +40,7 @@ __all__ = [
     "LocalObservation",
     "MultiAgentStackedMLP",
     "TanhBounds",
+    "WithAgentId",
     "agent_bounds",
     "agent_mlp",
     "build_gn_model",

@@ -166,6 +166,8 @@ def make_critic(
     embedding: GNEmbedding | None = None,
     num_cells: int = 64,
     depth: int = 2,
+    layer_norm: bool = False,
+    agent_id: bool = False,
 ) -> TensorDictSequential:
     """Q network of every agent of ``group`` under one view.
 
@@ -178,6 +180,9 @@ def make_critic(
         embedding (GNEmbedding | None): The GN embedding, required for ``gn_maddpg``.
         num_cells (int, default 64): Hidden width.
         depth (int, default 2): Hidden layers.
+        layer_norm (bool, default False): ``LayerNorm`` in the MLP head (:func:`agent_mlp`).
+        agent_id (bool, default False): The agent's one-hot index appended to the critic input
+            (with ``share_params``).
 
     Returns:
         TensorDictSequential: Writes ``(group, "state_action_value")`` ``[*B, N, 1]``.
@@ -200,6 +205,8 @@ def make_critic(
         share_params=share_params,
         num_cells=num_cells,
         depth=depth,
+        layer_norm=layer_norm,
+        agent_id=agent_id,
     )
     steps += [
         view_module,

@@ -193,7 +193,7 @@ def test_stacked_multi_agent_mlp_is_torchrl_vmap_bit_for_bit(lead):
         ({"share_params": True}, False),
         ({"centralized": True}, False),
         ({"activation_class": nn.PReLU}, False),  # a layer with parameters
-        ({"norm_class": nn.LayerNorm, "norm_kwargs": {"normalized_shape": 16}}, False),
+        ({"norm_class": nn.LayerNorm, "norm_kwargs": {"normalized_shape": 16}}, True),
         ({"dropout": 0.1}, False),
     ],
 )
@@ -211,3 +211,109 @@ def test_stacked_multi_agent_mlp_falls_back_where_it_cannot_stack(kwargs, stacke
     assert model._stacked is stacked
     x = torch.randn(5, 3, 7)
     assert torch.equal(model(x), reference(x))
+
+
+@pytest.mark.parametrize(
+    "norm_kwargs",
+    [
+        {"normalized_shape": 16},
+        {"normalized_shape": 16, "bias": False},
+        {"normalized_shape": 16, "elementwise_affine": False},
+    ],
+)
+def test_stacked_multi_agent_mlp_runs_layer_norm_as_vmap_does_bit_for_bit(norm_kwargs):
+    from torchrl.modules import MultiAgentMLP
+
+    from marl_gn.modules.actor import MultiAgentStackedMLP
+
+    base = dict(n_agent_inputs=7, n_agent_outputs=3, n_agents=3, num_cells=16, depth=2)
+    base.update(centralized=False, share_params=False, norm_class=nn.LayerNorm)
+    torch.manual_seed(0)
+    reference = MultiAgentMLP(**base, norm_kwargs=norm_kwargs)
+    model = MultiAgentStackedMLP(**base, norm_kwargs=norm_kwargs)
+    with torch.no_grad():  # per-agent scales and shifts unlike LayerNorm's initial ones
+        for p in reference.parameters():
+            p.add_(0.3 * torch.randn_like(p))
+    model.load_state_dict(reference.state_dict())
+    assert model._stacked
+    x = torch.randn(2, 5, 3, 7)
+    outs = [m(x) for m in (reference, model)]
+    assert torch.equal(outs[0], outs[1])
+    grads = [
+        torch.autograd.grad(y.square().sum(), list(m.parameters()))
+        for m, y in zip((reference, model), outs, strict=True)
+    ]
+    assert all(torch.equal(a, b) for a, b in zip(*grads, strict=True))
+
+
+@pytest.mark.parametrize("share_params", [True, False])
+def test_layer_norm_follows_every_hidden_linear_before_its_activation(share_params):
+    from marl_gn.modules import agent_mlp
+
+    def layers(net):
+        return [type(m).__name__ for m in (net if share_params else net._empty_net)]
+
+    kwargs = dict(n_agents=3, share_params=share_params, num_cells=5)
+    assert layers(agent_mlp(4, 2, **kwargs, layer_norm=True)) == [
+        *("Linear", "LayerNorm", "ReLU") * 2,
+        "Linear",
+    ]
+    assert layers(agent_mlp(4, 2, **kwargs)) == [*("Linear", "ReLU") * 2, "Linear"]
+
+
+def test_layer_norm_by_hand():
+    from marl_gn.modules import agent_mlp
+
+    torch.manual_seed(0)
+    net = agent_mlp(4, 2, n_agents=3, share_params=True, num_cells=5, layer_norm=True)
+    p = dict(net.named_parameters())
+    with torch.no_grad():
+        for name in ("1.weight", "1.bias", "4.weight", "4.bias"):
+            p[name].add_(torch.randn(5))
+    x = torch.randn(6, 3, 4)
+    h = x
+    for i in (0, 3):  # Linear, then (h - mean) / sqrt(var + eps) * w + b, then ReLU
+        h = h @ p[f"{i}.weight"].T + p[f"{i}.bias"]
+        mean, var = h.mean(-1, keepdim=True), h.var(-1, unbiased=False, keepdim=True)
+        h = torch.relu(
+            (h - mean) / torch.sqrt(var + 1e-5) * p[f"{i + 1}.weight"] + p[f"{i + 1}.bias"]
+        )
+    assert torch.allclose(net(x), h @ p["6.weight"].T + p["6.bias"], atol=1e-6)
+
+
+def test_agent_id_appends_each_agent_s_one_hot_to_a_shared_network():
+    from marl_gn.modules import WithAgentId, agent_mlp
+
+    torch.manual_seed(0)
+    spec = _spec()
+    kwargs = dict(obs_dim=6, action_spec=spec[ACT], n_agents=3, share_params=True)
+    td = TensorDict({OBS: torch.randn(4, 1, 6).expand(4, 3, 6)}, [4])  # every agent sees the same
+    same = make_actor(G, **kwargs)(td.clone())[ACT]
+    assert torch.equal(same[:, 0], same[:, 1])
+    actor = make_actor(G, **kwargs, agent_id=True)
+    acts = actor(td.clone())[ACT]
+    assert not torch.allclose(acts[:, 0], acts[:, 1]) and not torch.allclose(acts[:, 1], acts[:, 2])
+    ids = actor.module[0].module  # WithAgentId around the shared MLP, first Linear reads 6 + 3
+    assert isinstance(ids, WithAgentId) and ids.net[0].in_features == 9
+    x = td[OBS]
+    by_hand = ids.net(torch.cat([x, torch.eye(3).expand(4, 3, 3)], -1))
+    assert torch.equal(ids(x), by_hand)
+    with pytest.raises(ValueError, match="agent_id: .* 3 agents"):
+        ids(torch.randn(4, 5, 6))  # a policy with ids runs at its own N only
+    with pytest.raises(ValueError, match="agent_id"):
+        agent_mlp(6, 5, n_agents=3, share_params=False, agent_id=True)
+
+
+def test_a_critic_with_agent_ids_reads_the_one_hot_after_its_view():
+    from marl_gn.modules import make_critic
+
+    torch.manual_seed(0)
+    dims = {G: (3, 6, 5)}
+    critic = make_critic("ddpg", G, dims=dims, share_params=True, agent_id=True, num_cells=8)
+    head = critic.module[-1].module
+    assert head.net[0].in_features == 6 + 5 + 3
+    td = TensorDict(
+        {OBS: torch.randn(2, 1, 6).expand(2, 3, 6), ACT: torch.rand(2, 1, 5).expand(2, 3, 5)}, [2]
+    )
+    q = critic(td)[G, mkeys.STATE_ACTION_VALUE]
+    assert q.shape == (2, 3, 1) and not torch.allclose(q[:, 0], q[:, 1])
