@@ -153,9 +153,35 @@ def check_control(cfg: RecipeConfig) -> None:
                 "gradient than the eager one (docs/control.md); use it with ddpg or maddpg",
             )
         )
+    problems += _training_technique_problems(cfg)
     if problems:
         key, message = problems[0]
         raise RecipeError(message, source="recipe", key=key)
+
+
+def _training_technique_problems(cfg: RecipeConfig) -> list[tuple[str, str]]:
+    """``(key, message)`` of agent ids and n-step returns that do not fit the other settings."""
+    c, problems = cfg.control, []
+    if c.agent_id and not c.share_params:
+        problems.append(
+            (
+                "control.agent_id",
+                "needs control.share_params: true (per-agent networks tell the agents apart "
+                "already)",
+            )
+        )
+    if c.n_step > 1 and c.gamma == 0:
+        problems.append(("control.n_step", "needs control.gamma > 0 (gamma 0 is TD(0))"))
+    if c.n_step > 1 and c.algorithm == "gn_maddpg" and c.embedding.aux_weight > 0:
+        problems.append(
+            (
+                "control.n_step",
+                "replaces the next state by the one n steps later, where "
+                "control.embedding.aux_weight's one-step state prediction needs s_{t+1}; "
+                "set one of the two",
+            )
+        )
+    return problems
 
 
 def _cuda_available() -> bool:

@@ -24,6 +24,9 @@ class NetworkConfig:
     """Width of each hidden layer."""
     depth: int = setting(2, ge=1)
     """Number of hidden layers."""
+    layer_norm: bool = False
+    """A ``LayerNorm`` after every hidden ``Linear``, before its activation, in every actor and
+    critic MLP (TorchRL ``MLP``'s ``norm_class``)."""
 
 
 @dataclass
@@ -200,6 +203,10 @@ class ControlConfig:
     policy at another number of agents)."""
     network: NetworkConfig = field(default_factory=NetworkConfig)
     """Actor and critic sizes."""
+    agent_id: bool = False
+    """With ``share_params: true``, append a one-hot of the agent's index within its group to
+    every actor's and critic's per-agent input, so that a shared network can act differently per
+    agent. Such a policy runs at its training number of agents only."""
     embedding: EmbeddingConfig = field(default_factory=EmbeddingConfig)
     """The GN embedding (``gn_maddpg`` only)."""
     exploration: ExplorationConfig = field(default_factory=ExplorationConfig)
@@ -221,8 +228,25 @@ class ControlConfig:
     """Adam learning rate of the actors."""
     critic_lr: float = setting(1e-2, gt=0)
     """Adam learning rate of the critics (and of the GN module when it is trained)."""
+    lr_schedule: Literal["constant", "linear", "cosine"] = "constant"
+    """Every learning rate over the training's updates: ``constant``, or a ``linear`` or
+    ``cosine`` decay from the recipe's rate, after u of the run's U updates ``1 - (1 - f) u / U``
+    or ``f + (1 - f) (1 + cos(pi u / U)) / 2`` times it, f = ``lr_end_factor`` (PyTorch's
+    ``LambdaLR``, saved in checkpoints)."""
+    lr_end_factor: float = setting(0.1, ge=0, le=1)
+    """Fraction of each learning rate that ``lr_schedule`` ends at."""
+    adam_eps: float = setting(1e-8, gt=0)
+    """Adam's epsilon, of every optimizer (PyTorch's default 1e-8)."""
     gamma: float = setting(0.95, ge=0, le=1)
-    """Discount of the TD(0) target."""
+    """Discount of the TD target."""
+    n_step: int = setting(1, ge=1)
+    """Steps n of the critic target ``sum_{k<n} gamma^k r_{t+k} + gamma^n Q'(s_{t+n},
+    mu'(s_{t+n}))``, cut at the episode's end: a terminated episode does not bootstrap, a
+    truncated one bootstraps from its last state with the power of gamma of the steps taken
+    (TorchRL ``MultiStep`` on each collected batch); 1 is TD(0)."""
+    reward_scale: float = setting(1.0, gt=0)
+    """Rewards are multiplied by this in the critic target only (the replay buffer stores the
+    scaled rewards; logged returns stay in the task's units)."""
     tau: float = setting(0.01, gt=0, le=1)
     """Soft target update: target <- (1 - tau) target + tau online, after every update."""
     actor_reg: float = setting(1e-3, ge=0)

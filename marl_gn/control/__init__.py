@@ -7,6 +7,8 @@
 * :class:`Evaluator`: deterministic evaluation with the normalized score (``marl-gn evaluate``).
 * :class:`EpisodeRecorder`: frames of evaluation episodes, for videos (``evaluate --video``).
 * :func:`load_checkpoint` / :func:`save_checkpoint`: atomic, ``weights_only`` training checkpoints.
+* :class:`NStepReturns`: n-step returns (TorchRL ``MultiStep``) and scaled rewards of a collected
+  batch, for the critic target; :func:`build_schedulers`: learning-rate schedules.
 
 See ``docs/control.md``.
 """
@@ -16,6 +18,8 @@ from marl_gn.control.builders import build_env, build_optimizers, build_replay_b
 from marl_gn.control.checkpoint import CHECKPOINT_FILE, load_checkpoint, save_checkpoint
 from marl_gn.control.evaluation import Evaluator
 from marl_gn.control.recording import EpisodeRecorder
+from marl_gn.control.returns import NStepReturns
+from marl_gn.control.schedules import build_schedulers
 from marl_gn.control.trainer import Training, TrainResult, build_training, train
 from marl_gn.control.update import NonFiniteLossError, update_step
 
@@ -24,6 +28,7 @@ __all__ = [
     "EpisodeRecorder",
     "Evaluator",
     "MultiAgentDDPG",
+    "NStepReturns",
     "NonFiniteLossError",
     "TrainResult",
     "Training",
@@ -31,6 +36,7 @@ __all__ = [
     "build_env",
     "build_optimizers",
     "build_replay_buffer",
+    "build_schedulers",
     "build_training",
     "group_dims",
     "load_checkpoint",

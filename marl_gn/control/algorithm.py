@@ -246,6 +246,7 @@ def build_algorithm(recipe: RecipeConfig, env) -> MultiAgentDDPG:
     # an embedding on actions is computed after them: the policy reads h^{t-1} instead of E_t
     after = embedding is not None and embedding.with_action
     net = {"num_cells": cfg.network.num_cells, "depth": cfg.network.depth}
+    net.update(layer_norm=cfg.network.layer_norm, agent_id=cfg.agent_id)
     actors, losses, noise = {}, {}, {}
     for g, (n, obs_dim, _) in dims.items():
         leaf = env.action_spec[g, keys.ACTION]
@@ -299,6 +300,9 @@ def build_algorithm(recipe: RecipeConfig, env) -> MultiAgentDDPG:
             priority=keys.group_key(g, mkeys.TD_ERROR),
         )
         loss.make_value_estimator(ValueEstimators.TD0, gamma=cfg.gamma)
+        # n-step transitions (control.n_step) discount Q' by gamma ** steps, per agent
+        steps = keys.group_key(g, mkeys.STEPS_TO_NEXT_OBS)
+        loss.value_estimator.set_keys(steps_to_next_obs=steps)
         losses[g] = loss
         x = cfg.exploration
         noise[g] = make_exploration(

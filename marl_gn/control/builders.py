@@ -72,7 +72,8 @@ def build_env(
 
 def replay_row_bytes(cfg: RecipeConfig, env: TransformedEnv) -> int:
     """Bytes of one stored transition of ``env`` (what the replay buffer keeps of it: no
-    episode returns, no task metrics; the GN hidden graphs of ``gn_maddpg`` included)."""
+    episode returns, no task metrics; the GN hidden graphs of ``gn_maddpg`` and the steps of
+    ``control.n_step`` included)."""
     row = env.fake_tensordict()[0]
     skip = (keys.EPISODE_REWARD, keys.METRICS)
     size = sum(
@@ -80,9 +81,11 @@ def replay_row_bytes(cfg: RecipeConfig, env: TransformedEnv) -> int:
         for k, v in row.items(True, True)
         if not any(part in skip for part in (k if isinstance(k, tuple) else (k,)))
     )
+    agents = sum(len(idx) for idx in env.base_env.group_map.values())
     if cfg.control.algorithm == "gn_maddpg":  # h^{t-1} and h^t of every agent, float32
-        agents = sum(len(idx) for idx in env.base_env.group_map.values())
         size += 2 * agents * cfg.control.embedding.hidden_size * 4
+    if cfg.control.n_step > 1:  # steps_to_next_obs of every agent, int64
+        size += agents * 8
     return size + 8  # the buffer's own index
 
 
@@ -181,8 +184,8 @@ def build_optimizers(cfg: RecipeConfig, algo: MultiAgentDDPG) -> dict[str, torch
 
     The critic optimizer also holds the GN embedding's trainable parameters (``joint`` and
     ``finetune`` modes), as its own parameter group, at ``control.embedding.lr`` when set.
-    Both use the ``foreach`` implementation (one call per step for all tensors; on CPU the same
-    numbers as the per-tensor loop, fewer dispatches).
+    Both use ``control.adam_eps`` and the ``foreach`` implementation (one call per step for all
+    tensors; on CPU the same numbers as the per-tensor loop, fewer dispatches).
     """
     c = cfg.control
     actor = [{"params": algo.actor_parameters(g)} for g in algo.groups]
@@ -193,6 +196,6 @@ def build_optimizers(cfg: RecipeConfig, algo: MultiAgentDDPG) -> dict[str, torch
             group["lr"] = c.embedding.lr
         critic.append(group)
     return {
-        "actor": torch.optim.Adam(actor, lr=c.actor_lr, foreach=True),
-        "critic": torch.optim.Adam(critic, lr=c.critic_lr, foreach=True),
+        "actor": torch.optim.Adam(actor, lr=c.actor_lr, eps=c.adam_eps, foreach=True),
+        "critic": torch.optim.Adam(critic, lr=c.critic_lr, eps=c.adam_eps, foreach=True),
     }

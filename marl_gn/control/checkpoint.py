@@ -3,7 +3,8 @@
 ``RUN_DIR/checkpoint.pt`` holds plain containers of tensors and numbers only::
 
     {"format": "marl_gn.train/1", "algo": state_dict (actors, critics, targets, GN, noise),
-     "optimizers": {...}, "counters": {"frames", "updates", "batches", "elapsed_s"},
+     "optimizers": {...}, "schedulers": {...} (control.lr_schedule; empty for constant),
+     "counters": {"frames", "updates", "batches", "elapsed_s"},
      "rng": {"torch", "numpy", "python"}, "wandb_id": str | None, "buffer": {...} | None}
 
 It is written with :func:`marl_gn.io.atomic_save` (temporary file, fsync,
@@ -137,6 +138,7 @@ def save_training(
     wandb_id: str | None,
     save_buffer: bool = True,
     keep_free_mb: float = 0.0,
+    schedulers: dict[str, Any] | None = None,
 ) -> Path:
     """Write the whole training state to ``path``: what :func:`restore_training` reads back.
 
@@ -149,6 +151,7 @@ def save_training(
         wandb_id (str | None): The W&B run to continue on resume.
         save_buffer (bool, default True): Include the replay buffer (exact resume).
         keep_free_mb (float, default 0.0): Disk space the new file must leave free.
+        schedulers (dict[str, LRScheduler] | None): The learning-rate schedulers by name.
 
     Raises:
         ResourceError: The disk cannot hold the checkpoint and ``keep_free_mb`` besides (checked
@@ -158,6 +161,7 @@ def save_training(
     state = {
         "algo": algo.state_dict(),
         "optimizers": {k: o.state_dict() for k, o in optimizers.items()},
+        "schedulers": {k: s.state_dict() for k, s in (schedulers or {}).items()},
         "counters": dict(counters),
         "rng": rng_state(),
         "wandb_id": wandb_id,
@@ -199,6 +203,7 @@ def restore_training(
     algo: torch.nn.Module,
     optimizers: dict[str, torch.optim.Optimizer],
     buffer: TensorDictReplayBuffer,
+    schedulers: dict[str, Any] | None = None,
 ) -> tuple[dict[str, Any], str | None, dict[str, Any]]:
     """Load what :func:`save_training` wrote into objects built as the saved ones were.
 
@@ -217,6 +222,8 @@ def restore_training(
         algo.load_state_dict(state["algo"])
         for name, opt in optimizers.items():
             opt.load_state_dict(state["optimizers"][name])
+        for name, scheduler in (schedulers or {}).items():
+            scheduler.load_state_dict(state["schedulers"][name])
         if state["buffer"] is not None:
             load_buffer_state(buffer, state["buffer"])
         return state["counters"], state["wandb_id"], state["rng"]

@@ -68,6 +68,13 @@ def load_policy(cfg, state: dict, num_agents: int | None = None):
                 f"run at {num_agents} agents",
                 source="--num-agents",
             )
+        if cfg.control.agent_id:
+            raise RecipeError(
+                f"the policy reads a one-hot id of the agent's index in its group, sized for "
+                f"{cfg.env.num_agents} agents (control.agent_id: true), and cannot run at "
+                f"{num_agents} agents",
+                source="--num-agents",
+            )
         trained = group_dims(build_env(cfg, num_envs=1))
         for g, (_, obs, _) in group_dims(env).items():
             if cfg.control.policy_obs == "observation" and obs != trained[g][1]:

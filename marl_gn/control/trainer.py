@@ -52,6 +52,8 @@ from marl_gn.control.checkpoint import (
 from marl_gn.control.evaluation import Evaluator
 from marl_gn.control.progress import progress_bar, show_batch
 from marl_gn.control.recording import EpisodeRecorder
+from marl_gn.control.returns import NStepReturns, build_returns
+from marl_gn.control.schedules import build_schedulers, rebase
 from marl_gn.control.update import NonFiniteLossError, update_step
 from marl_gn.modules.embedding import gn_hidden_primer
 from marl_gn.runs.metrics import MetricLogger, run_tags
@@ -106,6 +108,9 @@ class Training:
         optimizers (dict[str, Optimizer]): ``actor`` and ``critic``.
         evaluator (Evaluator): The deterministic evaluation.
         recorder (EpisodeRecorder | None): Evaluation videos (``control.eval.video``).
+        schedulers (dict[str, LambdaLR]): Learning-rate schedules (``control.lr_schedule``).
+        returns (NStepReturns | None): What the buffer stores of a batch (``control.n_step``,
+            ``control.reward_scale``); ``None``: the batch as collected.
         counters (dict): ``frames``, ``updates``, ``batches``, ``elapsed_s``.
         wandb_id (str | None): The W&B run a resumed run continues.
     """
@@ -118,6 +123,8 @@ class Training:
     optimizers: dict
     evaluator: Evaluator
     recorder: EpisodeRecorder | None = None
+    schedulers: dict = field(default_factory=dict)
+    returns: NStepReturns | None = None
     counters: dict = field(
         default_factory=lambda: {"frames": 0, "updates": 0, "batches": 0, "elapsed_s": 0.0}
     )
@@ -131,12 +138,18 @@ class Training:
     def restore(self) -> dict:
         """Load ``checkpoint.pt``; returns the random states, to be set once all is built."""
         self.counters, self.wandb_id, rng = restore_training(
-            self.checkpoint_path, algo=self.algo, optimizers=self.optimizers, buffer=self.buffer
+            self.checkpoint_path,
+            algo=self.algo,
+            optimizers=self.optimizers,
+            buffer=self.buffer,
+            schedulers=self.schedulers,
         )
         fresh = build_optimizers(self.cfg, self.algo)  # the recipe's rates, not the saved ones
         for name, opt in self.optimizers.items():
             for group, new in zip(opt.param_groups, fresh[name].param_groups, strict=True):
                 group["lr"] = new["lr"]
+        for scheduler in self.schedulers.values():  # the recipe's rates at the saved step
+            rebase(scheduler)
         log.info("resuming %s at frame %d", self.run_dir, self.counters["frames"])
         return rng
 
@@ -152,6 +165,7 @@ class Training:
             wandb_id=self.wandb_id,
             save_buffer=self.cfg.control.checkpoint.save_buffer,
             keep_free_mb=self.cfg.control.checkpoint.keep_free_mb,
+            schedulers=self.schedulers,
         )
 
     def reseed(self) -> None:
@@ -188,7 +202,9 @@ def build_training(cfg: RecipeConfig, run_dir: str | Path) -> Training:
     recorder = None
     if c.eval.video:
         recorder = EpisodeRecorder(cfg, hidden_size=hidden, episodes=c.eval.video_episodes)
-    return Training(cfg, Path(run_dir), env, algo, buffer, optimizers, evaluator, recorder)
+    run = Training(cfg, Path(run_dir), env, algo, buffer, optimizers, evaluator, recorder)
+    run.schedulers, run.returns = build_schedulers(cfg, optimizers), build_returns(cfg, algo.groups)
+    return run
 
 
 def train(
@@ -308,7 +324,8 @@ def _learn(run: Training, batch: TensorDictBase, started: float) -> dict[str, fl
     c, algo, t0 = run.cfg.control, run.algo, time.perf_counter()
     frames = run.counters["frames"] = run.counters["frames"] + batch.numel()
     run.counters["batches"] += 1
-    run.buffer.extend(batch.reshape(-1).exclude("collector", *algo.replay_exclude()))
+    stored = batch if run.returns is None else run.returns(batch)  # [env, time]
+    run.buffer.extend(stored.reshape(-1).exclude("collector", *algo.replay_exclude()))
     algo.step_exploration()
     metrics: dict[str, float] = {}
     if frames >= c.warmup_frames and len(run.buffer) >= c.batch_size:
@@ -325,6 +342,9 @@ def _learn(run: Training, batch: TensorDictBase, started: float) -> dict[str, fl
             )
             if c.replay.prioritized:
                 run.buffer.update_priority(sample.get("index"), priority)
+            for name, scheduler in run.schedulers.items():
+                scheduler.step()
+                metrics[f"train/lr_{name}"] = scheduler.get_last_lr()[0]  # the next update's
             run.counters["updates"] += 1
     elapsed = time.perf_counter() - started
     metrics.update(

@@ -13,6 +13,8 @@ Every entry is a per-agent leaf under its group, ``(group, LEAF)``; build the ke
     (group, "critic_input")        float32 [*B, N, D]   what agent i's critic sees (the view)
     (group, "state_action_value")  float32 [*B, N, 1]   Q_i
     (group, "td_error")            float32 [*B, N]      squared TD error of Q_i
+    (group, "steps_to_next_obs")   int64   [*B, N, 1]   steps k of an n-step transition, whose
+                                                        target discounts Q' by gamma^k (n_step)
 
 Example:
     >>> from marl_gn import keys
@@ -30,3 +32,4 @@ ACTOR_INPUT = "actor_input"
 CRITIC_INPUT = "critic_input"
 STATE_ACTION_VALUE = "state_action_value"
 TD_ERROR = "td_error"
+STEPS_TO_NEXT_OBS = "steps_to_next_obs"

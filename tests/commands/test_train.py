@@ -45,6 +45,14 @@ def test_evaluate_at_another_n_says_why_it_cannot(tiny_overrides, tmp_path, reci
         load_policy(cfg, state, num_agents=4)
 
 
+def test_evaluate_at_another_n_refuses_a_policy_with_agent_ids(tiny_overrides):
+    ids = ["control.policy_obs=local", "control.share_params=true", "control.agent_id=true"]
+    cfg = load_recipe("quickstart", [*tiny_overrides, *ids])
+    with pytest.raises(RecipeError, match="one-hot id .* cannot run at 4 agents") as err:
+        load_policy(cfg, {}, num_agents=4)  # refused before the checkpoint is read
+    assert err.value.source == "--num-agents"
+
+
 @pytest.mark.parametrize("algorithm", ["gn_maddpg", "ddpg"])
 def test_a_policy_on_the_local_observation_evaluates_at_any_n(
     marl_gn, tiny_overrides, tmp_path, algorithm

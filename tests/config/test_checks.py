@@ -25,6 +25,8 @@ CONTROL = [
         ["control.policy_obs=local", "control.local_obs.landmarks=0", "control.local_obs.agents=0"],
         "control.local_obs",
     ),
+    (["control.agent_id=true", "control.share_params=false"], "control.agent_id"),
+    (["control.n_step=2", "control.gamma=0"], "control.n_step"),
 ]
 
 

@@ -27,6 +27,11 @@ def tiny():
 
 def random_batch(cfg, algo, frames=100):
     """Transitions from the random policy, with the GN hidden graph when the algorithm has one."""
+    return random_rollout(cfg, algo, frames).reshape(-1)
+
+
+def random_rollout(cfg, algo, frames=100):
+    """:func:`random_batch` as collected, ``[env, time]``."""
     env = build_env(cfg)
     if algo.embedding is not None:
         env.append_transform(gn_hidden_primer(algo.groups, algo.embedding.hidden_size, 2))
@@ -37,8 +42,12 @@ def random_batch(cfg, algo, frames=100):
         steps = (policy, algo.embedding) if algo.embedding.with_action else (algo.embedding, policy)
         policy = TensorDictSequential(*steps)  # an embedding on actions runs after them
     with torch.no_grad(), set_exploration_type(ExplorationType.RANDOM):
-        td = env.rollout(frames // 2, policy, break_when_any_done=False)
-    return td.reshape(-1)
+        return env.rollout(frames // 2, policy, break_when_any_done=False)
+
+
+@pytest.fixture
+def rollout():
+    return random_rollout
 
 
 @pytest.fixture

@@ -22,9 +22,25 @@ class _Crash(Exception):
     pass
 
 
-@pytest.mark.parametrize("algorithm", ["maddpg", "gn_maddpg"])
-def test_killed_and_resumed_run_gives_the_same_metrics(tiny, tmp_path, algorithm):
-    cfg = tiny(f"control.algorithm={algorithm}", "deterministic=true")
+TECHNIQUES = [
+    "control.n_step=3",
+    "control.network.layer_norm=true",
+    "control.share_params=true",
+    "control.agent_id=true",
+    "control.lr_schedule=cosine",
+    "control.adam_eps=0.0001",
+    "control.reward_scale=0.5",
+]
+"""n-step returns, LayerNorm, agent ids, a learning-rate schedule, Adam's epsilon, reward scale."""
+
+
+@pytest.mark.parametrize(
+    ("algorithm", "techniques"),
+    [("maddpg", []), ("gn_maddpg", []), ("gn_maddpg", TECHNIQUES)],
+    ids=["maddpg", "gn_maddpg", "gn_maddpg_techniques"],
+)
+def test_killed_and_resumed_run_gives_the_same_metrics(tiny, tmp_path, algorithm, techniques):
+    cfg = tiny(f"control.algorithm={algorithm}", "deterministic=true", *techniques)
     whole = train(cfg, tmp_path / "whole")
 
     def crash(frames):
@@ -38,6 +54,8 @@ def test_killed_and_resumed_run_gives_the_same_metrics(tiny, tmp_path, algorithm
     assert (resumed.frames, resumed.updates) == (whole.frames, whole.updates) == (300, 5)
     assert _learning_curves(tmp_path / "resumed") == _learning_curves(tmp_path / "whole")
     assert resumed.final_eval == whole.final_eval
+    if techniques:  # the schedule went on through the resume, to its end after the last update
+        assert read_metrics(tmp_path / "resumed")["train/lr_actor"][-1] == (300, 0.01 * 0.1)
 
 
 def test_sigint_writes_a_checkpoint_and_stops_cleanly(tiny, tmp_path):

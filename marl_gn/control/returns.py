@@ -1,0 +1,110 @@
+r"""What the replay buffer stores for the critic target: n-step returns and scaled rewards.
+
+With ``control.n_step`` :math:`= n > 1` every collected transition at ``t`` becomes
+
+.. math::
+    R_t = \sum_{k < m} \gamma^k c \, r_{t+k}, \qquad s' = s_{t+m}, \qquad
+    y_t = R_t + \gamma^m (1 - \mathrm{terminated}_{t+m-1}) \, Q'(s_{t+m}, \mu'(s_{t+m}))
+
+with :math:`m = \min(n, \text{steps left in the episode})` and :math:`c` =
+``control.reward_scale``. TorchRL's ``MultiStep`` computes it on each collected batch
+``[env, time]`` (whole episodes: ``reset_at_each_iter``), before the batch enters the buffer:
+it sums every group's ``("next", group, "reward")`` within one episode (the episodes are cut at
+``("next", "done")``), and replaces every other ``"next"`` entry by the one ``m - 1`` steps later:
+the next observation, node state and GN hidden graph of :math:`s_{t+m}` (the hidden graph the GN
+module read there, so the target recomputes :math:`E_{t+m}` from its own input), and the done
+flags of step :math:`t + m - 1`, at the root and under every group. So a terminated episode does
+not bootstrap, a truncated one bootstraps from its last real next state with
+:math:`\gamma^m`, and no return mixes two episodes. The number of steps :math:`m` is stored per
+agent as ``(group, "steps_to_next_obs")`` ``[*B, N, 1]``, the key from which TorchRL's TD(0)
+estimator takes :math:`\gamma^m` (:func:`~marl_gn.control.algorithm.build_algorithm` points it
+there); ``MultiStep``'s other outputs (``gamma``, ``nonterminal``, ``original_reward``) are
+dropped.
+
+Example:
+    >>> import torch
+    >>> from tensordict import TensorDict
+    >>> r = torch.tensor([1.0, 2.0, 4.0]).reshape(1, 3, 1, 1)  # [env, time, N, 1]
+    >>> done = torch.tensor([False, False, True]).reshape(1, 3, 1)
+    >>> batch = TensorDict({"next": {"done": done, ("agents", "reward"): r}}, [1, 3])
+    >>> out = NStepReturns(["agents"], n_step=2, gamma=0.5)(batch)
+    >>> out["next", "agents", "reward"].flatten().tolist()  # 1 + 0.5 * 2, 2 + 0.5 * 4, 4
+    [2.0, 4.0, 4.0]
+    >>> out["agents", "steps_to_next_obs"].flatten().tolist()
+    [2, 2, 1]
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+from tensordict import TensorDictBase
+from torch import nn
+from torchrl.data.postprocs import MultiStep
+
+from marl_gn import keys
+from marl_gn.modules import keys as mkeys
+
+_DROPPED = ("gamma", "nonterminal", (keys.NEXT, "original_reward"))  # MultiStep's, unused here
+
+
+class NStepReturns(nn.Module):
+    """Rewards times ``reward_scale``, then ``n_step``-step returns of every group.
+
+    Args:
+        groups (Sequence[str]): The groups whose ``("next", group, "reward")`` is summed.
+        n_step (int, default 1): Steps per return (1: the rewards are only scaled).
+        gamma (float, default 0.95): The discount, in ``(0, 1]`` for ``n_step > 1``.
+        reward_scale (float, default 1.0): Factor of every reward.
+
+    Shapes:
+        - reads a collected batch ``[env, time]``: ``("next", group, "reward")``
+          ``[env, time, N, 1]``, ``("next", "done")`` ``[env, time, 1]``
+        - returns a new TensorDict of the same shape (the batch is not changed) with the
+          returns, the shifted ``"next"`` entries and ``(group, "steps_to_next_obs")``
+          ``[env, time, N, 1]``
+    """
+
+    def __init__(
+        self,
+        groups: Sequence[str],
+        *,
+        n_step: int = 1,
+        gamma: float = 0.95,
+        reward_scale: float = 1.0,
+    ) -> None:
+        super().__init__()
+        self.groups, self.n_step, self.reward_scale = list(groups), n_step, reward_scale
+        self.multi_step = None
+        if n_step > 1:
+            self.multi_step = MultiStep(gamma=gamma, n_steps=n_step)
+            self.multi_step.reward_keys = tuple(keys.group_key(g, keys.REWARD) for g in groups)
+            self.multi_step.done_keys = ()  # every done flag moves with the next state
+            self.multi_step.mask_key = None  # whole episodes: no padding
+
+    def forward(self, batch: TensorDictBase) -> TensorDictBase:
+        td = batch.clone(False)  # new containers, the same tensors
+        if self.reward_scale != 1.0:
+            for g in self.groups:
+                key = (keys.NEXT, g, keys.REWARD)
+                td.set(key, td.get(key) * self.reward_scale)
+        if self.multi_step is None:
+            return td
+        td = self.multi_step(td)
+        steps = td.pop("steps_to_next_obs")  # [env, time]
+        for key in _DROPPED:
+            td.del_(key)
+        for g in self.groups:
+            reward = td.get((keys.NEXT, g, keys.REWARD))
+            per_agent = steps.reshape(*steps.shape, *[1] * (reward.dim() - steps.dim()))
+            td.set(keys.group_key(g, mkeys.STEPS_TO_NEXT_OBS), per_agent.expand_as(reward).clone())
+        return td
+
+
+def build_returns(cfg, groups: Sequence[str]) -> NStepReturns | None:
+    """The recipe's :class:`NStepReturns` (``control.n_step``, ``control.reward_scale``), or
+    ``None`` when both are off (the batch is stored as collected)."""
+    c = cfg.control
+    if c.n_step == 1 and c.reward_scale == 1.0:
+        return None
+    return NStepReturns(groups, n_step=c.n_step, gamma=c.gamma, reward_scale=c.reward_scale)
