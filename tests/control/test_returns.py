@@ -147,7 +147,9 @@ def test_off_stores_the_batch_as_collected(tiny):
     assert build_returns(tiny(), ["agents"]) is None
 
 
-def test_the_buffer_holds_scaled_rewards_and_the_log_the_task_s_returns(tiny, rollout, tmp_path):
+def test_the_buffer_holds_scaled_rewards_while_the_logged_return_is_the_task_s(
+    tiny, rollout, tmp_path
+):
     from marl_gn.control import trainer
 
     cfg = tiny("control.reward_scale=0.5", "control.warmup_frames=1000")  # collect, no update

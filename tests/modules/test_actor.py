@@ -302,18 +302,3 @@ def test_agent_id_appends_each_agent_s_one_hot_to_a_shared_network():
         ids(torch.randn(4, 5, 6))  # a policy with ids runs at its own N only
     with pytest.raises(ValueError, match="agent_id"):
         agent_mlp(6, 5, n_agents=3, share_params=False, agent_id=True)
-
-
-def test_a_critic_with_agent_ids_reads_the_one_hot_after_its_view():
-    from marl_gn.modules import make_critic
-
-    torch.manual_seed(0)
-    dims = {G: (3, 6, 5)}
-    critic = make_critic("ddpg", G, dims=dims, share_params=True, agent_id=True, num_cells=8)
-    head = critic.module[-1].module
-    assert head.net[0].in_features == 6 + 5 + 3
-    td = TensorDict(
-        {OBS: torch.randn(2, 1, 6).expand(2, 3, 6), ACT: torch.rand(2, 1, 5).expand(2, 3, 5)}, [2]
-    )
-    q = critic(td)[G, mkeys.STATE_ACTION_VALUE]
-    assert q.shape == (2, 3, 1) and not torch.allclose(q[:, 0], q[:, 1])

@@ -126,3 +126,18 @@ def test_maddpg_input_written_once_equals_the_concatenation_bit_for_bit():
         -1,
     )
     assert torch.equal(fast, expected)
+
+
+def test_a_critic_with_agent_ids_reads_the_one_hot_after_its_view():
+    torch.manual_seed(0)
+    dims = {G: (3, 6, 5)}
+    critic = make_critic("maddpg", G, dims=dims, share_params=True, agent_id=True, num_cells=8)
+    head = critic.module[-1].module
+    assert head.net[0].in_features == (6 + 5) + 3 * (6 + 5) + 3  # own, joint, the one-hot
+    td = TensorDict(
+        {OBS: torch.randn(2, 1, 6).expand(2, 3, 6), ACT: torch.rand(2, 1, 5).expand(2, 3, 5)}, [2]
+    )
+    q = critic(td)[Q]  # every agent sees the same: only the id tells them apart
+    assert q.shape == (2, 3, 1) and not torch.allclose(q[:, 0], q[:, 1])
+    x = td[G, mkeys.CRITIC_INPUT]
+    assert torch.equal(q, head.net(torch.cat([x, torch.eye(3).expand(2, 3, 3)], -1)))
