@@ -252,6 +252,7 @@ def build_algorithm(recipe: RecipeConfig, env) -> MultiAgentDDPG:
     # an embedding on actions is computed after them: the policy reads h^{t-1} instead of E_t
     after = embedding is not None and embedding.with_action
     net = {"num_cells": cfg.network.num_cells, "depth": cfg.network.depth}
+    net.update(layer_norm=cfg.network.layer_norm, agent_id=cfg.agent_id)
     actors, losses, noise = {}, {}, {}
     for g, (n, obs_dim, _) in dims.items():
         leaf = env.action_spec[g, keys.ACTION]
@@ -357,4 +358,6 @@ def make_group_loss(
         priority=keys.group_key(group, mkeys.TD_ERROR),
     )
     loss.make_value_estimator(ValueEstimators.TD0, gamma=gamma)
+    # n-step transitions (control.n_step) discount Q' by gamma ** steps, per agent
+    loss.value_estimator.set_keys(steps_to_next_obs=keys.group_key(group, mkeys.STEPS_TO_NEXT_OBS))
     return loss

@@ -29,11 +29,15 @@ from __future__ import annotations
 import torch
 from tensordict.nn import TensorDictModule, TensorDictSequential
 from torch import Tensor, nn
-from torchrl.modules import MLP, MultiAgentMLP
 from torchrl.modules.distributions.utils import safetanh_noeps
 
 from marl_gn import keys
 from marl_gn.modules import keys as mkeys
+from marl_gn.modules.mlp import (  # noqa: F401 (re-exported)
+    MultiAgentStackedMLP,
+    WithAgentId,
+    agent_mlp,
+)
 
 ACTION_FORMS = ("tanh", "gumbel_softmax")
 """``control.action``: how the network's output becomes an action."""
@@ -124,60 +128,6 @@ class TanhBounds(nn.Module):
         return self.mid + self.shift * y
 
 
-class MultiAgentStackedMLP(MultiAgentMLP):
-    """TorchRL's ``MultiAgentMLP`` whose per-agent networks run as batched matrix products.
-
-    With per-agent parameters (``share_params=False``, decentralized), ``MultiAgentMLP`` runs its
-    network under ``torch.vmap``, swapping the stacked parameters into an empty network on every
-    call. This subclass reads the same stacked parameters (the same ``state_dict``, the same
-    initialization) and computes every layer as one ``matmul`` over the agents, ``[N, B, in] @
-    [N, in, out] + b``: the same numbers bit for bit, and about 1 ms less per forward and backward
-    at N = 3, batch 1024 on this machine. Any other configuration runs ``MultiAgentMLP``'s own
-    forward: shared parameters, a centralized network, another ``agent_dim``, and networks with
-    layers other than ``nn.Linear`` and parameter-free deterministic ones (normalization,
-    ``PReLU``, dropout, a custom ``layer_class``).
-
-    Args:
-        *args, **kwargs: As ``MultiAgentMLP``.
-    """
-
-    def __init__(self, *args, **kwargs) -> None:
-        super().__init__(*args, **kwargs)
-        # the empty network's own tensors are gone; `params` holds every layer's, by layer name
-        with_params = {key[0] for key in self.params.keys(True, True)}
-        self._stacked = (
-            isinstance(self._empty_net, nn.Sequential)
-            and not (self.share_params or self.centralized or self.agent_dim != -2)
-            and all(
-                _stackable(layer, name in with_params)
-                for name, layer in self._empty_net.named_children()
-            )
-        )
-
-    def forward(self, *inputs: Tensor) -> Tensor:
-        if not self._stacked:
-            return super().forward(*inputs)
-        x = self._pre_forward_check(torch.cat(inputs, -1) if len(inputs) > 1 else inputs[0])
-        lead = x.shape[:-2]
-        h = x.reshape(-1, *x.shape[-2:]).transpose(0, 1)  # [N, B, in]
-        for name, layer in self._empty_net.named_children():
-            if type(layer) is nn.Linear:  # as _stackable
-                weight, bias = self.params[name, "weight"], self.params.get((name, "bias"), None)
-                h = torch.matmul(h, weight.transpose(-1, -2))
-                h = h if bias is None else h + bias.unsqueeze(-2)
-            else:
-                h = layer(h)
-        return h.transpose(0, 1).reshape(*lead, self.n_agents, h.shape[-1])
-
-
-def _stackable(layer: nn.Module, has_params: bool) -> bool:
-    """A layer :class:`MultiAgentStackedMLP` computes itself (``nn.Linear``) or applies as is
-    to ``[N, B, F]`` (no parameters, no randomness)."""
-    if type(layer) is nn.Linear:
-        return True
-    return not has_params and not isinstance(layer, nn.modules.dropout._DropoutNd)
-
-
 class Concat(nn.Module):
     """Concatenate its inputs along the last dimension (the feature dimension)."""
 
@@ -201,55 +151,6 @@ class ConcatNormalized(Concat):
         return super().forward(*xs[:-1], self.norm(xs[-1]))
 
 
-def agent_mlp(
-    in_features: int,
-    out_features: int,
-    *,
-    n_agents: int,
-    share_params: bool,
-    centralized: bool = False,
-    num_cells: int = 64,
-    depth: int = 2,
-) -> nn.Module:
-    """One MLP per agent on ``[*B, N, in]`` (vectorized over agents, never a Python loop).
-
-    Shared, decentralized parameters use a plain TorchRL ``MLP`` on the last dimension, which works
-    for any number of agents (a GN policy can then be evaluated at another ``N``); otherwise
-    TorchRL's ``MultiAgentMLP`` (per-agent parameters stacked), whose per-agent case
-    :class:`MultiAgentStackedMLP` runs as batched matrix products.
-
-    Args:
-        in_features (int): Inputs per agent.
-        out_features (int): Outputs per agent.
-        n_agents (int): Number of agents ``N``.
-        share_params (bool): One set of weights for every agent.
-        centralized (bool, default False): Each agent's net sees every agent's input.
-        num_cells (int, default 64): Width of the hidden layers.
-        depth (int, default 2): Number of hidden layers.
-
-    Returns:
-        nn.Module: Maps ``[*B, N, in_features]`` to ``[*B, N, out_features]``.
-    """
-    if share_params and not centralized:
-        return MLP(
-            in_features=in_features,
-            out_features=out_features,
-            num_cells=num_cells,
-            depth=depth,
-            activation_class=nn.ReLU,
-        )
-    return MultiAgentStackedMLP(
-        n_agent_inputs=in_features,
-        n_agent_outputs=out_features,
-        n_agents=n_agents,
-        centralized=centralized,
-        share_params=share_params,
-        num_cells=num_cells,
-        depth=depth,
-        activation_class=nn.ReLU,
-    )
-
-
 def agent_bounds(action_spec) -> tuple[Tensor, Tensor]:
     """``(low, high)`` of one agent's action, ``[act]``, from a group's action leaf spec."""
     low, high = action_spec.space.low, action_spec.space.high
@@ -270,6 +171,8 @@ def make_actor(
     action: str = "tanh",
     num_cells: int = 64,
     depth: int = 2,
+    layer_norm: bool = False,
+    agent_id: bool = False,
     safe_tanh: bool = True,
 ) -> TensorDictSequential:
     """Deterministic actor of one group: per-agent MLP, then :class:`TanhBounds` onto the bounds.
@@ -295,6 +198,9 @@ def make_actor(
             ``gumbel_softmax`` needs the action box ``[0, 1]`` (mpe2).
         num_cells (int, default 64): Hidden width.
         depth (int, default 2): Hidden layers.
+        layer_norm (bool, default False): ``LayerNorm`` in the MLP (:func:`agent_mlp`).
+        agent_id (bool, default False): The agent's one-hot index appended to its input
+            (:class:`WithAgentId`, with ``share_params``).
         safe_tanh (bool, default True): :class:`TanhBounds`' ``safe`` (TorchRL's safe tanh,
             kept off +-1); ``False`` for a plain tanh.
 
@@ -316,6 +222,8 @@ def make_actor(
         share_params=share_params,
         num_cells=num_cells,
         depth=depth,
+        layer_norm=layer_norm,
+        agent_id=agent_id,
     )
     steps: list[TensorDictModule] = []
     if embedding_dim:

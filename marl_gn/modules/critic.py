@@ -166,6 +166,8 @@ def make_critic(
     embedding: GNEmbedding | None = None,
     num_cells: int = 64,
     depth: int = 2,
+    layer_norm: bool = False,
+    agent_id: bool = False,
 ) -> TensorDictSequential:
     """Q network of every agent of ``group`` under one view.
 
@@ -178,6 +180,9 @@ def make_critic(
         embedding (GNEmbedding | None): The GN embedding, required for ``gn_maddpg``.
         num_cells (int, default 64): Hidden width.
         depth (int, default 2): Hidden layers.
+        layer_norm (bool, default False): ``LayerNorm`` in the MLP head (:func:`agent_mlp`).
+        agent_id (bool, default False): The agent's one-hot index appended to the critic input
+            (with ``share_params``).
 
     Returns:
         TensorDictSequential: Writes ``(group, "state_action_value")`` ``[*B, N, 1]``.
@@ -201,6 +206,8 @@ def make_critic(
         embedding_dim=embedding_dim,
         num_cells=num_cells,
         depth=depth,
+        layer_norm=layer_norm,
+        agent_id=agent_id,
     )
     return TensorDictSequential(*steps, view_module, head)
 
@@ -214,6 +221,8 @@ def make_critic_head(
     embedding_dim: int = 0,
     num_cells: int = 64,
     depth: int = 2,
+    layer_norm: bool = False,
+    agent_id: bool = False,
     out_leaf: str = mkeys.STATE_ACTION_VALUE,
 ) -> TensorDictModule:
     """The per-agent MLP of a critic, from ``(group, "critic_input")`` to a Q value.
@@ -230,6 +239,8 @@ def make_critic_head(
         embedding_dim (int, default 0): ``H`` of the GN embedding (``gn_maddpg``).
         num_cells (int, default 64): Hidden width.
         depth (int, default 2): Hidden layers.
+        layer_norm (bool, default False): ``LayerNorm`` in the MLP (:func:`agent_mlp`).
+        agent_id (bool, default False): The agent's one-hot index appended to the input.
         out_leaf (str, default "state_action_value"): The leaf written under ``group``.
 
     Returns:
@@ -243,6 +254,8 @@ def make_critic_head(
         share_params=share_params,
         num_cells=num_cells,
         depth=depth,
+        layer_norm=layer_norm,
+        agent_id=agent_id,
     )
     return TensorDictModule(
         head,

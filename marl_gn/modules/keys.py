@@ -15,6 +15,8 @@ Every entry is a per-agent leaf under its group, ``(group, LEAF)``; build the ke
     (group, "twin_state_action_value")
                                    float32 [*B, N, 1]   Q2_i, the twin critic (control.td3)
     (group, "td_error")            float32 [*B, N]      squared TD error of Q_i
+    (group, "steps_to_next_obs")   int64   [*B, N, 1]   steps k of an n-step transition, whose
+                                                        target discounts Q' by gamma^k (n_step)
 
 Example:
     >>> from marl_gn import keys
@@ -33,3 +35,4 @@ CRITIC_INPUT = "critic_input"
 STATE_ACTION_VALUE = "state_action_value"
 TWIN_STATE_ACTION_VALUE = "twin_state_action_value"
 TD_ERROR = "td_error"
+STEPS_TO_NEXT_OBS = "steps_to_next_obs"
