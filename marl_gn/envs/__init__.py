@@ -7,27 +7,41 @@ from marl_gn.envs.base import MPEEnvBase
 from marl_gn.envs.factory import make_env
 from marl_gn.envs.metrics import episode_metrics, spread_metrics, task_metrics
 from marl_gn.envs.policies import (
+    SCRIPTED_REFERENCES,
     GreedySpreadPolicy,
+    NearestLandmarkPolicy,
     RandomPolicy,
+    SpreadPolicy,
+    UnclaimedLandmarkPolicy,
     hungarian_targets,
     mean_episode_return,
+    nearest_targets,
     normalized_score,
+    steer,
+    unclaimed_targets,
 )
 from marl_gn.envs.tasks import BACKENDS, TASKS, TaskSpec, get_task
 
 __all__ = [
     "BACKENDS",
+    "SCRIPTED_REFERENCES",
     "TASKS",
     "GreedySpreadPolicy",
     "MPEEnvBase",
+    "NearestLandmarkPolicy",
     "RandomPolicy",
+    "SpreadPolicy",
     "TaskSpec",
+    "UnclaimedLandmarkPolicy",
     "episode_metrics",
     "get_task",
     "hungarian_targets",
     "make_env",
     "mean_episode_return",
+    "nearest_targets",
     "normalized_score",
     "spread_metrics",
+    "steer",
     "task_metrics",
+    "unclaimed_targets",
 ]

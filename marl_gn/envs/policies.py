@@ -1,11 +1,20 @@
-"""Reference policies: uniform random, and a scripted greedy expert for Cooperative Navigation.
+"""Reference policies: uniform random, and scripted Cooperative Navigation policies.
 
-Both are TensorDict modules that write ``(group, "action")`` and work on any batch shape; they are
-the ends of the normalized score ``(R - R_random) / (R_greedy - R_random)``.
+All are TensorDict modules that write ``(group, "action")`` and work on any batch shape. Random and
+greedy are the ends of the normalized score ``(R - R_random) / (R_greedy - R_random)``.
 
-The greedy policy assigns agents to landmarks by the Hungarian method (minimum total distance,
-``scipy.optimize.linear_sum_assignment``) and drives each agent to its landmark with a PD
-controller, ``F = kp (target - x) - kd v``, turned into the backend's action form.
+The scripted policies choose a target landmark for every agent and drive it there with one PD
+controller, ``F = kp (target - x) - kd v``, turned into the backend's action form (:func:`steer`):
+
+- :class:`GreedySpreadPolicy`, a centralized expert: agents assigned to landmarks by the Hungarian
+  method (minimum total distance, ``scipy.optimize.linear_sum_assignment``);
+- :class:`NearestLandmarkPolicy`, decentralized: each agent goes to its nearest landmark;
+- :class:`UnclaimedLandmarkPolicy`, decentralized: each agent goes to its nearest landmark that no
+  teammate is closer to (its nearest landmark when every one is claimed).
+
+The decentralized two use only what an agent of simple_spread observes: its own velocity and
+position, and the positions of the landmarks and of its teammates relative to its own (they read
+them as ``node_state`` and ``landmark_pos``, the same numbers up to rounding).
 
 Example:
     >>> from marl_gn.envs import make_env, GreedySpreadPolicy, RandomPolicy, mean_episode_return
@@ -83,8 +92,91 @@ def hungarian_targets(pos: Tensor, landmarks: Tensor) -> Tensor:
     return lm.gather(1, idx).reshape(pos.shape)
 
 
-class GreedySpreadPolicy(TensorDictModuleBase):
-    """Scripted Cooperative Navigation expert: Hungarian assignment plus a PD controller.
+def nearest_targets(pos: Tensor, landmarks: Tensor) -> Tensor:
+    """The nearest landmark of each agent.
+
+    Args:
+        pos (Tensor): Agent positions.
+        landmarks (Tensor): Landmark positions.
+
+    Returns:
+        Tensor: Target position of each agent.
+
+    Shapes:
+        - pos: ``[*B, N, 2]``; landmarks: ``[*B, L, 2]``; output: ``[*B, N, 2]``
+    """
+    return _gather(landmarks, torch.cdist(pos, landmarks).argmin(-1))
+
+
+def unclaimed_targets(pos: Tensor, landmarks: Tensor) -> Tensor:
+    """Each agent's nearest landmark among those no teammate is strictly closer to; its nearest
+    landmark when a teammate is closer to every one.
+
+    Args:
+        pos (Tensor): Agent positions.
+        landmarks (Tensor): Landmark positions.
+
+    Returns:
+        Tensor: Target position of each agent.
+
+    Shapes:
+        - pos: ``[*B, N, 2]``; landmarks: ``[*B, L, 2]``; output: ``[*B, N, 2]``
+
+    Example:
+        >>> pos = torch.tensor([[0.0, 0.0], [1.0, 0.0]])
+        >>> landmarks = torch.tensor([[0.4, 0.0], [2.0, 0.0]])
+        >>> unclaimed_targets(pos, landmarks)  # agent 1 leaves landmark 0 to agent 0
+        tensor([[0.4000, 0.0000],
+                [2.0000, 0.0000]])
+    """
+    dist = torch.cdist(pos, landmarks)  # [*B, N, L]
+    # claimed[i, l]: some teammate k is closer to l than i (k = i never is: strict)
+    claimed = (dist.unsqueeze(-3) < dist.unsqueeze(-2)).any(-2)
+    free = dist.masked_fill(claimed, torch.inf)
+    none_free = claimed.all(-1, keepdim=True)
+    return _gather(landmarks, torch.where(none_free, dist, free).argmin(-1))
+
+
+def _gather(landmarks: Tensor, idx: Tensor) -> Tensor:
+    """``landmarks[..., idx[..., i], :]`` for every agent ``i``: ``[*B, N, 2]``."""
+    return landmarks.gather(-2, idx.unsqueeze(-1).expand(*idx.shape, landmarks.shape[-1]))
+
+
+def steer(
+    target: Tensor, node_state: Tensor, *, kp: float, kd: float, max_force: float, action_form: str
+) -> Tensor:
+    """The PD controller of the scripted policies: ``F = kp (target - x) - kd v`` as an action.
+
+    Args:
+        target (Tensor): Target position of each agent.
+        node_state (Tensor): ``[vx, vy, x, y]`` of each agent.
+        kp (float): Proportional gain.
+        kd (float): Derivative (velocity) gain.
+        max_force (float): Force of a full action.
+        action_form (str): ``"mpe2"`` (``F / max_force`` split into the pushes ``[no-op, left,
+            right, down, up]``, clipped to ``[0, 1]``) or ``"force"`` (clipped to ``[-1, 1]``).
+
+    Returns:
+        Tensor: The action, float32.
+
+    Shapes:
+        - target: ``[*B, N, 2]``; node_state: ``[*B, N, 4]``
+        - output: ``[*B, N, 5]`` (mpe2) or ``[*B, N, 2]`` (force)
+    """
+    vel, pos = node_state[..., keys.VEL_SLICE], node_state[..., keys.POS_SLICE]
+    u = (kp * (target - pos) - kd * vel) / max_force
+    if action_form == "force":
+        action = u.clamp(-1.0, 1.0)
+    else:
+        zero = torch.zeros_like(u[..., :1])
+        push = torch.stack([(-u).clamp(0, 1), u.clamp(0, 1)], dim=-1)  # [*, N, 2 axes, -/+]
+        action = torch.cat([zero, push.flatten(-2)], dim=-1)
+    return action.to(torch.float32)
+
+
+class SpreadPolicy(TensorDictModuleBase):
+    """A scripted Cooperative Navigation policy: a target landmark per agent, reached by
+    :func:`steer`. Subclasses choose the targets (:meth:`targets`).
 
     Reads ``(group, "node_state")`` (``[vx, vy, x, y]``) and ``"landmark_pos"``.
 
@@ -120,35 +212,72 @@ class GreedySpreadPolicy(TensorDictModuleBase):
         self.out_keys = [(group, keys.ACTION)]
 
     @classmethod
-    def for_env(cls, env, **kwargs) -> GreedySpreadPolicy:
-        """The greedy policy in the action form of ``env`` (from ``make_env``).
+    def for_env(cls, env, **kwargs) -> SpreadPolicy:
+        """The policy in the action form of ``env`` (from ``make_env``).
 
         Args:
             env (MPEEnvBase): A simple_spread environment.
             **kwargs: Gains (``kp``, ``kd``).
 
         Returns:
-            GreedySpreadPolicy: The policy.
+            SpreadPolicy: The policy.
         """
         if env.task.name != "simple_spread":
-            raise ValueError(f"task: the greedy policy is for simple_spread, not {env.task.name}")
+            raise ValueError(f"task: {cls.__name__} is for simple_spread, not {env.task.name}")
         if env.backend == "vmas":
             return cls("force", float(env.sim.agents[0].u_multiplier), **kwargs)
         return cls("mpe2", MPE2_SENSITIVITY, **kwargs)
 
+    def targets(self, pos: Tensor, landmarks: Tensor) -> Tensor:
+        """Target position ``[*B, N, 2]`` of each agent, from positions ``[*B, N, 2]`` and
+        landmarks ``[*B, L, 2]``."""
+        raise NotImplementedError
+
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         node = tensordict.get((self.group, keys.NODE_STATE))
-        vel, pos = node[..., keys.VEL_SLICE], node[..., keys.POS_SLICE]
-        target = hungarian_targets(pos, tensordict.get(keys.LANDMARK_POS))
-        u = (self.kp * (target - pos) - self.kd * vel) / self.max_force
-        if self.action_form == "force":
-            action = u.clamp(-1.0, 1.0)
-        else:
-            zero = torch.zeros_like(u[..., :1])
-            push = torch.stack([(-u).clamp(0, 1), u.clamp(0, 1)], dim=-1)  # [*, N, 2 axes, -/+]
-            action = torch.cat([zero, push.flatten(-2)], dim=-1)
-        tensordict.set((self.group, keys.ACTION), action.to(torch.float32))
+        target = self.targets(node[..., keys.POS_SLICE], tensordict.get(keys.LANDMARK_POS))
+        action = steer(
+            target,
+            node,
+            kp=self.kp,
+            kd=self.kd,
+            max_force=self.max_force,
+            action_form=self.action_form,
+        )
+        tensordict.set((self.group, keys.ACTION), action)
         return tensordict
+
+
+class GreedySpreadPolicy(SpreadPolicy):
+    """Scripted Cooperative Navigation expert: Hungarian assignment (:func:`hungarian_targets`,
+    recomputed every step) plus the PD controller of :class:`SpreadPolicy`; the ``1`` of the
+    normalized score."""
+
+    def targets(self, pos: Tensor, landmarks: Tensor) -> Tensor:
+        return hungarian_targets(pos, landmarks)
+
+
+class NearestLandmarkPolicy(SpreadPolicy):
+    """Decentralized reference: every agent goes to its nearest landmark
+    (:func:`nearest_targets`), whatever its teammates do."""
+
+    def targets(self, pos: Tensor, landmarks: Tensor) -> Tensor:
+        return nearest_targets(pos, landmarks)
+
+
+class UnclaimedLandmarkPolicy(SpreadPolicy):
+    """Decentralized reference: every agent goes to its nearest landmark that no teammate is
+    closer to, else its nearest (:func:`unclaimed_targets`)."""
+
+    def targets(self, pos: Tensor, landmarks: Tensor) -> Tensor:
+        return unclaimed_targets(pos, landmarks)
+
+
+SCRIPTED_REFERENCES = {
+    "nearest_landmark": NearestLandmarkPolicy,
+    "unclaimed_landmark": UnclaimedLandmarkPolicy,
+}
+"""The decentralized scripted policies the evaluator scores as references, by name."""
 
 
 def mean_episode_return(env, policy, num_episodes: int = 1) -> float:
