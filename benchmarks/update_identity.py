@@ -5,7 +5,8 @@ Runs six tiny trainings (the control tests' ``TINY`` schedule with 64-wide netwo
 joint ``node_state_action`` embedding, ``gn_maddpg`` on a k-NN graph with edge features, and
 prioritized ``maddpg`` on ``simple_tag``. Every logged
 metric outside ``time/`` is written to ``--out`` as JSON (floats as ``float.hex``, exact); with
-``--compare FILE`` the script exits 1 and names the first metric that differs from ``FILE``.
+``--compare FILE`` the script exits 1 and names the first metric of ``FILE`` that differs or is
+missing; metrics that ``FILE`` lacks (new diagnostics) are listed, not compared.
 
 Usage:
     python benchmarks/update_identity.py --out before.json          # on the old commit
@@ -119,11 +120,14 @@ def main() -> None:
         return
     before = json.loads(args.compare.read_text())
     for name, metrics in result.items():
-        for key, values in metrics.items():
-            if before[name].get(key) != values:
-                print(f"DIFFERS: {name} {key}: {before[name].get(key)} != {values}")
+        for key, values in before[name].items():  # every metric of the reference, and no other
+            if metrics.get(key) != values:
+                print(f"DIFFERS: {name} {key}: {values} != {metrics.get(key)}")
                 sys.exit(1)
-        print(f"identical: {name} ({len(metrics)} metrics)")
+        added = sorted(set(metrics) - set(before[name]))
+        print(f"identical: {name} ({len(before[name])} metrics)", end="")
+        shown = ", ".join(added[:3]) + (", ..." if len(added) > 3 else "")
+        print(f"; {len(added)} new, not in {args.compare.name} ({shown})" if added else "")
 
 
 if __name__ == "__main__":

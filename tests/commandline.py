@@ -16,11 +16,13 @@ TINY = [
     "control.network.num_cells=16",
     "control.eval.every_frames=100",
     "control.eval.episodes=2",
+    "control.eval.final_episodes=0",
     "control.checkpoint.every_frames=100",
     "control.log_every_frames=50",
     "logger.console=false",
 ]
-"""Overrides that make any control recipe train 200 frames (3 updates) in seconds."""
+"""Overrides that make any control recipe train 200 frames (3 updates) in seconds (with no final
+evaluation: the tests that check it turn it on)."""
 
 
 def overridden(*lists):

@@ -114,12 +114,14 @@ def check_control(cfg: RecipeConfig) -> None:
         )
     if pre.expert and not pre.recipe:
         problems.append(("control.embedding.pretrain.expert", "needs pretrain.recipe"))
-    if c.eval.seed + c.eval.episodes > TRAINING_SEEDS:
+    episodes = max(c.eval.episodes, c.eval.final_episodes)  # seeds eval.seed + k, k < episodes
+    if c.eval.seed + episodes > TRAINING_SEEDS:
+        what = "episodes" if episodes == c.eval.episodes else "final_episodes"
         problems.append(
             (
                 "control.eval.seed",
-                f"must be at most 2**40 - control.eval.episodes = "
-                f"{TRAINING_SEEDS - c.eval.episodes} (seeds above are training's)",
+                f"must be at most 2**40 - control.eval.{what} = "
+                f"{TRAINING_SEEDS - episodes} (seeds above are training's)",
             )
         )
     if c.action == "gumbel_softmax" and c.exploration.kind != "none":

@@ -147,6 +147,11 @@ class EvalConfig:
     into ``RUN_DIR/videos/eval_<frames>.gif`` (logged to W&B as ``eval/video``)."""
     video_episodes: int = setting(1, ge=1)
     """Episodes per video, one after the other, from the first evaluation starts."""
+    final_episodes: int = setting(100, ge=0)
+    """At the end of training (not on an interrupt), evaluate the policy once more on this many
+    episodes from the evaluation seeds (the first ``episodes`` of them are the periodic ones),
+    logged as ``final/...``: a score with less noise than a periodic evaluation's. 0 turns it
+    off."""
 
 
 @dataclass

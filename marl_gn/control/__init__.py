@@ -5,6 +5,8 @@
 * :func:`train`: the training loop (``marl-gn train``) in named steps (build, restore, loop,
   finish); :func:`update_step`: one update.
 * :class:`Evaluator`: deterministic evaluation with the normalized score (``marl-gn evaluate``).
+* :mod:`~marl_gn.control.diagnostics`: gradient norms, action saturation and spread, exploration
+  scale, the critics' Q against the Monte-Carlo return (why a run stalls; ``docs/metrics.md``).
 * :class:`EpisodeRecorder`: frames of evaluation episodes, for videos (``evaluate --video``).
 * :func:`load_checkpoint` / :func:`save_checkpoint`: atomic, ``weights_only`` training checkpoints.
 

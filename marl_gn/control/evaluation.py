@@ -4,7 +4,11 @@ Reports the mean per-agent episode return (averaged over agents, groups and epis
 :func:`marl_gn.envs.mean_episode_return`), the return of each group, the task metrics of
 :func:`marl_gn.envs.episode_metrics` and, for simple_spread, the normalized score
 ``(R - R_random) / (R_greedy - R_random)`` against the random and greedy policies on the same
-episodes.
+episodes, with the normalized scores of the decentralized scripted policies
+(:data:`~marl_gn.envs.SCRIPTED_REFERENCES`) beside it as ``eval/reference/<name>``. Given the
+critics (``evaluate(policy, critics=...)``, :func:`~marl_gn.control.diagnostics.critic_values`),
+it also compares their Q on the episodes with the discounted return that followed
+(:func:`~marl_gn.control.diagnostics.overestimation`).
 
 Example:
     >>> from marl_gn.config import load_recipe
@@ -19,13 +23,22 @@ Example:
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+
 import torch
 from torchrl.envs.utils import ExplorationType, set_exploration_type
 
 from marl_gn import keys
 from marl_gn.config import RecipeConfig
 from marl_gn.control.builders import build_env
-from marl_gn.envs import GreedySpreadPolicy, RandomPolicy, episode_metrics, normalized_score
+from marl_gn.control.diagnostics import Critic, overestimation
+from marl_gn.envs import (
+    SCRIPTED_REFERENCES,
+    GreedySpreadPolicy,
+    RandomPolicy,
+    episode_metrics,
+    normalized_score,
+)
 from marl_gn.runs.seeding import preserved_random_state
 
 
@@ -41,7 +54,8 @@ class Evaluator:
 
     Attributes:
         env (TransformedEnv): The evaluation environment (``K`` environments).
-        reference (dict[str, float]): ``random`` and ``greedy`` returns (simple_spread only).
+        reference (dict[str, float]): The returns of ``random``, ``greedy`` and the scripted
+            policies of :data:`~marl_gn.envs.SCRIPTED_REFERENCES` (simple_spread only).
     """
 
     def __init__(
@@ -54,6 +68,7 @@ class Evaluator:
     ) -> None:
         c = cfg.control
         self.seed = c.eval.seed
+        self.gamma = c.gamma
         self.max_steps = cfg.env.max_steps
         self.env = build_env(
             cfg,
@@ -72,6 +87,8 @@ class Evaluator:
                 "random": random_return,
                 "greedy": self._return(self._rollout(GreedySpreadPolicy.for_env(base))),
             }
+            for name, scripted in SCRIPTED_REFERENCES.items():
+                self.reference[name] = self._return(self._rollout(scripted.for_env(base)))
 
     def _rollout(self, policy):
         """The K episodes from the evaluation seeds, leaving training's random streams as they
@@ -90,15 +107,20 @@ class Evaluator:
     def _return(self, td) -> float:
         return sum(self._group_returns(td).values()) / len(self.env.base_env.groups)
 
-    def evaluate(self, policy) -> dict[str, float]:
+    def evaluate(self, policy, critics: Mapping[str, Critic] | None = None) -> dict[str, float]:
         """Evaluate ``policy`` (deterministic) on the fixed episodes.
 
         Args:
             policy (Callable): TensorDict policy writing every group's action.
+            critics (Mapping[str, Critic] | None): Per group, a function from steps to the Q of
+                every agent (:func:`~marl_gn.control.diagnostics.critic_values`): their Q on the
+                episodes' states and the policy's actions against the discounted return.
 
         Returns:
-            dict[str, float]: ``eval/return``, ``eval/return/<group>``, ``eval/<metric>`` and
-            ``eval/normalized_score`` (simple_spread).
+            dict[str, float]: ``eval/return``, ``eval/return/<group>``, ``eval/<metric>``,
+            ``eval/normalized_score`` and ``eval/reference/<name>`` (simple_spread), and with
+            ``critics`` ``eval/<group>/q``, ``eval/<group>/mc_return`` and
+            ``eval/<group>/q_minus_return``.
         """
         td = self._rollout(policy)
         groups = self._group_returns(td)
@@ -112,4 +134,11 @@ class Evaluator:
                     out["eval/return"], self.reference["random"], self.reference["greedy"]
                 )
             )
+            for name in SCRIPTED_REFERENCES:
+                score = normalized_score(
+                    self.reference[name], self.reference["random"], self.reference["greedy"]
+                )
+                out[f"eval/reference/{name}"] = float(score)
+        if critics:
+            out.update(overestimation(td, critics, self.gamma))
         return out

@@ -10,13 +10,15 @@
 3. **loop**: for every collected batch, store it and update
    (:func:`~marl_gn.control.update.update_step`), evaluate and log, checkpoint
    (:func:`~marl_gn.control.checkpoint.save_training`);
-4. **finish**: the W&B summary, the collector shut down.
+4. **finish**: the final evaluation on ``control.eval.final_episodes`` episodes (logged as
+   ``final/...``; not after an interrupt), the W&B summary, the collector shut down.
 
 Evaluation runs after every ``control.eval.every_frames`` frames and at the end; with
 ``control.eval.video`` each evaluation also writes ``run_dir/videos/eval_<frames>.gif``
 (:class:`~marl_gn.control.recording.EpisodeRecorder`), logged as ``eval/video``. The W&B run is
 grouped by recipe, has the algorithm as job type and ends with a summary: the last evaluation,
-``train/frames``, ``train/updates`` and ``time/elapsed_s``.
+the final one, ``train/frames``, ``train/updates`` and ``time/elapsed_s``. The logged update
+and every evaluation add the diagnostics of :mod:`marl_gn.control.diagnostics`.
 
 Determinism: each collection batch starts new episodes from seeds given by the batch index
 (PettingZoo and torch backends), and checkpoints are written between batches with every random
@@ -50,12 +52,14 @@ from marl_gn.control.checkpoint import (
     save_training,
     set_rng_state,
 )
+from marl_gn.control.diagnostics import critic_values, exploration_scales
 from marl_gn.control.evaluation import Evaluator
 from marl_gn.control.recording import EpisodeRecorder
+from marl_gn.control.result import TrainResult
 from marl_gn.control.update import NonFiniteLossError, update_step
 from marl_gn.modules.embedding import gn_hidden_primer
-from marl_gn.runs.metrics import MetricLogger, run_tags
-from marl_gn.runs.run_dir import METRICS_FILE, VIDEO_DIR
+from marl_gn.runs.metrics import FINAL_EVALUATION, MetricLogger, run_tags
+from marl_gn.runs.run_dir import VIDEO_DIR
 from marl_gn.runs.seeding import setup_runtime
 from marl_gn.runs.signals import StopOnSignal
 from marl_gn.runs.video import write_video
@@ -63,34 +67,6 @@ from marl_gn.runs.video import write_video
 __all__ = ["NonFiniteLossError", "TrainResult", "Training", "build_training", "train"]
 
 log = logging.getLogger("marl_gn")
-
-
-@dataclass
-class TrainResult:
-    """What a call to :func:`train` did.
-
-    Attributes:
-        run_dir (Path): The run folder.
-        frames (int): Frames collected in all (resumed runs included).
-        updates (int): Gradient updates in all.
-        interrupted (bool): Stopped by SIGINT/SIGTERM after writing a checkpoint.
-        final_eval (dict[str, float]): The last evaluation.
-    """
-
-    run_dir: Path
-    frames: int = 0
-    updates: int = 0
-    interrupted: bool = False
-    final_eval: dict[str, float] = field(default_factory=dict)
-
-    def report(self) -> list[str]:
-        """What ``marl-gn train`` prints at the end: counters, final evaluation, the files."""
-        line = f"frames {self.frames}, updates {self.updates}"
-        if "eval/return" in self.final_eval:
-            line += f", eval return {self.final_eval['eval/return']:.2f}"
-        if (score := self.final_eval.get("eval/normalized_score")) is not None:
-            line += f", normalized score {score:.2f}"
-        return [line, f"metrics: {self.run_dir / METRICS_FILE}"]
 
 
 @dataclass
@@ -243,7 +219,9 @@ def train(
             if done or stop.requested:
                 result.interrupted = stop.requested and not done
                 break
-        _finish(run, logger, result, time.perf_counter() - started)  # finish
+        if run.counters["frames"] >= cfg.control.total_frames and not stop.requested:  # finish
+            _final_evaluation(run, logger, result)
+        _finish(run, logger, result, time.perf_counter() - started)
     bar.close()
     collector.shutdown()
     return result
@@ -311,8 +289,9 @@ def _learn(run: Training, batch: TensorDictBase, started: float) -> dict[str, fl
     run.buffer.extend(batch.reshape(-1).exclude("collector", *algo.replay_exclude()))
     algo.step_exploration()
     metrics: dict[str, float] = {}
+    logged = _logged(run, batch)
     if frames >= c.warmup_frames and len(run.buffer) >= c.batch_size:
-        for _ in range(c.updates_per_batch):
+        for i in range(c.updates_per_batch):
             sample = run.buffer.sample()
             metrics, priority = update_step(
                 algo,
@@ -322,6 +301,7 @@ def _learn(run: Training, batch: TensorDictBase, started: float) -> dict[str, fl
                 aux_weight=c.embedding.aux_weight,
                 actor_reg=c.actor_reg,
                 cross_group_targets=c.algorithm == "maddpg" and len(algo.groups) > 1,
+                diagnostics=logged and i == c.updates_per_batch - 1,  # the update logged
             )
             if c.replay.prioritized:
                 run.buffer.update_priority(sample.get("index"), priority)
@@ -335,9 +315,17 @@ def _learn(run: Training, batch: TensorDictBase, started: float) -> dict[str, fl
             "time/elapsed_s": elapsed,
             "time/fps": frames / max(elapsed, 1e-9),
             "time/update_s": time.perf_counter() - t0,
+            **exploration_scales(algo),
         }
     )
     return metrics
+
+
+def _logged(run: Training, batch: TensorDictBase) -> bool:
+    """Whether the metrics of the last batch are logged (:func:`_evaluate_and_log`)."""
+    c = run.cfg.control
+    crossed = _crossed(run, batch, c.eval.every_frames) or _crossed(run, batch, c.log_every_frames)
+    return crossed or run.counters["frames"] >= c.total_frames
 
 
 def _evaluate_and_log(
@@ -353,9 +341,9 @@ def _evaluate_and_log(
     c, frames = run.cfg.control, run.counters["frames"]
     evaluate = _crossed(run, batch, c.eval.every_frames) or final
     if evaluate:
-        result.final_eval = run.evaluator.evaluate(run.algo.policy)
+        result.final_eval = run.evaluator.evaluate(run.algo.policy, critics=critic_values(run.algo))
         metrics.update(result.final_eval)
-    if evaluate or _crossed(run, batch, c.log_every_frames):
+    if _logged(run, batch):
         logger.log(metrics, step=frames)
     if evaluate and run.recorder is not None:
         video = run.run_dir / VIDEO_DIR / f"eval_{frames}.gif"
@@ -363,11 +351,25 @@ def _evaluate_and_log(
         logger.log_video("eval/video", write_video(episodes, video), frames)
 
 
+def _final_evaluation(run: Training, logger: MetricLogger, result: TrainResult) -> None:
+    """The policy on ``control.eval.final_episodes`` episodes from the evaluation seeds, logged as
+    ``final/...`` at the last frame (after the last checkpoint: nothing of it is saved)."""
+    if (episodes := run.cfg.control.eval.final_episodes) == 0:
+        return
+    hidden = run.algo.embedding.hidden_size if run.algo.embedding is not None else None
+    evaluator = Evaluator(run.cfg, hidden_size=hidden, episodes=episodes)
+    out = evaluator.evaluate(run.algo.policy, critics=critic_values(run.algo))
+    result.final = {FINAL_EVALUATION + k.removeprefix("eval/"): v for k, v in out.items()}
+    result.final_episodes = episodes
+    logger.log(result.final, step=run.counters["frames"])
+
+
 def _finish(run: Training, logger: MetricLogger, result: TrainResult, elapsed_s: float) -> None:
     result.frames, result.updates = run.counters["frames"], run.counters["updates"]
     logger.set_summary(
         {
             **result.final_eval,
+            **result.final,
             "train/frames": run.counters["frames"],
             "train/updates": run.counters["updates"],
             "time/elapsed_s": elapsed_s,

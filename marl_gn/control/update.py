@@ -9,9 +9,11 @@ from __future__ import annotations
 
 import torch
 from tensordict import TensorDictBase
+from torch.nn.utils import clip_grad_norm_
 
 from marl_gn import keys
 from marl_gn.control.algorithm import MultiAgentDDPG
+from marl_gn.control.diagnostics import update_diagnostics
 from marl_gn.control.losses import ACTOR_PARAM_OUT
 
 PRIORITY_WEIGHT = "priority_weight"  # written by TorchRL's prioritized replay buffer
@@ -30,6 +32,7 @@ def update_step(
     aux_weight: float = 0.0,
     actor_reg: float = 0.0,
     cross_group_targets: bool = False,
+    diagnostics: bool = False,
 ) -> tuple[dict[str, float], torch.Tensor]:
     """One gradient update of every group's actor and critic on ``batch``, then the soft update.
 
@@ -43,10 +46,13 @@ def update_step(
         actor_reg (float, default 0.0): Weight of ``mean(p^2)`` of the actors' pre-tanh outputs.
         cross_group_targets (bool, default False): Write every group's target action at ``t + 1``
             first (MADDPG critics that see several groups).
+        diagnostics (bool, default False): Also return the diagnostics of this update
+            (:func:`~marl_gn.control.diagnostics.update_diagnostics`; the same update).
 
     Returns:
         (dict[str, float], Tensor): The metrics ``train/loss_actor``, ``train/loss_value``
-        (summed over groups), ``train/loss_aux`` when used and ``train/td_error``; and the squared
+        (summed over groups), ``train/loss_aux`` when used, ``train/td_error`` and with
+        ``diagnostics`` the ``train/<group>/...`` diagnostics; and the squared
         TD error of every transition ``[batch_size]`` (mean over agents and groups), the priority
         of prioritized replay.
 
@@ -83,14 +89,17 @@ def update_step(
     for opt in optimizers.values():
         opt.zero_grad(set_to_none=True)
     total.backward()
-    for opt in optimizers.values():
+    norms = {name: [] for name in optimizers}  # before clipping, per parameter group
+    for name, opt in optimizers.items():
         for group in opt.param_groups:
-            torch.nn.utils.clip_grad_norm_(group["params"], max_grad_norm, foreach=True)
+            norms[name].append(clip_grad_norm_(group["params"], max_grad_norm, foreach=True))
         opt.step()
     algo.soft_update()
     td_error = torch.stack([out["td_error"].mean(-1) for out in outs.values()]).mean(0)
     metrics = {k: v.item() for k, v in metrics.items()}
     metrics["train/td_error"] = td_error.mean().item()
+    if diagnostics:
+        metrics.update(update_diagnostics(algo, batch, outs, norms))
     return metrics, td_error
 
 

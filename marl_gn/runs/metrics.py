@@ -3,7 +3,8 @@
 Metrics always go to the run folder's ``metrics.csv`` (one row per metric and step:
 ``step,metric,value,wall_time``, flushed at every call, so a crash loses nothing). Weights & Biases
 and TensorBoard are added through TorchRL's loggers. Names follow one scheme, checked here:
-``train/...``, ``eval/...``, ``predict/...`` and ``time/...`` (see ``docs/metrics.md``).
+``train/...``, ``eval/...``, ``final/...``, ``predict/...`` and ``time/...`` (see
+``docs/metrics.md``).
 Videos (:meth:`MetricLogger.log_video`) and the final summary (:meth:`MetricLogger.set_summary`)
 go to W&B only; runs there are grouped by recipe, with a job type and tags (:func:`run_tags`).
 """
@@ -25,7 +26,10 @@ from marl_gn.config import LoggerConfig
 from marl_gn.runs.run_dir import METRICS_FILE
 from marl_gn.runs.wandb_mode import resolve_wandb_mode
 
-PREFIXES = ("train", "eval", "predict", "time")
+PREFIXES = ("train", "eval", "final", "predict", "time")
+FINAL_EVALUATION = "final/"
+"""The final evaluation of a training run: ``final/<name>`` for the evaluation's ``eval/<name>``,
+on ``control.eval.final_episodes`` episodes."""
 _NAME = re.compile(rf"^({'|'.join(PREFIXES)})/[A-Za-z0-9_.\-/]+$")
 CSV_COLUMNS = ("step", "metric", "value", "wall_time")
 
@@ -41,7 +45,7 @@ def check_metric_name(name: str) -> str:
         >>> check_metric_name("loss")
         Traceback (most recent call last):
         ...
-        ValueError: metric name 'loss' must start with one of train/, eval/, predict/, time/
+        ValueError: metric name 'loss' must start with one of train/, eval/, final/, predict/, time/
     """
     if not _NAME.match(name):
         allowed = ", ".join(f"{p}/" for p in PREFIXES)

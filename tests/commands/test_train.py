@@ -19,8 +19,10 @@ ROOT = Path(__file__).resolve().parents[2]
 
 def test_train_then_evaluate_with_k_episodes(marl_gn, tiny_overrides, tmp_path):
     run_dir = tmp_path / "run"
-    out = marl_gn("train", "quickstart", *tiny_overrides, f"run.dir={run_dir}", "--no-progress")
+    overrides = overridden(tiny_overrides, ["control.eval.final_episodes=3"])
+    out = marl_gn("train", "quickstart", *overrides, f"run.dir={run_dir}", "--no-progress")
     assert out.returncode == 0, out.stderr
+    assert "final evaluation (3 episodes): return" in out.stdout
     assert f"metrics: {run_dir / 'metrics.csv'}" in out.stdout
     assert f"plot:    {run_dir / 'learning_curve.png'}" in out.stdout
     assert "normalized score" in out.stdout

@@ -1,6 +1,7 @@
 """Evaluation: fixed episodes, normalized score 1 for the greedy expert."""
 
 import pytest
+import torch
 
 from marl_gn.control.evaluation import Evaluator
 from marl_gn.envs import GreedySpreadPolicy
@@ -77,6 +78,30 @@ def test_an_evaluation_seed_that_reaches_the_training_seeds_is_refused(tiny):
 
     with pytest.raises(RecipeError, match="control.eval.seed"):
         check_control(tiny(f"control.eval.seed={2**40 - 1}"))
+    near = f"control.eval.seed={2**40 - 10}"  # room for the 2 periodic episodes, not 20 final
+    with pytest.raises(RecipeError, match=r"control\.eval\.final_episodes = 1099511627756"):
+        check_control(tiny(near, "control.eval.final_episodes=20"))
+    check_control(tiny(near, "control.eval.final_episodes=0"))
+
+
+def test_the_final_evaluation_starts_with_the_periodic_episodes(tiny):
+    from marl_gn.control.builders import build_env
+
+    cfg = tiny()
+    periodic = _start_positions(build_env(cfg, num_envs=2), cfg.control.eval.seed)
+    final = _start_positions(build_env(cfg, num_envs=5), cfg.control.eval.seed)
+    assert all(torch.equal(a, b) for a, b in zip(periodic, final[:2], strict=True))
+
+
+def test_the_scripted_references_are_scored_once_between_random_and_greedy(tiny):
+    ev = Evaluator(tiny("control.eval.episodes=4"))
+    assert set(ev.reference) == {"random", "greedy", "nearest_landmark", "unclaimed_landmark"}
+    out = ev.evaluate(GreedySpreadPolicy.for_env(ev.env.base_env))
+    for name in ("nearest_landmark", "unclaimed_landmark"):
+        score = (ev.reference[name] - ev.reference["random"]) / (
+            ev.reference["greedy"] - ev.reference["random"]
+        )
+        assert out[f"eval/reference/{name}"] == pytest.approx(score)
 
 
 @pytest.mark.skipif(

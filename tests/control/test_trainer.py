@@ -6,6 +6,8 @@ import signal
 import pytest
 import torch
 
+from marl_gn.analysis.diagnostics import PANELS, panel_metrics
+from marl_gn.analysis.grouping import Run
 from marl_gn.config import RecipeError
 from marl_gn.control import trainer
 from marl_gn.control.checkpoint import CHECKPOINT_FILE, load_checkpoint
@@ -22,10 +24,32 @@ class _Crash(Exception):
     pass
 
 
+def _check_final_evaluation_and_diagnostics(result, run_dir, algorithm):
+    """A run of the tiny schedule (logs every 50 frames, updates from 100 on, evaluates at 100,
+    200 and 300) with ``control.eval.final_episodes=4``."""
+    metrics = read_metrics(run_dir)
+    final = {k: v for k, v in metrics.items() if k.startswith("final/")}
+    assert all(v == [(300, result.final[k])] for k, v in final.items()) and result.final
+    assert result.final_episodes == 4 and "final/normalized_score" in result.final
+    assert "final evaluation (4 episodes): return" in result.report()[1]
+    logged = [50, 100, 150, 200, 250, 300]
+    assert [s for s, _ in metrics["train/agents/exploration_scale"]] == logged
+    for name in ("action_saturation", "actor_grad_norm", "critic_grad_norm", "q", "td_error"):
+        assert [s for s, _ in metrics[f"train/agents/{name}"]] == logged[1:], name
+    assert ("train/embedding/grad_norm" in metrics) == (algorithm == "gn_maddpg")
+    assert [s for s, _ in metrics["eval/agents/q_minus_return"]] == [100, 200, 300]
+    run = Run(run_dir, None, metrics, "train")
+    for title, patterns, _ in PANELS:  # every panel of `marl-gn plot --diagnostics` has lines
+        assert panel_metrics([run], patterns), title
+
+
 @pytest.mark.parametrize("algorithm", ["maddpg", "gn_maddpg"])
 def test_killed_and_resumed_run_gives_the_same_metrics(tiny, tmp_path, algorithm):
-    cfg = tiny(f"control.algorithm={algorithm}", "deterministic=true")
+    cfg = tiny(
+        f"control.algorithm={algorithm}", "deterministic=true", "control.eval.final_episodes=4"
+    )
     whole = train(cfg, tmp_path / "whole")
+    _check_final_evaluation_and_diagnostics(whole, tmp_path / "whole", algorithm)
 
     def crash(frames):
         if frames == 250:  # after the checkpoint at 200 and a logged batch it does not cover
@@ -38,10 +62,11 @@ def test_killed_and_resumed_run_gives_the_same_metrics(tiny, tmp_path, algorithm
     assert (resumed.frames, resumed.updates) == (whole.frames, whole.updates) == (300, 5)
     assert _learning_curves(tmp_path / "resumed") == _learning_curves(tmp_path / "whole")
     assert resumed.final_eval == whole.final_eval
+    assert resumed.final == whole.final
 
 
 def test_sigint_writes_a_checkpoint_and_stops_cleanly(tiny, tmp_path):
-    cfg = tiny()
+    cfg = tiny("control.eval.final_episodes=4")
 
     def interrupt(frames):
         if frames == 150:
@@ -52,7 +77,10 @@ def test_sigint_writes_a_checkpoint_and_stops_cleanly(tiny, tmp_path):
     assert result.interrupted and result.frames == 150
     assert signal.getsignal(signal.SIGINT) is before
     assert load_checkpoint(tmp_path / CHECKPOINT_FILE)["counters"]["frames"] == 150
-    assert train(cfg, tmp_path, resume=True).frames == 300
+    assert result.final == {}  # no final evaluation after an interrupt
+    assert not any(k.startswith("final/") for k in read_metrics(tmp_path))
+    resumed = train(cfg, tmp_path, resume=True)
+    assert resumed.frames == 300 and "final/return" in resumed.final
 
 
 def test_nan_loss_stops_the_run_and_keeps_the_last_good_checkpoint(tiny, tmp_path, monkeypatch):
@@ -78,6 +106,7 @@ def test_checkpoint_loads_with_weights_only_and_holds_everything(tiny, tmp_path,
     state = torch.load(tmp_path / CHECKPOINT_FILE, weights_only=True)
     assert set(state) >= {"algo", "optimizers", "counters", "rng", "wandb_id", "buffer"}
     assert state["counters"]["frames"] == 150 and state["counters"]["updates"] == 2
+    assert not any(k.startswith("final/") for k in read_metrics(tmp_path))  # final_episodes=0
     assert any("target_value_network_params" in k for k in state["algo"])
     assert any(k.endswith("sigma") for k in state["algo"])  # exploration annealing
 
@@ -132,6 +161,7 @@ def test_wandb_offline_run_stores_labels_config_summary_and_videos(tiny, tmp_pat
     monkeypatch.delenv("WANDB_API_KEY", raising=False)
     cfg = tiny(
         "control.total_frames=200",
+        "control.eval.final_episodes=2",
         "env.max_steps=5",
         "control.eval.video=true",
         "logger.backends=[wandb]",
@@ -149,6 +179,9 @@ def test_wandb_offline_run_stores_labels_config_summary_and_videos(tiny, tmp_pat
     assert (summary["train/frames"], summary["train/updates"]) == (200, result.updates)
     assert summary["eval/normalized_score"] == pytest.approx(
         result.final_eval["eval/normalized_score"]
+    )
+    assert summary["final/normalized_score"] == pytest.approx(
+        result.final["final/normalized_score"]
     )
     assert summary["time/elapsed_s"] > 0
     videos = {row["_step"]: row["eval/video"] for row in stored.history if "eval/video" in row}

@@ -49,6 +49,7 @@ TINY_CONTROL = [
     "control.replay.size=1000",
     "control.network.num_cells=16",
     "control.eval.episodes=2",
+    "control.eval.final_episodes=0",
     "logger.console=false",
 ]
 

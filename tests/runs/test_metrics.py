@@ -41,7 +41,9 @@ def test_resume_drops_rows_after_the_checkpoint_step(tmp_path):
 
 @pytest.mark.parametrize("name", ["loss", "training/loss", "train/", "eval/a b"])
 def test_names_outside_the_scheme_are_rejected(tmp_path, name):
-    with pytest.raises(ValueError, match="must start with one of train/, eval/, predict/, time/"):
+    with pytest.raises(
+        ValueError, match="must start with one of train/, eval/, final/, predict/, time/"
+    ):
         check_metric_name(name)
     with MetricLogger(tmp_path, LoggerConfig(console=False), name="t") as logger:
         with pytest.raises(ValueError, match=repr(name)):
