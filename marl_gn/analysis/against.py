@@ -1,7 +1,9 @@
 """Final values of runs against a recipe key: ``marl-gn plot RUN_DIR... --against env.num_agents``.
 
 Each training run gives one value per metric: the last logged value of an evaluation metric at
-the run's last frame (``control.total_frames``), or one of the training costs
+the run's last frame (``control.total_frames``; for ``eval/<name>`` the final evaluation's
+``final/<name>``, on ``control.eval.final_episodes`` episodes, where the run has it), or one of
+the training costs
 :data:`DERIVED_METRICS` computes from its ``time/`` metrics. Runs are grouped as for learning
 curves (:func:`marl_gn.analysis.grouping.group_runs`, the key itself left out of the label), and
 every value of the key gets the mean over its seeds with a 95% bootstrap interval: a
@@ -21,6 +23,7 @@ from marl_gn.analysis.curves import TIME_METRIC, Curve
 from marl_gn.analysis.grouping import Run, default_group_keys, group_runs, recipe_value
 from marl_gn.analysis.stats import bootstrap_ci
 from marl_gn.config import RecipeError
+from marl_gn.runs.metrics import FINAL_EVALUATION
 
 UPDATE_TIME_METRIC = "time/update_s"
 """Seconds of the last collected batch's replay write and updates, logged with every training
@@ -57,7 +60,8 @@ log = logging.getLogger("marl_gn")
 
 
 def final_value(run: Run, metric: str) -> float | None:
-    """A run's value of ``metric``: a derived cost, or the metric's last value.
+    """A run's value of ``metric``: a derived cost, or the metric's last value; for
+    ``eval/<name>`` the final evaluation's ``final/<name>`` where the run logged one.
 
     Only a run that got to its last frame (``control.total_frames``) has values, and a logged
     metric only where its last value is there and finite; None otherwise.
@@ -75,12 +79,17 @@ def final_value(run: Run, metric: str) -> float | None:
         (-10.0, 20.0)
         >>> final_value(run, "time/update_s_per_kframe")  # 0.5 s per batch of 100 frames
         5.0
+        >>> run.metrics["final/return"] = [(200, -12.0)]  # the final evaluation, more episodes
+        >>> final_value(run, "eval/return")
+        -12.0
     """
     if metric in DERIVED_METRICS:
         elapsed = run.metrics.get(TIME_METRIC, ())
         finished = elapsed and max(s for s, _ in elapsed) >= run.config.control.total_frames
         return DERIVED_METRICS[metric](run) if finished else None
-    series = run.metrics.get(metric)
+    final = FINAL_EVALUATION + metric.removeprefix("eval/")
+    series = run.metrics.get(final) if metric.startswith("eval/") else None
+    series = series or run.metrics.get(metric)
     if not series:
         return None
     step, value = max(series, key=lambda sv: sv[0])

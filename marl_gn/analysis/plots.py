@@ -4,7 +4,9 @@
 summarizes the runs (:class:`~marl_gn.analysis.curves.Curve`), which are written to ``curves.csv``
 and drawn by :func:`learning_curve_figure` (training runs: against frames and against wall-clock
 time), :func:`horizon_figure` (prediction runs: position error against the horizon) and
-:func:`against_figure` (final values against a recipe key, :mod:`marl_gn.analysis.against`).
+:func:`against_figure` (final values against a recipe key, :mod:`marl_gn.analysis.against`);
+with ``diagnostics`` the training runs' diagnostics instead
+(:func:`~marl_gn.analysis.diagnostics.diagnostics_figure`).
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ from marl_gn.analysis.curves import (
     learning_curves,
     write_curves_csv,
 )
+from marl_gn.analysis.diagnostics import diagnostics_figure
 from marl_gn.analysis.grouping import load_runs
 from marl_gn.config import RecipeError
 from marl_gn.runs.figures import pyplot
@@ -191,6 +194,7 @@ def plot_runs(
     baselines: Sequence[str] | None = None,
     protocols: Sequence[str] | None = None,
     against: str | None = None,
+    diagnostics: bool = False,
 ) -> list[Path]:
     """Find, group and plot runs: what ``marl-gn plot`` does.
 
@@ -209,6 +213,9 @@ def plot_runs(
         protocols (sequence of str, optional): Rollout protocols to draw (default all).
         against (str, optional): A numeric dotted recipe key (``env.num_agents``): training runs
             are drawn as final values against it, one point per value.
+        diagnostics (bool, default False): Draw the training runs' diagnostics at ``out``
+            instead (:func:`~marl_gn.analysis.diagnostics.diagnostics_figure`; no
+            ``curves.csv``): every run's logged values, not a mean over seeds.
 
     Returns:
         list of Path: The files written.
@@ -224,6 +231,14 @@ def plot_runs(
     runs = load_runs(paths)
     train = [r for r in runs if r.kind == "train"]
     predict = [r for r in runs if r.kind == "predict"]
+    if diagnostics:
+        if not train:
+            raise RecipeError("draws training runs, and none was given", source="--diagnostics")
+        if against is not None or metrics is not None:
+            raise RecipeError(
+                "draws its own panels; drop --against and --metrics", source="--diagnostics"
+            )
+        return list(save_figure(diagnostics_figure(train), out))
     if metrics is not None and not train:
         raise RecipeError(
             "selects learning curves of training runs, and none was given", source="--metrics"

@@ -10,7 +10,10 @@ are no training runs, else at ``<FILE stem>_prediction.png``. The plotted number
 ``curves.csv`` beside FILE. With ``--against KEY`` (a numeric recipe key such as
 ``env.num_agents``) training runs are drawn instead as their final values against KEY, mean over
 seeds with 95% error bars: ``eval/normalized_score`` and the training costs ``time/s_per_kframe``
-and ``time/update_s_per_kframe`` (log scale) by default. Prints the files written.
+and ``time/update_s_per_kframe`` (log scale) by default. With ``--diagnostics`` training runs
+are drawn instead as a grid of their diagnostics against frames (score, Q against the
+Monte-Carlo return, TD error, gradient norms, action saturation and spread, exploration scale;
+docs/metrics.md), every run's own lines. Prints the files written.
 """
 
 from __future__ import annotations
@@ -54,6 +57,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         "(default metrics: eval/normalized_score, time/s_per_kframe, time/update_s_per_kframe)",
     )
     parser.add_argument(
+        "--diagnostics",
+        action="store_true",
+        help="training runs: a grid of their diagnostics against frames (score, Q against the "
+        "Monte-Carlo return, TD error, gradient norms, saturation, action spread, exploration)",
+    )
+    parser.add_argument(
         "--baselines",
         nargs="*",
         metavar="NAME",
@@ -84,6 +93,7 @@ def run(args: argparse.Namespace) -> int:
         baselines=args.baselines,
         protocols=args.protocols,
         against=args.against,
+        diagnostics=args.diagnostics,
     )
     for path in written:
         print(path)

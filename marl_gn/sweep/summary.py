@@ -4,9 +4,12 @@ For each point, the seeds asked and done (a run is done when its ``job.yaml`` sa
 each final metric the mean and the 95% percentile-bootstrap interval over the seeds done
 (:func:`marl_gn.analysis.stats.bootstrap_ci`). A final metric is the last logged value of an
 ``eval/*`` metric for ``train`` runs or of a ``predict/*`` metric for ``predict`` runs
-(:data:`FINAL_PREFIX`); non-finite values are left out. Written to the sweep folder as
-``summary.csv`` (one column per grid key, ``seeds``, ``seeds_done``, ``seeds_missing``, then
-``<metric>_mean``, ``<metric>_low``, ``<metric>_high``) and ``summary.md``.
+(:data:`FINAL_PREFIX`); non-finite values are left out. For ``train`` runs the value of
+``eval/<name>`` is that of the final evaluation, ``final/<name>``
+(``control.eval.final_episodes`` episodes), where the run has one, else the last periodic
+evaluation's. Written to the sweep folder as ``summary.csv`` (one column per grid key,
+``seeds``, ``seeds_done``, ``seeds_missing``, then ``<metric>_mean``, ``<metric>_low``,
+``<metric>_high``) and ``summary.md``.
 """
 
 from __future__ import annotations
@@ -20,12 +23,13 @@ from typing import Any
 import yaml
 
 from marl_gn.analysis.stats import Interval, bootstrap_ci
-from marl_gn.runs.metrics import read_metrics
+from marl_gn.runs.metrics import FINAL_EVALUATION, read_metrics
 from marl_gn.runs.run_dir import METRICS_FILE
 from marl_gn.sweep.plan import JOB_FILE, SWEEP_FILE, SweepPlan, point_dirname
 
 FINAL_PREFIX = {"train": "eval/", "predict": "predict/"}
 """Per command, the prefix of the metrics whose last logged value the summary aggregates."""
+_FINAL_NOTE = {"train": " (from the final evaluation, `final/*`, where a run has one)"}
 SUMMARY_CSV = "summary.csv"
 """The summary table in the sweep folder, one row per grid point."""
 SUMMARY_MD = "summary.md"
@@ -46,14 +50,19 @@ def final_metrics(run_dir: str | Path, command: str) -> dict[str, float]:
 
     Args:
         run_dir (str or Path): The run folder (its ``metrics.csv``).
-        command (str): ``train`` (``eval/*`` metrics) or ``predict`` (``predict/*``).
+        command (str): ``train`` (``eval/*`` metrics, from the final evaluation ``final/*``
+            where the run has it) or ``predict`` (``predict/*``).
     """
     if not (Path(run_dir) / METRICS_FILE).is_file():
         return {}
     prefix = FINAL_PREFIX[command]
+    logged = read_metrics(run_dir)
+    if command == "train":  # the final evaluation, on more episodes, stands for the last one
+        final = {n: v for n, v in logged.items() if n.startswith(FINAL_EVALUATION)}
+        logged.update({prefix + n.removeprefix(FINAL_EVALUATION): v for n, v in final.items()})
     return {
         name: series[-1][1]
-        for name, series in read_metrics(run_dir).items()
+        for name, series in logged.items()
         if name.startswith(prefix) and series and math.isfinite(series[-1][1])
     }
 
@@ -135,7 +144,7 @@ class SweepSummary:
             f"{len(self.rows)} points x {len(plan.seeds)} seeds "
             f"({', '.join(map(str, plan.seeds))}), launcher {plan.launcher}. Each cell is the mean "
             f"and 95% bootstrap interval over the seeds done of the last logged value of the "
-            f"`{FINAL_PREFIX[plan.command]}*` metric.",
+            f"`{FINAL_PREFIX[plan.command]}*` metric{_FINAL_NOTE.get(plan.command, '')}.",
             "",
             "| " + " | ".join([*keys, "seeds done", *self.metric_names]) + " |",
             "|" + " --- |" * (len(keys) + 1 + len(self.metric_names)),

@@ -52,6 +52,7 @@ def test_plot_errors_are_one_line_with_exit_2(tmp_path, capsys):
         ("plot", str(tmp_path / "empty")): "no run folder (recipe.yaml and metrics.csv)",
         ("plot", str(run), "--metrics", "eval/nope"): "--metrics: no run has the metric",
         ("plot", str(run), "--group-by", "control.nope"): "--group-by: unknown recipe key",
+        ("plot", str(run), "--diagnostics"): "--diagnostics: no run logged diagnostics",
     }
     for args, message in cases.items():
         assert main([*args, "--out", str(tmp_path / "x.png")]) == 2
@@ -61,3 +62,22 @@ def test_plot_errors_are_one_line_with_exit_2(tmp_path, capsys):
     assert main(["plot", str(run), "--out", str(tmp_path / "x.png")]) == 2
     assert f"{run / 'recipe.yaml'}: " in capsys.readouterr().err
     assert not (tmp_path / "x.png").exists()
+
+
+def test_plot_diagnostics_draws_the_panels(tmp_path, capsys):
+    """On metrics named as a training run logs them (tests/control/test_trainer.py checks that a
+    tiny run's metrics.csv fills every panel)."""
+    run = write_run(tmp_path / "run", evals=2)
+    names = ["eval/normalized_score", "eval/reference/nearest_landmark", "eval/agents/q",
+             "eval/agents/mc_return", "train/agents/td_error", "train/agents/actor_grad_norm",
+             "train/embedding/grad_norm", "train/agents/action_saturation",
+             "train/agents/action_mean", "train/agents/exploration_scale"]  # fmt: skip
+    with MetricLogger(run, LoggerConfig(console=False), name="demo") as logger:
+        for step in (100, 200):
+            logger.log({name: step / 1000 for name in names}, step=step)
+        logger.log({"final/normalized_score": 0.3}, step=200)
+    assert main(["plot", str(run), "--diagnostics", "--out", str(tmp_path / "d")]) == 0
+    assert capsys.readouterr().out.split() == [str(tmp_path / "d.png"), str(tmp_path / "d.svg")]
+    assert (tmp_path / "d.png").stat().st_size > 0
+    assert main(["plot", str(run), "--diagnostics", "--against", "env.num_agents"]) == 2
+    assert "--diagnostics: draws its own panels" in capsys.readouterr().err

@@ -111,3 +111,16 @@ def test_summary_of_predict_runs_reads_predict_metrics_and_counts_missing_runs(t
     }
     assert row.metrics["predict/err_h1"].low == row.metrics["predict/err_h1"].high == 0.5
     assert "- `seed1`: missing" in (tmp_path / "summary.md").read_text()
+
+
+def test_a_final_evaluation_stands_for_the_last_periodic_one(tmp_path):
+    metrics = [
+        (200, {"eval/return": -20.0, "eval/normalized_score": 0.5, "eval/collisions": 3.0}),
+        (200, {"final/return": -18.0, "final/normalized_score": 0.6}),  # more episodes
+    ]
+    _write_run(tmp_path / "run", "maddpg_spread", [], metrics)
+    assert final_metrics(tmp_path / "run", "train") == {
+        "eval/return": -18.0,
+        "eval/normalized_score": 0.6,
+        "eval/collisions": 3.0,  # not in the final evaluation: the last periodic value
+    }
