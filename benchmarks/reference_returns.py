@@ -7,11 +7,14 @@ agent touches at the start, and the fraction of landmarks the greedy policy cove
 Returns are in each backend's own reward units (VMAS's simple_spread reward is not mpe2's, see
 docs/envs.md); the torch backend has mpe2's, so its references should agree with the pettingzoo
 ones within the intervals (``--check``).
-``--constant-density`` adds rows for the torch backend's ``constant_density=True`` (the world
-scaled by ``sqrt(N / 3)``, docs/envs.md), the only backend that takes it.
+The scripted ``nearest_landmark`` and ``unclaimed_landmark`` policies
+(``marl_gn.envs.SCRIPTED_REFERENCES``) run on the same episodes, with their returns and normalized
+scores. ``--constant-density`` adds rows for the torch backend's ``constant_density=True`` (the
+world scaled by ``sqrt(N / 3)``, docs/envs.md), the only backend that takes it.
 
 Usage:
     python benchmarks/reference_returns.py --episodes 256 --ns 3 10 --check
+    python benchmarks/reference_returns.py --episodes 100 --ns 3 6 10
     python benchmarks/reference_returns.py --episodes 256 --ns 3 10 30 --backends torch \
         --constant-density
 """
@@ -25,7 +28,13 @@ import math
 import torch
 
 from marl_gn import keys
-from marl_gn.envs import GreedySpreadPolicy, RandomPolicy, make_env
+from marl_gn.envs import (
+    SCRIPTED_REFERENCES,
+    GreedySpreadPolicy,
+    RandomPolicy,
+    make_env,
+    normalized_score,
+)
 
 
 def episode_stats(env, policy, episodes: int) -> dict[str, torch.Tensor]:
@@ -65,10 +74,12 @@ def main(argv: list[str] | None = None) -> None:
     rows = [(b, {}) for b in backends]
     if args.constant_density:
         rows.append(("torch", {"constant_density": True}))
-    head = f"{'backend':<28} {'N':>3} {'random':>16} {'greedy':>16} {'touching':>8} {'covered':>7}"
-    print("random, greedy: mean per-agent return, 95% CI; touching: other agents each agent")
+    names = list(SCRIPTED_REFERENCES)
+    columns = " ".join(f"{c:>18}" for c in ["random", "greedy", *names])
+    scores = " ".join(f"{'score ' + c:>24}" for c in names)
+    print("mean per-agent return, 95% CI; score: normalized; touching: other agents each agent")
     print("touches at the start; covered: fraction of landmarks greedy covers at the end")
-    print(head)
+    print(f"{'backend':<28} {'N':>3} {columns} {scores} {'touching':>8} {'covered':>7}")
     results = {}
     for backend, option in rows:
         for n in args.ns:
@@ -88,9 +99,19 @@ def main(argv: list[str] | None = None) -> None:
             greedy = episode_stats(env, GreedySpreadPolicy.for_env(env), args.episodes)
             name = backend + "".join(f" {k}={v}" for k, v in option.items())
             results[name, n] = interval(rand["return"]), interval(greedy["return"])
-            cells = " ".join(f"{m:>9.2f} +- {h:<4.2f}" for m, h in results[name, n])
+            scripted = [
+                interval(
+                    episode_stats(env, SCRIPTED_REFERENCES[c].for_env(env), args.episodes)["return"]
+                )
+                for c in names
+            ]
+            (r, _), (g, _) = results[name, n]
+            cells = " ".join(f"{m:>11.2f} +- {h:<4.2f}" for m, h in (*results[name, n], *scripted))
+            score = " ".join(f"{normalized_score(m, r, g):>24.3f}" for m, _ in scripted)
             crowd = float(rand["touching_start"].mean()), float(greedy["covered_final"].mean())
-            print(f"{name:<28} {n:>3} {cells} {crowd[0]:>8.2f} {crowd[1]:>7.2f}", flush=True)
+            print(
+                f"{name:<28} {n:>3} {cells} {score} {crowd[0]:>8.2f} {crowd[1]:>7.2f}", flush=True
+            )
     if args.check:
         for n in args.ns:
             for k, name in enumerate(("random", "greedy")):
