@@ -4,7 +4,8 @@ Loads the run's recipe and checkpoint, runs the deterministic policy for K episo
 evaluation seeds and prints the mean per-agent return, the task metrics and (simple_spread) the
 normalized score. ``--num-agents`` evaluates at another N a policy whose parameters and inputs do
 not depend on N: ``control.share_params: true`` and ``control.policy_obs: local`` (a fixed-size
-local observation, with the GN embedding E_i for ``gn_maddpg``). A policy on MPE's o_i, which
+local observation) or ``entity`` (the encoding of the agent's scene), with the GN embedding E_i
+for ``gn_maddpg``. A policy on MPE's o_i, which
 grows with N, is refused with a message that says why.
 
 ``--video [PATH]`` also records ``--video-episodes`` episodes (default 1) of the deterministic

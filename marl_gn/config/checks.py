@@ -34,7 +34,8 @@ from marl_gn.config.schema import RecipeConfig
 Command = Literal["train", "predict"]
 """What a recipe is for: ``train`` (``marl-gn train``, ``evaluate``) or ``predict``."""
 LOCAL_OBS_TASKS = ("simple_spread",)
-"""Tasks whose policies may read the local observation (``control.policy_obs: local``)."""
+"""Tasks whose policies may read the local observation (``control.policy_obs: local``) or the
+entity encoding (``control.policy_obs: entity``, ``control.critic_obs: entity``)."""
 PREDICTION_TASKS = ("simple_spread",)
 """Tasks with prediction data (node states, the greedy expert)."""
 TRAINING_SEEDS = 2**40
@@ -141,6 +142,18 @@ def check_control(cfg: RecipeConfig) -> None:
         )
     if c.policy_obs == "local" and c.local_obs.landmarks + c.local_obs.agents == 0:
         problems.append(("control.local_obs", "keeps no landmark and no teammate"))
+    for key, value in (("control.policy_obs", c.policy_obs), ("control.critic_obs", c.critic_obs)):
+        if value == "entity" and e.task not in LOCAL_OBS_TASKS:
+            problems.append(
+                (
+                    key,
+                    f"'entity' is defined for {', '.join(LOCAL_OBS_TASKS)} (landmarks and "
+                    f"teammates); {e.task}'s agents need their observation o_i",
+                )
+            )
+    uses_entity = "entity" in (c.policy_obs, c.critic_obs)
+    if uses_entity and c.entity.landmarks == 0 and c.entity.agents == 0:
+        problems.append(("control.entity", "keeps no landmark and no other agent"))
     if cfg.device.startswith("cuda") and not _cuda_available():
         problems.append(
             ("device", f"{cfg.device!r}, but CUDA is not available on this machine; use cpu")

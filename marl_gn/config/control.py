@@ -105,6 +105,28 @@ class LocalObsConfig:
 
 
 @dataclass
+class EntityConfig:
+    """The entity encoders of ``policy_obs: entity`` and ``critic_obs: entity``
+    (``marl_gn.modules.EntityEncoder``): every agent's scene (itself, the landmarks, the other
+    agents, their positions and velocities relative to it) as a set, encoded to a fixed size by
+    a permutation-invariant block. The actor and the critic have one encoder each, trained with
+    them; its weights are shared by the agents of a group."""
+
+    block: Literal["attention", "sum", "mean", "max"] = "attention"
+    """``attention``: attention pooling over the entities with the agent's own embedding as the
+    query; ``sum``, ``mean``, ``max``: one GN step on the star graph whose edges run from every
+    entity to the agent, with that aggregation (about half the cost of ``attention``)."""
+    size: int = setting(32, ge=1)
+    """Size D of the encoding of agent i's scene."""
+    hidden_features: int = setting(32, ge=1)
+    """Width of the encoder's MLPs (its cost grows with N (N + L) times its square)."""
+    landmarks: int | None = setting(None, ge=0)
+    """The k nearest landmarks each agent sees; null for all."""
+    agents: int | None = setting(None, ge=0)
+    """The m nearest other agents each agent sees; null for all."""
+
+
+@dataclass
 class ExplorationConfig:
     """Noise added to the deterministic actions while collecting."""
 
@@ -187,14 +209,22 @@ class ControlConfig:
     (decentralized execution). With an embedding on actions (a state predictor's, or
     ``embedding.inputs: node_state_action``) the policy reads the hidden graph of t - 1, h_i^{t-1}:
     E_t needs the agent's own action at t."""
-    policy_obs: Literal["observation", "local"] = "observation"
+    policy_obs: Literal["observation", "local", "entity"] = "observation"
     """What the policy reads of agent i's own view: ``observation``, MPE's o_i (its size grows
     with N); ``local``, agent i's velocity and position and the relative positions of its
     ``local_obs.landmarks`` nearest landmarks and ``local_obs.agents`` nearest teammates, a fixed
-    size, so that a policy with ``share_params: true`` runs at any N (simple_spread only).
-    Critics keep reading o_i."""
+    size; ``entity``, agent i's node state and the encoding of its scene (``entity``), a fixed
+    size that does not change when landmarks or agents are reordered. With ``local`` and
+    ``entity`` a policy with ``share_params: true`` runs at any N (simple_spread only)."""
     local_obs: LocalObsConfig = field(default_factory=LocalObsConfig)
     """Sizes of the local observation (``policy_obs: local``)."""
+    critic_obs: Literal["observation", "entity"] = "observation"
+    """What agent i's critic reads in place of o_i: ``observation``, MPE's o_i; ``entity``, the
+    critic's own encoding of agent i's scene (``entity``). The views then read ``ddpg``
+    (ent_i, a_i), ``gn_maddpg`` (ent_i, a_i, E_i) and ``maddpg`` (ent_i, a_i, ent_1, a_1, ...,
+    ent_N, a_N), whose size still grows with N. simple_spread only."""
+    entity: EntityConfig = field(default_factory=EntityConfig)
+    """The entity encoders (``policy_obs: entity``, ``critic_obs: entity``)."""
     share_params: bool = False
     """One actor and one critic network shared by the agents of a group (needed to evaluate a
     policy at another number of agents)."""

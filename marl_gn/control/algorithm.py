@@ -30,9 +30,11 @@ from marl_gn import keys
 from marl_gn.config import RecipeConfig, RecipeError
 from marl_gn.control.losses import OwnActionDDPGLoss
 from marl_gn.modules import (
+    EntityEncoder,
     GNEmbedding,
     LocalObservation,
     build_gn_model,
+    entity_observation,
     make_actor,
     make_critic,
     make_exploration,
@@ -199,6 +201,20 @@ def group_dims(env) -> dict[str, tuple[int, int, int]]:
     return dims
 
 
+def entity_encoder(cfg, group: str, out_key: str = mkeys.ENTITY_EMBEDDING) -> EntityEncoder:
+    """A new entity encoder of ``group`` with the sizes of ``cfg.entity`` (a ``ControlConfig``)."""
+    e = cfg.entity
+    return EntityEncoder(
+        group,
+        out_features=e.size,
+        hidden_features=e.hidden_features,
+        landmarks=e.landmarks,
+        agents=e.agents,
+        block=e.block,
+        out_key=out_key,
+    )
+
+
 def build_algorithm(recipe: RecipeConfig, env) -> MultiAgentDDPG:
     """Build the learner for ``control.algorithm`` on ``env``'s groups and specs.
 
@@ -249,15 +265,20 @@ def build_algorithm(recipe: RecipeConfig, env) -> MultiAgentDDPG:
     actors, losses, noise = {}, {}, {}
     for g, (n, obs_dim, _) in dims.items():
         leaf = env.action_spec[g, keys.ACTION]
-        local = None
+        local, obs_key = None, None
         if cfg.policy_obs == "local":
             local = LocalObservation(
                 g, landmarks=cfg.local_obs.landmarks, agents=cfg.local_obs.agents
             )
+            obs_dim, obs_key = local.size, mkeys.LOCAL_OBSERVATION
+        elif cfg.policy_obs == "entity":
+            encoder = entity_encoder(cfg, g)
+            local = entity_observation(encoder)
+            obs_dim, obs_key = keys.NODE_STATE_DIM + encoder.size, mkeys.ENTITY_OBSERVATION
         actor = make_actor(
             g,
-            obs_dim=local.size if local is not None else obs_dim,
-            obs_key=mkeys.LOCAL_OBSERVATION if local is not None else None,
+            obs_dim=obs_dim,
+            obs_key=obs_key,
             action_spec=leaf,
             n_agents=n,
             share_params=cfg.share_params,
@@ -278,6 +299,11 @@ def build_algorithm(recipe: RecipeConfig, env) -> MultiAgentDDPG:
             dims=dims,
             share_params=cfg.share_params,
             embedding=embedding,
+            encoder=(
+                entity_encoder(cfg, g, out_key=mkeys.CRITIC_ENTITY_EMBEDDING)
+                if cfg.critic_obs == "entity"
+                else None
+            ),
             **net,
         )
         # reduction="none": the loop reduces, with importance weights under prioritized replay

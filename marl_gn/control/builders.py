@@ -102,13 +102,21 @@ def available_memory(device: str) -> int | None:
 
 
 def _critic_inputs(cfg: RecipeConfig, env: TransformedEnv) -> tuple[dict, int]:
-    """``(n_agents, obs_dim, act_dim, critic_input_size)`` per group, and the GN embedding's size
-    (0 without one) as the policy and critic see it."""
+    """``(n_agents, policy_obs_dim, act_dim, critic_input_size)`` per group, and the GN
+    embedding's size (0 without one) as the policy and critic see it. The entity encoders' own
+    weights (a few thousand) are left out, as the GN module's."""
+    c = cfg.control
     dims = group_dims(env)
-    hidden = cfg.control.embedding.hidden_size if cfg.control.algorithm == "gn_maddpg" else 0
+    hidden = c.embedding.hidden_size if c.algorithm == "gn_maddpg" else 0
+    critic_dims = dims
+    if c.critic_obs == "entity":  # the critic's encoding stands for o_i
+        critic_dims = {g: (n, c.entity.size, act) for g, (n, _, act) in dims.items()}
+    policy_obs = {g: obs for g, (_, obs, _) in dims.items()}
+    if c.policy_obs == "entity":
+        policy_obs = dict.fromkeys(dims, keys.NODE_STATE_DIM + c.entity.size)
     return {
-        g: (n, obs, act, critic_input_size(cfg.control.algorithm, g, dims, hidden))
-        for g, (n, obs, act) in dims.items()
+        g: (n, policy_obs[g], act, critic_input_size(c.algorithm, g, critic_dims, hidden))
+        for g, (n, _, act) in dims.items()
     }, hidden
 
 

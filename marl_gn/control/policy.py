@@ -74,8 +74,8 @@ def load_policy(cfg, state: dict, num_agents: int | None = None):
                 raise RecipeError(
                     f"the policy reads o_i, which has {trained[g][1]} numbers per agent in "
                     f"{cfg.env.task} with {cfg.env.num_agents} agents but {obs} with "
-                    f"{num_agents}; train with control.policy_obs=local for a policy that runs "
-                    "at any N",
+                    f"{num_agents}; train with control.policy_obs=local or entity for a policy "
+                    "that runs at any N",
                     source="--num-agents",
                 )
         cfg = _graph_at(cfg, env)

@@ -10,6 +10,8 @@
   loads the GN module (``joint``, ``frozen``, ``finetune``).
 * :class:`LocalObservation`: a fixed-size local observation (own state, nearest landmarks and
   teammates), so that a shared policy runs at any number of agents.
+* :class:`EntityEncoder`: each agent's scene (itself, landmarks, other agents) as a set of
+  entities, encoded by a permutation-invariant block (attention or a GN step) to a fixed size.
 * :func:`make_critic`: per-agent Q networks with the three views ``ddpg``, ``maddpg``,
   ``gn_maddpg`` (:class:`CriticView`).
 
@@ -26,15 +28,25 @@ from marl_gn.modules.actor import (
 )
 from marl_gn.modules.critic import CRITIC_VIEWS, CriticView, critic_input_size, make_critic
 from marl_gn.modules.embedding import EMBEDDING_MODES, GNEmbedding, build_gn_model, gn_hidden_primer
+from marl_gn.modules.entity import (
+    ENTITY_BLOCKS,
+    EntityEncoder,
+    EntitySetEncoder,
+    entity_features,
+    entity_observation,
+)
 from marl_gn.modules.exploration import EXPLORATION_KINDS, make_exploration
 from marl_gn.modules.local_obs import LocalObservation, local_observation, local_observation_size
 
 __all__ = [
     "CRITIC_VIEWS",
     "EMBEDDING_MODES",
+    "ENTITY_BLOCKS",
     "EXPLORATION_KINDS",
     "Concat",
     "CriticView",
+    "EntityEncoder",
+    "EntitySetEncoder",
     "GNEmbedding",
     "LocalObservation",
     "MultiAgentStackedMLP",
@@ -43,6 +55,8 @@ __all__ = [
     "agent_mlp",
     "build_gn_model",
     "critic_input_size",
+    "entity_features",
+    "entity_observation",
     "gn_hidden_primer",
     "local_observation",
     "local_observation_size",

@@ -13,6 +13,10 @@ Where the TensorDict also holds ``(g, "policy_action")`` (the actor loss of open
 :math:`a_i` from there and every other agent's from ``(h, "action")``, the replayed ones: then
 :math:`Q_i`'s gradient reaches actor ``i`` only.
 
+With an entity encoder (``control.critic_obs: entity``, :class:`~marl_gn.modules.EntityEncoder`)
+the critic holds its own encoder and every :math:`o` above is the encoding of that agent's scene,
+``(g, "critic_entity_embedding")``, recomputed from the replayed node states and landmarks.
+
 The view only builds ``(g, "critic_input")``; the same per-agent MLP head maps it to
 ``(g, "state_action_value")`` in every case. MADDPG's own ``[o_i, a_i]`` in front of the joint
 input makes a critic with shared parameters agent-specific. For ``gn_maddpg`` the critic holds the
@@ -43,6 +47,7 @@ from marl_gn import keys
 from marl_gn.modules import keys as mkeys
 from marl_gn.modules.actor import agent_mlp
 from marl_gn.modules.embedding import GNEmbedding
+from marl_gn.modules.entity import EntityEncoder
 
 CRITIC_VIEWS = ("ddpg", "maddpg", "gn_maddpg")
 
@@ -54,6 +59,8 @@ class CriticView(TensorDictModuleBase):
         view (str): ``"ddpg"``, ``"maddpg"`` or ``"gn_maddpg"`` (see the module docstring).
         group (str): The group whose critics these are.
         groups (Sequence[str]): Every group, in order (the joint input of ``maddpg``).
+        obs_leaf (str, default "observation"): The per-agent leaf read as ``o`` (of every group);
+            ``"critic_entity_embedding"`` for the critic's entity encoding.
 
     Shapes:
         - reads ``(h, "observation")`` ``[*B, N_h, obs_h]``, ``(h, "action")`` ``[*B, N_h, act_h]``
@@ -61,19 +68,18 @@ class CriticView(TensorDictModuleBase):
         - writes ``(group, "critic_input")``: ``[*B, N, D]``
     """
 
-    def __init__(self, view: str, group: str, groups) -> None:
+    def __init__(self, view: str, group: str, groups, obs_leaf: str = keys.OBSERVATION) -> None:
         super().__init__()
         if view not in CRITIC_VIEWS:
             raise ValueError(
                 f"algorithm: unknown critic view {view!r}; choose one of {CRITIC_VIEWS}"
             )
         self.view, self.group, self.groups = view, group, list(groups)
-        own = [keys.group_key(group, keys.OBSERVATION), keys.group_key(group, keys.ACTION)]
+        self.obs_leaf = obs_leaf
+        own = [keys.group_key(group, obs_leaf), keys.group_key(group, keys.ACTION)]
         if view == "maddpg":
             joint = [
-                keys.group_key(h, leaf)
-                for h in self.groups
-                for leaf in (keys.OBSERVATION, keys.ACTION)
+                keys.group_key(h, leaf) for h in self.groups for leaf in (obs_leaf, keys.ACTION)
             ]
             self.in_keys = list(dict.fromkeys(own + joint))
         elif view == "gn_maddpg":
@@ -83,7 +89,7 @@ class CriticView(TensorDictModuleBase):
         self.out_keys = [keys.group_key(group, mkeys.CRITIC_INPUT)]
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
-        obs = tensordict.get(keys.group_key(self.group, keys.OBSERVATION))
+        obs = tensordict.get(keys.group_key(self.group, self.obs_leaf))
         own = tensordict.get(keys.group_key(self.group, mkeys.POLICY_ACTION), None)
         action = tensordict.get(keys.group_key(self.group, keys.ACTION))
         parts = [obs, action if own is None else own]
@@ -91,7 +97,7 @@ class CriticView(TensorDictModuleBase):
             parts.append(tensordict.get(keys.group_key(self.group, mkeys.EMBEDDING)))
         elif self.view == "maddpg":
             blocks = [
-                (tensordict.get((h, keys.OBSERVATION)), tensordict.get((h, keys.ACTION)))
+                (tensordict.get((h, self.obs_leaf)), tensordict.get((h, keys.ACTION)))
                 for h in self.groups
             ]
             if own is None and not any(x.requires_grad for b in blocks for x in b):
@@ -164,6 +170,7 @@ def make_critic(
     dims: Mapping[str, tuple[int, int, int]],
     share_params: bool,
     embedding: GNEmbedding | None = None,
+    encoder: EntityEncoder | None = None,
     num_cells: int = 64,
     depth: int = 2,
 ) -> TensorDictSequential:
@@ -176,6 +183,8 @@ def make_critic(
             group order.
         share_params (bool): One Q network for every agent of the group.
         embedding (GNEmbedding | None): The GN embedding, required for ``gn_maddpg``.
+        encoder (EntityEncoder | None): The critic's own entity encoder of ``group``, whose
+            output replaces ``o`` (``control.critic_obs: entity``); one group only.
         num_cells (int, default 64): Hidden width.
         depth (int, default 2): Hidden layers.
 
@@ -183,10 +192,22 @@ def make_critic(
         TensorDictSequential: Writes ``(group, "state_action_value")`` ``[*B, N, 1]``.
 
     Raises:
-        ValueError: ``gn_maddpg`` without an embedding, or an unknown view.
+        ValueError: ``gn_maddpg`` without an embedding, an unknown view, or an encoder beside
+            other groups.
     """
-    view_module = CriticView(view, group, dims)
     steps: list[TensorDictModuleBase] = []
+    obs_leaf = keys.OBSERVATION
+    if encoder is not None:
+        if list(dims) != [group]:
+            raise ValueError(
+                f"critic_obs: an entity encoder of group {group!r} cannot stand for the "
+                f"observations of the other groups {[h for h in dims if h != group]}"
+            )
+        steps.append(encoder)
+        obs_leaf = encoder.out_keys[0][-1]
+        n, _, act = dims[group]
+        dims = {group: (n, encoder.size, act)}
+    view_module = CriticView(view, group, dims, obs_leaf)
     embedding_dim = 0
     if view == "gn_maddpg":
         if embedding is None:

@@ -7,6 +7,11 @@ Every entry is a per-agent leaf under its group, ``(group, LEAF)``; build the ke
     (group, "gn_hidden")           float32 [*B, N, H]   hidden graph the GN module reads at t
     ("next", group, "gn_hidden")   float32 [*B, N, H]   hidden graph it wrote at t (read at t+1)
     (group, "local_observation")   float32 [*B, N, D]   local observation (policy_obs: local)
+    (group, "entity_embedding")    float32 [*B, N, D]   entity encoding of agent i's scene, the
+                                                        policy's (policy_obs: entity)
+    (group, "entity_observation")  float32 [*B, N, 4+D] [node_state, entity_embedding]
+    (group, "critic_entity_embedding")  float32 [*B, N, D]  the critic's own entity encoding
+                                                        (critic_obs: entity)
     (group, "actor_param")         float32 [*B, N, act] pre-tanh actor output
     (group, "policy_action")       float32 [*B, N, act] a_i from the current policy, beside the
                                                         replayed actions (actor_update: own)
@@ -24,6 +29,9 @@ Example:
 EMBEDDING = "embedding"
 GN_HIDDEN = "gn_hidden"
 LOCAL_OBSERVATION = "local_observation"
+ENTITY_EMBEDDING = "entity_embedding"
+ENTITY_OBSERVATION = "entity_observation"
+CRITIC_ENTITY_EMBEDDING = "critic_entity_embedding"
 ACTOR_PARAM = "actor_param"
 POLICY_ACTION = "policy_action"
 ACTOR_INPUT = "actor_input"

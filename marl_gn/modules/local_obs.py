@@ -42,6 +42,44 @@ def local_observation_size(landmarks: int, agents: int) -> int:
     return keys.NODE_STATE_DIM + SLOT * (landmarks + agents)
 
 
+def nearest(dist: Tensor, k: int) -> tuple[Tensor, Tensor]:
+    """The ``min(k, M)`` smallest of ``dist`` ``[..., M]``, nearest first.
+
+    The one nearest-entity selection of the modules layer (:func:`local_observation` and
+    :func:`~marl_gn.modules.entity.entity_features`).
+
+    Returns:
+        (Tensor, LongTensor): Their distances and indices, ``[..., min(k, M)]`` each.
+    """
+    return dist.topk(min(k, dist.shape[-1]), dim=-1, largest=False)
+
+
+def gather_rows(x: Tensor, idx: Tensor) -> Tensor:
+    """Rows ``idx`` ``[..., k]`` of ``x`` ``[..., M, F]`` along ``M``: ``[..., k, F]``."""
+    return x.gather(-2, idx.unsqueeze(-1).expand(*idx.shape, x.shape[-1]))
+
+
+def relative_positions(node_state: Tensor, landmark_pos: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+    """Every landmark's and every agent's position relative to each agent ``i``.
+
+    Args:
+        node_state (Tensor): ``[*B, N, 4]``, columns ``[vx, vy, x, y]``.
+        landmark_pos (Tensor): ``[*B, L, 2]``.
+
+    Returns:
+        (Tensor, Tensor, Tensor): ``rel_l`` ``[*B, N, L, 2]`` (landmark l - agent i), ``rel_a``
+        ``[*B, N, N, 2]`` (agent j - agent i) and the agents' distances ``[*B, N, N]``, infinite
+        for ``j = i`` (an agent is not its own teammate).
+    """
+    pos = node_state[..., keys.POS_SLICE]
+    n = pos.shape[-2]
+    rel_l = landmark_pos.unsqueeze(-3) - pos.unsqueeze(-2)  # [*B, N, L, 2]: landmark l - agent i
+    rel_a = pos.unsqueeze(-3) - pos.unsqueeze(-2)  # [*B, N, N, 2]: agent j - agent i
+    self_mask = torch.eye(n, dtype=torch.bool, device=pos.device)
+    dist_a = rel_a.norm(dim=-1).masked_fill(self_mask, float("inf"))
+    return rel_l, rel_a, dist_a
+
+
 def _nearest(rel: Tensor, dist: Tensor, k: int) -> Tensor:
     """The ``k`` entries of ``rel`` ``[..., M, 2]`` nearest by ``dist`` ``[..., M]`` with flags.
 
@@ -51,8 +89,8 @@ def _nearest(rel: Tensor, dist: Tensor, k: int) -> Tensor:
     available = min(k, rel.shape[-2])
     out = rel.new_zeros((*lead, k, SLOT))
     if available:
-        d, idx = dist.topk(available, dim=-1, largest=False)  # sorted, nearest first
-        near = rel.gather(-2, idx.unsqueeze(-1).expand(*lead, available, 2))
+        d, idx = nearest(dist, available)
+        near = gather_rows(rel, idx)
         present = torch.isfinite(d).unsqueeze(-1)
         out[..., :available, :2] = torch.where(present, near, torch.zeros_like(near))
         out[..., :available, 2:] = present.to(rel.dtype)
@@ -71,12 +109,7 @@ def local_observation(node_state: Tensor, landmark_pos: Tensor, landmarks: int, 
     Returns:
         Tensor: ``[*B, N, 4 + 3 (k + m)]`` (see the module docstring for the layout).
     """
-    pos = node_state[..., keys.POS_SLICE]
-    n = pos.shape[-2]
-    rel_l = landmark_pos.unsqueeze(-3) - pos.unsqueeze(-2)  # [*B, N, L, 2]: landmark l - agent i
-    rel_a = pos.unsqueeze(-3) - pos.unsqueeze(-2)  # [*B, N, N, 2]: agent j - agent i
-    self_mask = torch.eye(n, dtype=torch.bool, device=pos.device)
-    dist_a = rel_a.norm(dim=-1).masked_fill(self_mask, float("inf"))
+    rel_l, rel_a, dist_a = relative_positions(node_state, landmark_pos)
     parts = [node_state, _nearest(rel_l, rel_l.norm(dim=-1), landmarks)]
     parts.append(_nearest(rel_a, dist_a, agents))
     return torch.cat(parts, dim=-1)

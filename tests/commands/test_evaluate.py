@@ -82,3 +82,19 @@ def test_mp4_without_imageio_ffmpeg_stops_before_any_work(tmp_path, capsys, monk
     (tmp_path / "checkpoint.pt").write_bytes(b"")
     assert main(["evaluate", str(tmp_path), "--video", str(tmp_path / "v.mp4")]) == 2
     assert "--video: writing MP4 needs the imageio-ffmpeg package" in capsys.readouterr().err
+
+
+def test_a_shared_entity_policy_evaluates_at_another_n(tiny_overrides, tmp_path, capsys):
+    run_dir = tmp_path / "run"
+    entity = ["control.policy_obs=entity", "control.critic_obs=entity", "control.entity.size=8"]
+    cfg = load_recipe(
+        "quickstart",
+        overridden(tiny_overrides, ["control.total_frames=100", "env.max_steps=5", *entity]),
+    )
+    assert cfg.control.share_params  # the quickstart's, needed at another N
+    run_dir.mkdir()
+    save_recipe(cfg, run_dir / "recipe.yaml")
+    train(cfg, run_dir)
+    assert main(["evaluate", str(run_dir), "--episodes", "2", "--num-agents", "5"]) == 0
+    out = capsys.readouterr().out
+    assert "agents: 5" in out and "eval/normalized_score:" in out

@@ -25,6 +25,12 @@ CONTROL = [
         ["control.policy_obs=local", "control.local_obs.landmarks=0", "control.local_obs.agents=0"],
         "control.local_obs",
     ),
+    (["env.task=simple_tag", "control.policy_obs=entity"], "control.policy_obs"),
+    (["env.task=simple_tag", "control.critic_obs=entity"], "control.critic_obs"),
+    (
+        ["control.critic_obs=entity", "control.entity.landmarks=0", "control.entity.agents=0"],
+        "control.entity",
+    ),
 ]
 
 

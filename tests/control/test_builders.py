@@ -6,15 +6,26 @@ import pytest
 from marl_gn.control import builders
 from marl_gn.control.builders import build_env, check_memory, network_bytes, update_bytes
 from marl_gn.errors import ResourceError
+from marl_gn.modules import EntityEncoder
 from marl_gn.modules import keys as mkeys
 
 
-@pytest.mark.parametrize("algorithm", ["ddpg", "maddpg", "gn_maddpg"])
-def test_estimates_match_the_built_networks_and_critic_inputs(algorithm, built):
-    cfg, algo, batch = built(algorithm, "env.num_agents=4", "control.share_params=false")
+ENTITY = ["control.policy_obs=entity", "control.critic_obs=entity", "control.entity.size=8"]
+
+
+@pytest.mark.parametrize(
+    ("algorithm", "inputs"),
+    [("ddpg", []), ("maddpg", []), ("gn_maddpg", []), ("maddpg", ENTITY), ("gn_maddpg", ENTITY)],
+)
+def test_estimates_match_the_built_networks_and_critic_inputs(algorithm, inputs, built):
+    cfg, algo, batch = built(algorithm, "env.num_agents=4", "control.share_params=false", *inputs)
     weights = sum(p.numel() for g in algo.groups for p in algo.actor_parameters(g))
     weights += sum(p.numel() for g in algo.groups for p in algo.critic_parameters(g))
-    weights -= sum(p.numel() for p in algo.embedding_parameters())  # a few thousand, left out
+    # the GN module's weights (a few hundred) are in neither, and left out of the estimate
+    critics = [loss.value_network for loss in algo.losses.values()]
+    encoders = {m for n in (algo, *critics) for m in n.modules() if isinstance(m, EntityEncoder)}
+    assert len(encoders) == (2 if inputs else 0)
+    weights -= sum(p.numel() for m in encoders for p in m.parameters())  # left out as well
     env = build_env(cfg)
     assert network_bytes(cfg, env) == pytest.approx(5 * 4 * weights, rel=0.1)
     # the critic input of the sampled rows, as the critic builds it
