@@ -9,7 +9,6 @@ from marl_gn.errors import ResourceError
 from marl_gn.modules import EntityEncoder
 from marl_gn.modules import keys as mkeys
 
-
 ENTITY = ["control.policy_obs=entity", "control.critic_obs=entity", "control.entity.size=8"]
 
 
