@@ -106,7 +106,7 @@ def test_batched_equals_unbatched():
 
 
 def test_entity_rows_by_hand():
-    # agent 0 at (0, 0) moving (1, 0); agent 1 at (3, 4) still; one landmark at (0, 2), one at (5, 0)
+    # agent 0 at (0, 0) moving (1, 0), agent 1 at (3, 4) still; landmarks at (0, 2) and (5, 0)
     state = torch.tensor([[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 3.0, 4.0]])
     landmarks = torch.tensor([[0.0, 2.0], [5.0, 0.0]])
     f = entity_features(state, landmarks, landmarks=1)
