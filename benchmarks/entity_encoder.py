@@ -12,6 +12,8 @@ M = 2N entities. Rows:
 - ``mlp on o_i``: for scale, a 2 x 64 MLP on MPE's observation o_i (4 + 2L + 4(N-1) numbers),
   the policy network the encoder sits in front of.
 
+Each number is the best of ``--repeats`` timings (other jobs share the CPU); torch uses one thread.
+
 Run::
 
     python benchmarks/entity_encoder.py                        # B = 512, N = 3, 6, 10
@@ -21,7 +23,6 @@ Run::
 from __future__ import annotations
 
 import argparse
-import statistics
 import time
 from collections.abc import Callable
 
@@ -38,7 +39,7 @@ G = keys.AGENTS
 
 
 def time_call(fn: Callable[[], Tensor], backward: bool, repeats: int, warmup: int) -> float:
-    """Median seconds of one call (and backward pass)."""
+    """Best seconds of one call (and backward pass): other jobs share the CPU."""
     times = []
     for i in range(warmup + repeats):
         start = time.perf_counter()
@@ -47,7 +48,7 @@ def time_call(fn: Callable[[], Tensor], backward: bool, repeats: int, warmup: in
             out.square().mean().backward()
         if i >= warmup:
             times.append(time.perf_counter() - start)
-    return statistics.median(times)
+    return min(times)
 
 
 def measure(n: int, args: argparse.Namespace) -> dict[str, float]:
