@@ -12,12 +12,18 @@ M = 2N entities. Rows:
 - ``mlp on o_i``: for scale, a 2 x 64 MLP on MPE's observation o_i (4 + 2L + 4(N-1) numbers),
   the policy network the encoder sits in front of.
 
+With ``--updates ALGORITHM ...`` it times instead whole updates (batch 1024, recipe defaults, the
+learner and update of ``benchmarks/train_throughput.py``) of each algorithm on o_i, with the
+policy on the entity encoding, with policy and critic on it, and with both on the ``sum`` block,
+and prints each rate relative to the one on o_i.
+
 Each number is the best of ``--repeats`` timings (other jobs share the CPU); torch uses one thread.
 
 Run::
 
     python benchmarks/entity_encoder.py                        # B = 512, N = 3, 6, 10
     python benchmarks/entity_encoder.py --batch 1024 --nodes 3 10
+    python benchmarks/entity_encoder.py --nodes 3 10 --updates maddpg ddpg
 """
 
 from __future__ import annotations
@@ -73,6 +79,37 @@ def measure(n: int, args: argparse.Namespace) -> dict[str, float]:
     return rows
 
 
+UPDATE_ROWS = {
+    "observation": [],
+    "policy entity": ["control.policy_obs=entity"],
+    "both entity": ["control.policy_obs=entity", "control.critic_obs=entity"],
+    "both entity, sum": [
+        "control.policy_obs=entity",
+        "control.critic_obs=entity",
+        "control.entity.block=sum",
+    ],
+}
+"""The update rows of ``--updates``: recipe overrides."""
+
+
+def measure_updates(algorithm: str, n: int, args: argparse.Namespace) -> dict[str, float]:
+    """Updates per second of every row of :data:`UPDATE_ROWS`, interleaved, best of repeats."""
+    from train_throughput import _best, _updates_s, learner, update_fn  # benchmarks/, beside
+
+    steps = {}
+    for name, overrides in UPDATE_ROWS.items():
+        algo, optimizers, buffer, collector, cfg = learner(
+            algorithm, n, "torch", 16, 1024, overrides
+        )
+        collector.shutdown()
+        steps[name] = update_fn(algo, optimizers, buffer, cfg)
+    rates = dict.fromkeys(steps, 0.0)
+    for _ in range(args.repeats):
+        for name, step in steps.items():
+            rates[name] = max(rates[name], _best(lambda s=step: _updates_s(s, 4), 1))
+    return rates
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--batch", type=int, default=512, help="scenes per call B")
@@ -82,10 +119,21 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--repeats", type=int, default=20)
     parser.add_argument("--warmup", type=int, default=3)
     parser.add_argument("--threads", type=int, default=1, help="torch threads (0: leave default)")
+    parser.add_argument(
+        "--updates", nargs="*", default=None, metavar="ALGORITHM", help="time whole updates"
+    )
     args = parser.parse_args(argv)
     if args.threads:
         torch.set_num_threads(args.threads)
     torch.manual_seed(0)
+    if args.updates:
+        for n in args.nodes:
+            for algorithm in args.updates:
+                rates = measure_updates(algorithm, n, args)
+                for name, rate in rates.items():
+                    ratio = rate / rates["observation"]
+                    print(f"N={n} {algorithm:9s} {name:18s} {rate:6.1f} updates/s  {ratio:.2f}x")
+        return
     threads = torch.get_num_threads()
     print(f"batch {args.batch}, hidden {args.hidden}, D {args.size}, {threads} thread(s)")
     print(f"{'N':>3} {'row':<22} {'ms':>8} {'ratio':>7}")

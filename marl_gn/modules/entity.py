@@ -28,9 +28,9 @@ others:
 - ``sum``, ``mean``, ``max``: one GN step on the star graph whose edges run from every entity to
   agent ``i`` (paper Eq. 1-2, :class:`~marl_gn.graph.GNBlock`): :math:`e_j = \phi^e(f_0, f_j)`,
   :math:`\mathrm{out} = \phi^v(\rho_j\, e_j, f_0)`. The block's parameters are a ``GNBlock``'s;
-  :meth:`EntitySetEncoder.forward` computes it densely, ``[*B, N, M, H]`` (2.8-3.8x faster than
-  the block's message passing on the star graph at batch 512, N = 3-10, forward and backward:
-  ``benchmarks/entity_encoder.py``), and :meth:`~EntitySetEncoder.forward_graph` runs the
+  :meth:`EntitySetEncoder.forward` computes it densely, ``[*B, N, M, H]`` (3x faster than the
+  block's message passing on the star graph at batch 512 and N = 3, 6x at N = 10, forward and
+  backward: ``benchmarks/entity_encoder.py``), and :meth:`~EntitySetEncoder.forward_graph` runs the
   ``GNBlock`` itself, the same numbers to float rounding.
 
 The encoding of agent ``i`` does not change when the landmarks or the other agents are permuted,
@@ -41,8 +41,7 @@ one set for every agent of a group (a feature map, as the GN module's).
 Example:
     >>> import torch
     >>> from tensordict import TensorDict
-    >>> torch.manual_seed(0)  # doctest: +ELLIPSIS
-    <...>
+    >>> _ = torch.manual_seed(0)
     >>> encoder = EntityEncoder("agents", out_features=16, hidden_features=32)
     >>> state, landmarks = torch.randn(5, 3, 4), torch.randn(5, 3, 2)  # 5 scenes, N = L = 3
     >>> td = TensorDict({("agents", "node_state"): state, "landmark_pos": landmarks}, [5])
@@ -116,7 +115,7 @@ def entity_features(
     d_a, idx_a = nearest(dist_a, n - 1 if agents is None else min(agents, n - 1))
     rel_state = node_state.unsqueeze(-3) - node_state.unsqueeze(-2)  # [*B, N, N, 4]: j - i
     k, m = idx_l.shape[-1], idx_a.shape[-1]
-    # written into one zero tensor by slices: a third of the time of concatenating the rows
+    # every row written by slices into one zero tensor (no concatenation of the parts)
     out = node_state.new_zeros(*node_state.shape[:-1], 1 + k + m, ENTITY_FEATURES)
     own, land, mates = out[..., 0, :], out[..., 1 : 1 + k, :], out[..., 1 + k :, :]
     own[..., POS], own[..., VEL] = node_state[..., keys.POS_SLICE], node_state[..., keys.VEL_SLICE]
