@@ -33,8 +33,10 @@ from marl_gn.control.embedding import build_embedding
 from marl_gn.control.losses import OwnActionDDPGLoss
 from marl_gn.control.td3 import OwnActionTD3Loss, TargetSmoothing, TD3DDPGLoss, td3_parts
 from marl_gn.modules import (
+    EntityEncoder,
     GNEmbedding,
     LocalObservation,
+    entity_observation,
     make_actor,
     make_critic,
     make_exploration,
@@ -231,6 +233,20 @@ def group_dims(env) -> dict[str, tuple[int, int, int]]:
     return dims
 
 
+def entity_encoder(cfg, group: str, out_key: str = mkeys.ENTITY_EMBEDDING) -> EntityEncoder:
+    """A new entity encoder of ``group`` with the sizes of ``cfg.entity`` (a ``ControlConfig``)."""
+    e = cfg.entity
+    return EntityEncoder(
+        group,
+        out_features=e.size,
+        hidden_features=e.hidden_features,
+        landmarks=e.landmarks,
+        agents=e.agents,
+        block=e.block,
+        out_key=out_key,
+    )
+
+
 def build_algorithm(recipe: RecipeConfig, env) -> MultiAgentDDPG:
     """Build the learner for ``control.algorithm`` on ``env``'s groups and specs.
 
@@ -256,15 +272,20 @@ def build_algorithm(recipe: RecipeConfig, env) -> MultiAgentDDPG:
     actors, losses, noise = {}, {}, {}
     for g, (n, obs_dim, _) in dims.items():
         leaf = env.action_spec[g, keys.ACTION]
-        local = None
+        local, obs_key = None, None
         if cfg.policy_obs == "local":
             local = LocalObservation(
                 g, landmarks=cfg.local_obs.landmarks, agents=cfg.local_obs.agents
             )
+            obs_dim, obs_key = local.size, mkeys.LOCAL_OBSERVATION
+        elif cfg.policy_obs == "entity":
+            encoder = entity_encoder(cfg, g)
+            local = entity_observation(encoder)
+            obs_dim, obs_key = keys.NODE_STATE_DIM + encoder.size, mkeys.ENTITY_OBSERVATION
         actor = make_actor(
             g,
-            obs_dim=local.size if local is not None else obs_dim,
-            obs_key=mkeys.LOCAL_OBSERVATION if local is not None else None,
+            obs_dim=obs_dim,
+            obs_key=obs_key,
             action_spec=leaf,
             n_agents=n,
             share_params=cfg.share_params,
@@ -280,15 +301,20 @@ def build_algorithm(recipe: RecipeConfig, env) -> MultiAgentDDPG:
             emb = keys.group_key(g, mkeys.EMBEDDING)
             detach = TensorDictModule(Detach(), in_keys=[emb], out_keys=[emb])
             actor_net = TensorDictSequential(embedding, detach, actors[g])
+        critic_dims, encoder = dims, None
+        if cfg.critic_obs == "entity":  # the encoding stands for o_i (and the twin reads it too)
+            encoder = entity_encoder(cfg, g, out_key=mkeys.CRITIC_ENTITY_EMBEDDING)
+            critic_dims = {g: (n, encoder.size, dims[g][2])}
         critic = make_critic(
             cfg.algorithm,
             g,
             dims=dims,
             share_params=cfg.share_params,
             embedding=embedding,
+            encoder=encoder,
             **net,
         )
-        td3 = td3_parts(cfg, g, dims, leaf, embedding.hidden_size if gn else 0, net)
+        td3 = td3_parts(cfg, g, critic_dims, leaf, embedding.hidden_size if gn else 0, net)
         own = cfg.actor_update == "own"
         losses[g] = make_group_loss(actor_net, critic, g, gamma=cfg.gamma, own=own, **td3)
         x = cfg.exploration

@@ -11,6 +11,8 @@
   its checkpoint's metadata; :class:`EmbeddingNorm` maps E to the networks' scale.
 * :class:`LocalObservation`: a fixed-size local observation (own state, nearest landmarks and
   teammates), so that a shared policy runs at any number of agents.
+* :class:`EntityEncoder`: each agent's scene (itself, landmarks, other agents) as a set of
+  entities, encoded by a permutation-invariant block (attention or a GN step) to a fixed size.
 * :func:`make_critic`: per-agent Q networks with the three views ``ddpg``, ``maddpg``,
   ``gn_maddpg`` (:class:`CriticView`); :func:`make_critic_head`: one more Q head on the same
   input (TD3's twin critic).
@@ -37,6 +39,13 @@ from marl_gn.modules.critic import (
 )
 from marl_gn.modules.embedding import GNEmbedding, gn_hidden_primer
 from marl_gn.modules.embedding_norm import EMBEDDING_NORMS, EmbeddingNorm
+from marl_gn.modules.entity import (
+    ENTITY_BLOCKS,
+    EntityEncoder,
+    EntitySetEncoder,
+    entity_features,
+    entity_observation,
+)
 from marl_gn.modules.exploration import EXPLORATION_KINDS, make_exploration
 from marl_gn.modules.gn_model import EMBEDDING_MODES, build_gn_model, load_gn_model
 from marl_gn.modules.local_obs import LocalObservation, local_observation, local_observation_size
@@ -45,11 +54,14 @@ __all__ = [
     "CRITIC_VIEWS",
     "EMBEDDING_MODES",
     "EMBEDDING_NORMS",
+    "ENTITY_BLOCKS",
     "EXPLORATION_KINDS",
     "Concat",
     "ConcatNormalized",
     "CriticView",
     "EmbeddingNorm",
+    "EntityEncoder",
+    "EntitySetEncoder",
     "GNEmbedding",
     "LocalObservation",
     "MultiAgentStackedMLP",
@@ -59,6 +71,8 @@ __all__ = [
     "agent_mlp",
     "build_gn_model",
     "critic_input_size",
+    "entity_features",
+    "entity_observation",
     "gn_hidden_primer",
     "load_gn_model",
     "local_observation",

@@ -32,6 +32,12 @@ CONTROL = [
     ),
     (["control.agent_id=true", "control.share_params=false"], "control.agent_id"),
     (["control.n_step=2", "control.gamma=0"], "control.n_step"),
+    (["env.task=simple_tag", "control.policy_obs=entity"], "control.policy_obs"),
+    (["env.task=simple_tag", "control.critic_obs=entity"], "control.critic_obs"),
+    (
+        ["control.critic_obs=entity", "control.entity.landmarks=0", "control.entity.agents=0"],
+        "control.entity",
+    ),
 ]
 
 

@@ -286,3 +286,13 @@ def test_a_td3_run_trains_and_resumes_exactly(tiny, tmp_path, algorithm):
     assert len(curves["train/loss_actor"]) == 2 < len(curves["train/loss_value"])  # 2nd, 4th
     assert _curves(tmp_path / "resumed") == curves
     assert resumed.final_eval == whole.final_eval
+
+
+@pytest.mark.parametrize("algorithm", ["ddpg", "gn_maddpg"])
+def test_the_twin_critic_reads_the_entity_encoding_when_the_critic_does(built, algorithm):
+    # critic_obs: entity replaces o_i in the critic input: the twin head reads that input too
+    _, algo, batch = built(algorithm, "control.critic_obs=entity", "control.td3.twin_critics=true")
+    out = algo.losses[G](batch)
+    assert torch.isfinite(out["loss_value"]).all()
+    q1 = out["pred_value"]
+    assert q1.shape == (batch.shape[0], 3)
