@@ -52,7 +52,7 @@ small() {  # small N FRAMES
   # shellcheck disable=SC2046
   for seed in $SEEDS; do
     for algo in ddpg maddpg gn_maddpg; do
-      train "$dir/$algo/seed$seed" quickstart "control.algorithm=$algo" "seed=$seed" \
+      train "$dir/$algo/seed$seed" quickstart_paper "control.algorithm=$algo" "seed=$seed" \
         $(schedule "$n" "$frames")
     done
     train "$dir/gn_action/seed$seed" gn_maddpg_pretrained_action "seed=$seed" \
@@ -65,7 +65,7 @@ sweep() {  # sweep N FRAMES LAUNCHER
   local n=$1 frames=$2 dir=$ROOT/n$1/sweep
   if [[ ! -f $dir/summary.csv ]]; then
     # shellcheck disable=SC2046
-    "$MARL_GN" sweep quickstart --seeds "$(tr -s ' ' , <<< "$SEEDS")" \
+    "$MARL_GN" sweep quickstart_paper --seeds "$(tr -s ' ' , <<< "$SEEDS")" \
       control.algorithm=ddpg,maddpg,gn_maddpg $(schedule "$n" "$frames") "${common[@]}" \
       --launcher "$3" --dir "$dir"
   fi
@@ -79,14 +79,14 @@ sweep() {  # sweep N FRAMES LAUNCHER
 
 local_gn() {  # local N FRAMES
   # shellcheck disable=SC2046
-  train "$ROOT/n$1/gn_local_knn4/seed0" quickstart control.algorithm=gn_maddpg seed=0 \
+  train "$ROOT/n$1/gn_local_knn4/seed0" quickstart_paper control.algorithm=gn_maddpg seed=0 \
     control.policy_obs=local control.embedding.graph=knn control.embedding.k=4 \
     $(schedule "$1" "$2") $( (( $1 >= 30 )) && large "$1")
 }
 
 maddpg_only() {  # maddpg N FRAMES
   # shellcheck disable=SC2046
-  train "$ROOT/n$1/maddpg/seed0" quickstart control.algorithm=maddpg seed=0 \
+  train "$ROOT/n$1/maddpg/seed0" quickstart_paper control.algorithm=maddpg seed=0 \
     $(schedule "$1" "$2") $( (( $1 >= 30 )) && large "$1")
 }
 

@@ -4,11 +4,11 @@
 # recipes/predict_action_gn.yaml with predict.policy: checkpoint), and the frozen module is the
 # critics' embedding E_i, read by the policy too (the paper). One `marl-gn train` runs the three
 # stages in one run folder; --resume continues any of them.
-extends: quickstart
+extends: quickstart_paper
 control:
   embedding:
     mode: frozen
     pretrain:
       recipe: predict_action_gn
-      expert: quickstart
+      expert: quickstart_paper
       expert_overrides: [control.algorithm=maddpg]

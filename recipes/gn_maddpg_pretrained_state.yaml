@@ -6,7 +6,7 @@
 # (o_i, h_i^{t-1}): E_t needs its own action. One `marl-gn train` runs both stages in one run
 # folder (RUN_DIR/pretrain, then RUN_DIR); --resume continues either. The control schedule is the
 # quickstart's.
-extends: quickstart
+extends: quickstart_paper
 control:
   embedding:
     mode: frozen

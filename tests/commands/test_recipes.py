@@ -10,6 +10,7 @@ from marl_gn.control import train
 RECIPE_DIR = Path(__file__).resolve().parents[2] / "recipes"
 CONTROL_RECIPES = [
     "quickstart",
+    "quickstart_paper",
     "ddpg_spread",
     "maddpg_spread",
     "matd3_spread",
