@@ -66,22 +66,78 @@ class Study:
     doc: str = field(default="")
 
 
+PAPER = [  # spread_tuned with every tuned setting off: quickstart_paper's settings exactly
+    "control.policy_obs=observation",
+    "control.td3.twin_critics=false",
+    "control.td3.target_noise=0.0",
+    "control.td3.policy_delay=1",
+]
+TD3 = [
+    "control.td3.twin_critics=true",
+    "control.td3.target_noise=0.1",
+    "control.td3.policy_delay=2",
+]
+N6 = schedule(100_000, num_agents=6)
+
 STUDIES: dict[str, Study] = {
-    "n3_probe": Study(
-        "quickstart",
+    "n3_ablation": Study(
+        "spread_tuned",
         [],
         {
-            "quickstart": [],
-            "local": ["control.policy_obs=local"],
-            "lr1e-3": ["control.actor_lr=0.001", "control.critic_lr=0.001"],
-            "updates16": ["control.updates_per_batch=16"],
-            "width128": ["control.network.num_cells=128"],
-            "maddpg": ["control.algorithm=maddpg"],
-            "ddpg": ["control.algorithm=ddpg"],
-            "joint_actor": ["control.actor_update=joint"],
+            "tuned": [],
+            "paper": PAPER,
+            "no_local": ["control.policy_obs=observation"],
+            "no_td3": [
+                "control.td3.twin_critics=false",
+                "control.td3.target_noise=0.0",
+                "control.td3.policy_delay=1",
+            ],
+            "plus_nstep": ["control.n_step=3"],
+            "local_only": [*PAPER[1:], "control.policy_obs=local"],
+            "td3_only": [*PAPER[:1], *TD3],
+            "entity_policy": [*PAPER[1:], "control.policy_obs=entity"],
+            "plus_layer_norm": ["control.network.layer_norm=true"],
         },
         seeds=(0,),
-        doc="one seed per cell: which existing setting moves the quickstart (N = 3)",
+        doc="GN-MADDPG at N = 3 on the quickstart's schedule (260k frames): the tuned recipe, "
+        "each technique off, the paper's settings, one seed per ablation cell",
+    ),
+    "n3_algorithms": Study(
+        "spread_tuned",
+        [],
+        {
+            "gn_maddpg": [],
+            "maddpg": ["control.algorithm=maddpg"],
+            "ddpg": ["control.algorithm=ddpg"],
+            "gn_maddpg_paper": PAPER,
+        },
+        doc="DDPG, MADDPG and GN-MADDPG (joint) with the tuned settings at N = 3, and GN-MADDPG "
+        "with the paper's, 3 seeds, 260k frames",
+    ),
+    "n6_algorithms": Study(
+        "spread_tuned",
+        N6,
+        {
+            "gn_maddpg": [],
+            "maddpg": ["control.algorithm=maddpg"],
+            "maddpg_paper": [*PAPER, "control.algorithm=maddpg"],
+        },
+        doc="GN-MADDPG and MADDPG with the tuned settings at N = 6 (100k frames, the scaling "
+        "study's schedule), and MADDPG with the paper's, 3 seeds",
+    ),
+    "n3_frozen": Study(
+        "quickstart_paper",
+        [*schedule(150_000, num_agents=3), "control.eval.every_frames=10000"],
+        {
+            "joint": [],
+            "frozen_state_standardized": [
+                "control.embedding.mode=frozen",
+                "control.embedding.pretrain.recipe=predict_state_gn",
+                "control.embedding.normalize=checkpoint",
+            ],
+        },
+        doc="the paper's frozen state-prediction GN with E standardized by its predictor's "
+        "statistics against the GN trained with the critics, Fig. 6's protocol (150k frames)",
     ),
 }
 

@@ -1,27 +1,7 @@
-# Quickstart: GN-MADDPG on Cooperative Navigation (simple_spread) with 3 agents, about 5 minutes
-# on 2 CPU cores (`make train`). Each critic sees its own observation and action and the GN
-# embedding E_i of all agents' node states; the GN module is trained with the critics.
-# Compared with the openai/maddpg settings (recipes/gn_maddpg_spread.yaml) it collects from 8
-# environments at once and makes 4x more updates per frame, so it learns in fewer frames.
-extends: base
-env:
-  num_agents: 3
-  num_envs: 8
-control:
-  algorithm: gn_maddpg
-  share_params: true
-  policy_sees_embedding: true
-  # lr 1e-3 for the GN module: at the critics' 1e-2 it diverged on this machine (docs/results.md)
-  embedding: {mode: joint, hidden_size: 8, lr: 0.001}
-  total_frames: 260000
-  frames_per_batch: 200
-  updates_per_batch: 8
-  batch_size: 512
-  warmup_frames: 5000
-  actor_lr: 0.01
-  critic_lr: 0.01
-  actor_reg: 0.001
-  replay: {size: 200000}
-  exploration: {kind: gaussian, sigma_init: 0.3, sigma_end: 0.05, annealing_frames: 150000}
-  eval: {every_frames: 20000, episodes: 20}
-  checkpoint: {every_frames: 50000}
+# Quickstart (`make train`): GN-MADDPG on Cooperative Navigation (simple_spread) with 3 agents and
+# the tuned settings of recipes/spread_tuned.yaml (docs/results.md, issue 22): the local view for
+# the policies and TD3's critics, on the quickstart's schedule (260k frames, about
+# 5 minutes on 2 CPU cores). Each critic sees its own observation and action and the GN embedding
+# E_i of all agents' node states; the GN module is trained with the critics. The same schedule
+# with openai/maddpg's settings is recipes/quickstart_paper.yaml.
+extends: spread_tuned

@@ -11,6 +11,7 @@ RECIPE_DIR = Path(__file__).resolve().parents[2] / "recipes"
 CONTROL_RECIPES = [
     "quickstart",
     "quickstart_paper",
+    "spread_tuned",
     "ddpg_spread",
     "maddpg_spread",
     "matd3_spread",

@@ -36,7 +36,7 @@ def test_train_then_evaluate_with_k_episodes(marl_gn, tiny_overrides, tmp_path):
 
 @pytest.mark.parametrize(
     ("recipe", "message"),
-    [("maddpg_spread", "has parameters per agent"), ("quickstart", "the policy reads o_i")],
+    [("maddpg_spread", "has parameters per agent"), ("quickstart_paper", "the policy reads o_i")],
 )
 def test_evaluate_at_another_n_says_why_it_cannot(tiny_overrides, tmp_path, recipe, message):
     cfg = load_recipe(recipe, overridden(tiny_overrides, ["control.total_frames=100"]))

@@ -158,12 +158,12 @@ def test_integers_and_strings_stay_what_they_are():
 
 def test_a_recipe_copied_out_of_the_repository_still_extends_the_shipped_ones(tmp_path):
     shipped = Path(__file__).resolve().parents[2] / "recipes" / "quickstart.yaml"
-    copy = write(tmp_path / "mine.yaml", shipped.read_text())  # `extends: base`
+    copy = write(tmp_path / "mine.yaml", shipped.read_text())  # `extends: spread_tuned`
     cfg = load_recipe(copy, ["seed=5"])
     assert cfg.name == "mine" and cfg.seed == 5
     assert cfg.control.algorithm == load_recipe("quickstart").control.algorithm
     # a recipe beside it still wins over a shipped one of the same name
-    write(tmp_path / "base.yaml", "seed: 9\n")
+    write(tmp_path / "spread_tuned.yaml", "seed: 9\n")
     assert load_recipe(copy).seed == 9
 
 
