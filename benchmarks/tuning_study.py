@@ -86,12 +86,6 @@ STUDIES: dict[str, Study] = {
         {
             "tuned": [],
             "paper": PAPER,
-            "no_local": ["control.policy_obs=observation"],
-            "no_td3": [
-                "control.td3.twin_critics=false",
-                "control.td3.target_noise=0.0",
-                "control.td3.policy_delay=1",
-            ],
             "plus_nstep": ["control.n_step=3"],
             "local_only": [*PAPER[1:], "control.policy_obs=local"],
             "td3_only": [*PAPER[:1], *TD3],
