@@ -6,9 +6,11 @@ technique on or off, an algorithm, a number of agents). ``run`` trains every (ce
 torch 1 thread each), skipping what is finished (a ``DONE`` marker) so that the study can be stopped
 and started again and loses at most the runs in flight. ``table`` prints (or writes) the final
 score of every cell over its seeds: mean and 95% percentile-bootstrap interval
-(:func:`marl_gn.analysis.stats.bootstrap_ci`), the 100-episode final evaluation where the run has
-one (``final/normalized_score``), else its last periodic one. ``collect`` copies the runs' data
-(recipes and metrics, no checkpoints) into the repository.
+(:func:`marl_gn.analysis.stats.bootstrap_ci`), of the 100-episode final evaluation
+(``final/normalized_score``; for a run made before it existed, ``final_eval.json`` beside its
+metrics holds the same evaluation made afterwards by ``marl-gn evaluate RUN --episodes 100``)
+and of the last periodic one. ``collect`` copies the runs' data (recipes, metrics,
+``final_eval.json``; no checkpoints) into the repository.
 
 Usage:
     python benchmarks/tuning_study.py list
@@ -21,6 +23,7 @@ Usage:
 from __future__ import annotations
 
 import argparse
+import json
 import shutil
 import subprocess
 import sys
@@ -32,6 +35,7 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path("runs/tuning")
+FINAL_EVAL = "final_eval.json"  # a later 100-episode evaluation of a run that has no final/
 MARL_GN = [sys.executable, "-m", "marl_gn.cli"]
 COMMON = ["threads=1", "logger.console=false", "control.checkpoint.save_buffer=false"]
 
@@ -165,44 +169,53 @@ def train_one(root: Path, name: str, study: Study, cell: str, seed: int) -> str:
     return f"{time.perf_counter() - t0:.0f} s: {out}: {proc.stdout.strip().splitlines()[-2:]}"
 
 
-def final_score(path: Path) -> tuple[float | None, str]:
-    """The run's final normalized score and where it comes from (``final/`` or ``eval/``)."""
+def scores(path: Path) -> dict[str, float]:
+    """The run's last periodic score (``eval``, 20 episodes) and, where it has one, its final
+    100-episode evaluation (``final``)."""
     from marl_gn.runs import read_metrics
 
     metrics = read_metrics(path)
+    out = {}
     for key in ("final/normalized_score", "eval/normalized_score"):
         if metrics.get(key):
-            return metrics[key][-1][1], key.split("/")[0]
-    return None, ""
+            out[key.split("/")[0]] = metrics[key][-1][1]
+    later = path / FINAL_EVAL
+    if "final" not in out and later.exists():
+        out["final"] = json.loads(later.read_text())["final/normalized_score"]
+    return out
+
+
+def _interval(values: list[float]) -> str:
+    from marl_gn.analysis.stats import bootstrap_ci
+
+    if not values:
+        return "-"
+    ci = bootstrap_ci(np.array(values))
+    return f"{float(ci.mean):.2f} [{float(ci.low):.2f}, {float(ci.high):.2f}]"
 
 
 def table(root: Path, name: str, study: Study, seeds) -> str:
-    """Markdown table: every cell's final score over its finished seeds, mean and 95% interval."""
-    from marl_gn.analysis.stats import bootstrap_ci
-
+    """Markdown table: every cell's scores over its finished seeds, mean and 95% interval, for
+    the final 100-episode evaluation and for the last periodic (20-episode) one."""
     lines = [
-        "| cell | overrides | seeds | final score, mean [95% CI] | per seed |",
-        "| --- | --- | --- | --- | --- |",
+        "| cell | overrides | seeds | final, 100 episodes | last periodic, 20 episodes | "
+        "per seed (final, else periodic) |",
+        "| --- | --- | --- | --- | --- | --- |",
     ]
     for cell, overrides in study.cells.items():
-        scores, source = [], set()
-        for seed in seeds:
-            out = run_dir(root, name, cell, seed)
-            if (out / "DONE").exists():
-                score, src = final_score(out)
-                if score is not None:
-                    scores.append(score)
-                    source.add(src)
-        if not scores:
+        runs = [run_dir(root, name, cell, s) for s in seeds]
+        found = [scores(r) for r in runs if (r / "DONE").exists()]
+        found = [f for f in found if f]
+        if not found:
             continue
-        ci = bootstrap_ci(np.array(scores))
+        final = [f["final"] for f in found if "final" in f]
+        last = [f["eval"] for f in found if "eval" in f]
+        each = ", ".join(f"{f.get('final', f.get('eval')):.2f}" for f in found)
         shown = " ".join(overrides) or "(the study's base)"
-        src = "/".join(sorted(source))
+        n_final = f" ({len(final)} with final)" if len(final) != len(found) else ""
         lines.append(
-            f"| {cell} | `{shown}` | {len(scores)} ({src}) | {float(ci.mean):.2f} "
-            f"[{float(ci.low):.2f}, {float(ci.high):.2f}] | "
-            + ", ".join(f"{s:.2f}" for s in scores)
-            + " |"
+            f"| {cell} | `{shown}` | {len(found)}{n_final} | {_interval(final)} | "
+            f"{_interval(last)} | {each} |"
         )
     return "\n".join(lines) + "\n"
 
@@ -214,7 +227,7 @@ def collect(root: Path, name: str, dest: Path) -> int:
         src = done.parent
         target = dest / name / src.relative_to(root / name)
         target.mkdir(parents=True, exist_ok=True)
-        for f in ("recipe.yaml", "metrics.csv"):
+        for f in ("recipe.yaml", "metrics.csv", FINAL_EVAL):
             if (src / f).exists():
                 shutil.copy2(src / f, target / f)
         count += 1
