@@ -1,0 +1,46 @@
+"""benchmarks/tuning_study.py on a tiny study: runs are made once, their scores tabulated, their
+data collected (the study of docs/results.md at its real size takes hours)."""
+
+import importlib.util
+import json
+import sys
+from pathlib import Path
+
+from commandline import TINY, overridden
+
+SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "tuning_study.py"
+
+
+def _module():
+    spec = importlib.util.spec_from_file_location("tuning_study", SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module  # its dataclasses look their module up
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_a_tiny_study_runs_once_tabulates_and_collects(tmp_path):
+    ts = _module()
+    tiny = overridden(TINY, ["control.eval.final_episodes=2"])
+    study = ts.Study("spread_tuned", tiny, {"tuned": [], "paper": ts.PAPER}, seeds=(0,))
+    first = ts.train_one(tmp_path, "tiny", study, "tuned", 0)
+    assert "FAILED" not in first, (tmp_path / "tiny" / "tuned" / "seed0.log").read_text()
+    assert ts.train_one(tmp_path, "tiny", study, "tuned", 0).startswith("done before")
+    # a run made before the final evaluation existed: its later evaluation is read instead
+    paper = ts.run_dir(tmp_path, "tiny", "paper", 0)
+    paper.mkdir(parents=True)
+    (paper / "metrics.csv").write_text(
+        "step,metric,value,wall_time\n200,eval/normalized_score,0.25,0\n"
+    )
+    (paper / ts.FINAL_EVAL).write_text(json.dumps({"final/normalized_score": 0.5}))
+    (paper / "DONE").touch()
+    rows = ts.table(tmp_path, "tiny", study, (0,)).splitlines()
+    tuned = ts.scores(ts.run_dir(tmp_path, "tiny", "tuned", 0))
+    assert set(tuned) == {"final", "eval"}
+    assert rows[2].startswith("| tuned |") and f"{tuned['final']:.2f} [" in rows[2]
+    assert (
+        rows[3].startswith("| paper |") and "| 0.50 [0.50, 0.50] | 0.25 [0.25, 0.25] |" in rows[3]
+    )
+    assert ts.collect(tmp_path, "tiny", tmp_path / "data") == 2
+    kept = sorted(p.name for p in (tmp_path / "data" / "tiny" / "paper" / "seed0").iterdir())
+    assert kept == ["final_eval.json", "metrics.csv"]
