@@ -56,10 +56,8 @@ def run(args: argparse.Namespace) -> int:
     warnings.filterwarnings(
         "ignore", message=".*torch.jit.script.* is deprecated"
     )  # torchrl import
-    from marl_gn.config import load_recipe
     from marl_gn.control import CHECKPOINT_FILE, Evaluator, load_checkpoint
-    from marl_gn.control.policy import load_policy
-    from marl_gn.runs.run_dir import RECIPE_FILE
+    from marl_gn.control.policy import load_policy, run_recipe
 
     run_dir = Path(args.run_dir)
     if not (run_dir / CHECKPOINT_FILE).is_file():
@@ -68,7 +66,7 @@ def run(args: argparse.Namespace) -> int:
         if value is not None and value < 1:
             raise RecipeError(f"must be at least 1, got {value}", source=name)
     video = video_path(args, run_dir)
-    cfg = load_recipe(run_dir / RECIPE_FILE, command="train")
+    cfg = run_recipe(run_dir)  # a pretrained embedding: the run's own RUN_DIR/pretrain checkpoint
     state = load_checkpoint(run_dir / CHECKPOINT_FILE)
     algo = load_policy(cfg, state, args.num_agents)
     hidden = algo.embedding.hidden_size if algo.embedding is not None else None

@@ -15,7 +15,7 @@ from marl_gn.config import RecipeError, load_recipe
 from marl_gn.control.algorithm import MultiAgentDDPG, build_algorithm, group_dims
 from marl_gn.control.builders import build_env
 from marl_gn.control.checkpoint import CHECKPOINT_FILE, load_checkpoint
-from marl_gn.runs.run_dir import RECIPE_FILE
+from marl_gn.runs.run_dir import PREDICTOR_FILE, PRETRAIN_DIR, RECIPE_FILE
 
 POLICY_PREFIXES = ("actors.", "embedding.")
 """The ``state_dict`` entries of a policy (the rest are critics, targets and noise)."""
@@ -99,6 +99,29 @@ def load_policy(cfg, state: dict, num_agents: int | None = None):
     return algo
 
 
+def run_recipe(run_dir: str | Path):
+    """The recipe of the training run in ``run_dir`` as the run trained with it.
+
+    A run of a recipe with a pretraining stage (``control.embedding.pretrain``, e.g.
+    ``gn_maddpg_pretrained_state``) keeps ``embedding.checkpoint: null`` in its ``recipe.yaml``
+    and trained with the stage's ``RUN_DIR/pretrain/predictor.pt``: that checkpoint is filled in.
+
+    Args:
+        run_dir (str | Path): The run folder.
+
+    Returns:
+        RecipeConfig: The recipe, its embedding checkpoint resolved.
+    """
+    run_dir = Path(run_dir)
+    cfg = load_recipe(run_dir / RECIPE_FILE, command="train")
+    e = cfg.control.embedding
+    stage = run_dir / PRETRAIN_DIR / PREDICTOR_FILE
+    if e.mode != "joint" and e.checkpoint is None and e.pretrain.recipe and stage.is_file():
+        emb = dataclasses.replace(e, checkpoint=str(stage), pretrain=type(e.pretrain)())
+        cfg = dataclasses.replace(cfg, control=dataclasses.replace(cfg.control, embedding=emb))
+    return cfg
+
+
 def load_run_policy(run_dir: str | Path, num_agents: int | None = None) -> MultiAgentDDPG:
     """The trained learner of the training run in ``run_dir`` (its ``recipe.yaml`` and
     ``checkpoint.pt``), with the policy's weights.
@@ -111,5 +134,5 @@ def load_run_policy(run_dir: str | Path, num_agents: int | None = None) -> Multi
         raise RecipeError(
             f"holds no training run ({RECIPE_FILE} and {CHECKPOINT_FILE})", source=str(run_dir)
         )
-    cfg = load_recipe(run_dir / RECIPE_FILE, command="train")
+    cfg = run_recipe(run_dir)
     return load_policy(cfg, load_checkpoint(run_dir / CHECKPOINT_FILE), num_agents=num_agents)

@@ -34,10 +34,9 @@ from marl_gn.control.checkpoint import CHECKPOINT_FILE
 from marl_gn.control.trainer import TrainResult
 from marl_gn.prediction.train import PREDICTOR_FILE, train_predictor
 from marl_gn.runs.metrics import MetricLogger
-from marl_gn.runs.run_dir import LOG_FILE, METRICS_FILE, create_run_dir, setup_logging
+from marl_gn.runs.run_dir import LOG_FILE, METRICS_FILE, PRETRAIN_DIR, create_run_dir, setup_logging
 
 EXPERT_DIR = "expert"
-PRETRAIN_DIR = "pretrain"
 STAGE_FILE = "stage.yaml"
 """In a finished stage folder: ``status: done`` (and the prediction stage's final metrics)."""
 

@@ -32,11 +32,11 @@ from marl_gn.prediction.models import Predictor, embedding_statistics, model_kwa
 from marl_gn.prediction.report import write_outputs
 from marl_gn.prediction.rollout import HORIZONS, rollout
 from marl_gn.runs.metrics import MetricLogger, run_tags
+from marl_gn.runs.run_dir import PREDICTOR_FILE
 from marl_gn.runs.seeding import setup_runtime
 
 log = logging.getLogger("marl_gn")
 
-PREDICTOR_FILE = "predictor.pt"
 STATS_EPISODES = 64
 """Episodes of the current training data over which a ``gn`` model's embedding statistics are
 computed at each save (at most; one pass of the model per step, without gradients)."""

@@ -14,6 +14,8 @@ RECIPE_FILE = "recipe.yaml"
 METRICS_FILE = "metrics.csv"
 LOG_FILE = "log.txt"
 VIDEO_DIR = "videos"  # evaluation videos (marl-gn train with control.eval.video, evaluate --video)
+PRETRAIN_DIR = "pretrain"  # a control run's prediction stage (control.embedding.pretrain)
+PREDICTOR_FILE = "predictor.pt"  # the checkpoint that marl-gn predict writes
 
 log = logging.getLogger("marl_gn")
 
