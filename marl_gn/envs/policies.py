@@ -176,7 +176,8 @@ def steer(
 
 class SpreadPolicy(TensorDictModuleBase):
     """A scripted Cooperative Navigation policy: a target landmark per agent, reached by
-    :func:`steer`. Subclasses choose the targets (:meth:`targets`).
+    :func:`steer`. Each subclass names its target rule, ``rule(pos, landmarks) -> targets``
+    (:func:`hungarian_targets`, :func:`nearest_targets`, :func:`unclaimed_targets`).
 
     Reads ``(group, "node_state")`` (``[vx, vy, x, y]``) and ``"landmark_pos"``.
 
@@ -204,6 +205,11 @@ class SpreadPolicy(TensorDictModuleBase):
         group: str = keys.AGENTS,
     ) -> None:
         super().__init__()
+        if not hasattr(type(self), "rule"):
+            raise TypeError(
+                f"{type(self).__name__} has no target rule: use GreedySpreadPolicy or one of "
+                f"{[c.__name__ for c in SCRIPTED_REFERENCES.values()]}"
+            )
         if action_form not in ("mpe2", "force"):
             raise ValueError(f"action_form must be 'mpe2' or 'force', got {action_form!r}")
         self.action_form, self.max_force, self.kp, self.kd = action_form, max_force, kp, kd
@@ -228,14 +234,9 @@ class SpreadPolicy(TensorDictModuleBase):
             return cls("force", float(env.sim.agents[0].u_multiplier), **kwargs)
         return cls("mpe2", MPE2_SENSITIVITY, **kwargs)
 
-    def targets(self, pos: Tensor, landmarks: Tensor) -> Tensor:
-        """Target position ``[*B, N, 2]`` of each agent, from positions ``[*B, N, 2]`` and
-        landmarks ``[*B, L, 2]``."""
-        raise NotImplementedError
-
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         node = tensordict.get((self.group, keys.NODE_STATE))
-        target = self.targets(node[..., keys.POS_SLICE], tensordict.get(keys.LANDMARK_POS))
+        target = self.rule(node[..., keys.POS_SLICE], tensordict.get(keys.LANDMARK_POS))
         action = steer(
             target,
             node,
@@ -253,24 +254,21 @@ class GreedySpreadPolicy(SpreadPolicy):
     recomputed every step) plus the PD controller of :class:`SpreadPolicy`; the ``1`` of the
     normalized score."""
 
-    def targets(self, pos: Tensor, landmarks: Tensor) -> Tensor:
-        return hungarian_targets(pos, landmarks)
+    rule = staticmethod(hungarian_targets)
 
 
 class NearestLandmarkPolicy(SpreadPolicy):
     """Decentralized reference: every agent goes to its nearest landmark
     (:func:`nearest_targets`), whatever its teammates do."""
 
-    def targets(self, pos: Tensor, landmarks: Tensor) -> Tensor:
-        return nearest_targets(pos, landmarks)
+    rule = staticmethod(nearest_targets)
 
 
 class UnclaimedLandmarkPolicy(SpreadPolicy):
     """Decentralized reference: every agent goes to its nearest landmark that no teammate is
     closer to, else its nearest (:func:`unclaimed_targets`)."""
 
-    def targets(self, pos: Tensor, landmarks: Tensor) -> Tensor:
-        return unclaimed_targets(pos, landmarks)
+    rule = staticmethod(unclaimed_targets)
 
 
 SCRIPTED_REFERENCES = {
