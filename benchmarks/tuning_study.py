@@ -140,16 +140,6 @@ STUDIES: dict[str, Study] = {
 }
 
 
-def merged(*lists: list[str]) -> list[str]:
-    """``key=value`` overrides with each key once, a later list's value winning (``marl-gn``
-    refuses a key given twice)."""
-    out: dict[str, str] = {}
-    for items in lists:
-        for item in items:
-            out[item.split("=", 1)[0]] = item
-    return list(out.values())
-
-
 def run_dir(root: Path, study: str, cell: str, seed: int) -> Path:
     """``ROOT/STUDY/CELL/seedK``."""
     return root / study / cell / f"seed{seed}"
@@ -163,7 +153,11 @@ def train_one(root: Path, name: str, study: Study, cell: str, seed: int) -> str:
     if out.exists():
         shutil.rmtree(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    args = merged(study.base, study.cells[cell], [f"seed={seed}"], COMMON, [f"run.dir={out}"])
+    from marl_gn.config import merge_overrides
+
+    args = merge_overrides(
+        study.base, study.cells[cell], [f"seed={seed}"], COMMON, [f"run.dir={out}"]
+    )
     t0 = time.perf_counter()
     proc = subprocess.run(
         [*MARL_GN, "train", study.recipe, *args, "--no-progress"],

@@ -20,6 +20,7 @@ from marl_gn.config.fields import field_docs, setting
 from marl_gn.config.loader import (
     available_recipes,
     load_recipe,
+    merge_overrides,
     recipe_to_dict,
     resolve_recipe_path,
     save_recipe,
@@ -44,6 +45,7 @@ __all__ = [
     "field_docs",
     "from_dict",
     "load_recipe",
+    "merge_overrides",
     "recipe_changes",
     "recipe_command",
     "recipe_to_dict",

@@ -210,6 +210,21 @@ def _list_index(node: list, part: str, key: str, source: str) -> int:
     return int(part)
 
 
+def merge_overrides(*groups: list[str]) -> list[str]:
+    """``key=value`` overrides of ``groups`` in order, a key given again replacing the earlier
+    one (``load_recipe`` refuses a key given twice).
+
+    Example:
+        >>> merge_overrides(["seed=1", "env.num_envs=2"], ["seed=3"])
+        ['seed=3', 'env.num_envs=2']
+    """
+    merged: dict[str, str] = {}
+    for group in groups:
+        for override in group:
+            merged[override.partition("=")[0].strip()] = override
+    return list(merged.values())
+
+
 def recipe_to_dict(config: Any) -> dict[str, Any]:
     """A recipe dataclass as plain YAML-ready data (tuples become lists)."""
 

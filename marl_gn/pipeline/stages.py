@@ -28,7 +28,7 @@ from typing import Any
 import yaml
 
 from marl_gn import control  # control.train is looked up at each call (tests replace it)
-from marl_gn.config import LoggerConfig, RecipeConfig, RecipeError, load_recipe
+from marl_gn.config import LoggerConfig, RecipeConfig, RecipeError, load_recipe, merge_overrides
 from marl_gn.config.control import PretrainConfig
 from marl_gn.control.checkpoint import CHECKPOINT_FILE
 from marl_gn.control.trainer import TrainResult
@@ -82,19 +82,20 @@ def stage_recipes(cfg: RecipeConfig, run_dir: str | Path) -> StageRecipes:
         f"env.backend={cfg.env.backend}",
         f"logger.console={str(cfg.logger.console).lower()}",
     ]
+    # the stage's seed, task and N are the run's (common comes after), whatever its overrides say
     expert = None
     data = []
     if pre.expert:
         expert_dir = run_dir / EXPERT_DIR
         expert = load_recipe(
             pre.expert,
-            _last_wins(pre.expert_overrides, common, [f"run.dir={expert_dir}"]),
+            merge_overrides(pre.expert_overrides, common, [f"run.dir={expert_dir}"]),
             command="train",
         )
         data = ["predict.policy=checkpoint", f"predict.expert={expert_dir}"]
     pretrain = load_recipe(
         pre.recipe,
-        _last_wins(pre.overrides, common, data, [f"run.dir={run_dir / PRETRAIN_DIR}"]),
+        merge_overrides(pre.overrides, common, data, [f"run.dir={run_dir / PRETRAIN_DIR}"]),
         command="predict",
     )
     if cfg.control.embedding.aux_weight > 0 and pretrain.predict.target != "state":
@@ -111,16 +112,6 @@ def stage_recipes(cfg: RecipeConfig, run_dir: str | Path) -> StageRecipes:
     )
     control = replace(cfg, control=replace(cfg.control, embedding=emb))
     return StageRecipes(expert, pretrain, control)
-
-
-def _last_wins(*groups: list[str]) -> list[str]:
-    """The overrides of ``groups`` in order, a key given again replacing the earlier one (the
-    stage's seed, task and N are the run's, whatever the stage overrides say)."""
-    merged: dict[str, str] = {}
-    for group in groups:
-        for override in group:
-            merged[override.partition("=")[0].strip()] = override
-    return list(merged.values())
 
 
 def is_done(stage_dir: str | Path) -> bool:
