@@ -82,6 +82,7 @@ TD3 = [
     "control.td3.policy_delay=2",
 ]
 N6 = schedule(100_000, num_agents=6)
+N10 = schedule(150_000, num_agents=10)
 
 STUDIES: dict[str, Study] = {
     "n3_ablation": Study(
@@ -118,10 +119,22 @@ STUDIES: dict[str, Study] = {
         {
             "gn_maddpg": [],
             "maddpg": ["control.algorithm=maddpg"],
+            "ddpg": ["control.algorithm=ddpg"],
             "maddpg_paper": [*PAPER, "control.algorithm=maddpg"],
         },
-        doc="GN-MADDPG and MADDPG with the tuned settings at N = 6 (100k frames, the scaling "
-        "study's schedule), and MADDPG with the paper's, 3 seeds",
+        doc="GN-MADDPG, MADDPG and DDPG with the tuned settings at N = 6 (100k frames, the "
+        "scaling study's schedule), and MADDPG with the paper's, 3 seeds",
+    ),
+    "n10_algorithms": Study(
+        "spread_tuned",
+        N10,
+        {
+            "gn_maddpg": [],
+            "maddpg": ["control.algorithm=maddpg"],
+            "ddpg": ["control.algorithm=ddpg"],
+        },
+        doc="GN-MADDPG, MADDPG and DDPG with the tuned settings at N = 10 (150k frames: the N = 6 "
+        "curves flatten by 50k), 3 seeds",
     ),
     "n3_frozen": Study(
         "quickstart_paper",
