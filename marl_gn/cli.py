@@ -13,10 +13,10 @@ import sys
 from collections.abc import Sequence
 
 from marl_gn import __version__
-from marl_gn.commands import evaluate, plot, predict, recipes, show, sweep, train
+from marl_gn.commands import dashboard, evaluate, plot, predict, recipes, show, sweep, train
 from marl_gn.errors import MarlGnError, os_error
 
-COMMANDS = (show, recipes, predict, train, evaluate, sweep, plot)
+COMMANDS = (show, recipes, predict, train, evaluate, sweep, plot, dashboard)
 """The subcommand modules, in the order ``marl-gn --help`` lists them."""
 EXIT_USAGE = 2
 EXIT_INTERRUPTED = 130

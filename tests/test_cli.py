@@ -1,5 +1,6 @@
 """The real ``marl-gn`` command, run in a subprocess."""
 
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -21,8 +22,9 @@ def marl_gn(*args, cwd=ROOT):
 def test_help_lists_only_working_subcommands():
     out = marl_gn("--help")
     assert out.returncode == 0
-    for present in ("show", "recipes", "predict", "train", "evaluate", "sweep", "plot"):
-        assert f"    {present} " in out.stdout
+    commands = ("show", "recipes", "predict", "train", "evaluate", "sweep", "plot", "dashboard")
+    for present in commands:  # a long name has its help on the next line
+        assert re.search(rf"^    {present}(\s|$)", out.stdout, re.MULTILINE), present
 
 
 def test_show_prints_the_resolved_recipe_which_loads_back(tmp_path):
