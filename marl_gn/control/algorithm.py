@@ -36,19 +36,13 @@ from marl_gn.modules import (
     EntityEncoder,
     GNEmbedding,
     LocalObservation,
+    detach_embedding,
     entity_observation,
     make_actor,
     make_critic,
     make_exploration,
 )
 from marl_gn.modules import keys as mkeys
-
-
-class Detach(nn.Module):
-    """``x.detach()``: the policy reads E without training the GN module."""
-
-    def forward(self, x: Tensor) -> Tensor:
-        return x.detach()
 
 
 class FlatSoftUpdate(SoftUpdate):
@@ -298,9 +292,7 @@ def build_algorithm(recipe: RecipeConfig, env) -> MultiAgentDDPG:
         actors[g] = TensorDictSequential(local, actor) if local is not None else actor
         actor_net = actors[g]
         if sees_e and not after:
-            emb = keys.group_key(g, mkeys.EMBEDDING)
-            detach = TensorDictModule(Detach(), in_keys=[emb], out_keys=[emb])
-            actor_net = TensorDictSequential(embedding, detach, actors[g])
+            actor_net = TensorDictSequential(embedding, detach_embedding(g), actors[g])
         critic_dims, encoder = dims, None
         if cfg.critic_obs == "entity":  # the encoding stands for o_i (and the twin reads it too)
             encoder = entity_encoder(cfg, g, out_key=mkeys.CRITIC_ENTITY_EMBEDDING)

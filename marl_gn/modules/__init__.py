@@ -6,7 +6,8 @@
   matrix products; :class:`WithAgentId` appends each agent's one-hot index to its input.
 * :func:`make_exploration`: annealed additive Gaussian or Ornstein-Uhlenbeck noise.
 * :class:`GNEmbedding`: the recurrent GN module over all agents, writing the embedding ``E``;
-  :func:`gn_hidden_primer` carries its hidden graph across steps; :func:`build_gn_model` makes or
+  :func:`gn_hidden_primer` carries its hidden graph across steps and :func:`detach_embedding`
+  lets a policy read it without training it; :func:`build_gn_model` makes or
   loads the GN module (``joint``, ``frozen``, ``finetune``), :func:`load_gn_model` loads it with
   its checkpoint's metadata; :class:`EmbeddingNorm` maps E to the networks' scale.
 * :class:`LocalObservation`: a fixed-size local observation (own state, nearest landmarks and
@@ -37,7 +38,7 @@ from marl_gn.modules.critic import (
     make_critic,
     make_critic_head,
 )
-from marl_gn.modules.embedding import GNEmbedding, gn_hidden_primer
+from marl_gn.modules.embedding import GNEmbedding, detach_embedding, gn_hidden_primer
 from marl_gn.modules.embedding_norm import EMBEDDING_NORMS, EmbeddingNorm
 from marl_gn.modules.entity import (
     ENTITY_BLOCKS,
@@ -71,6 +72,7 @@ __all__ = [
     "agent_mlp",
     "build_gn_model",
     "critic_input_size",
+    "detach_embedding",
     "entity_features",
     "entity_observation",
     "gn_hidden_primer",

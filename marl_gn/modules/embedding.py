@@ -28,6 +28,10 @@ The hidden graph is carried in the TensorDict the way TorchRL carries RNN states
 holds the hidden graph it was computed from, and the critic recomputes :math:`E` from
 ``node_state`` and ``gn_hidden`` (with gradients in ``joint`` and ``finetune`` modes).
 
+A policy that reads :math:`E_i` (``make_actor(..., embedding_dim=H)``) runs the module first and
+reads the embedding through :func:`detach_embedding`, so that only the critic loss trains the GN
+module: ``TensorDictSequential(gn, detach_embedding("agents"), actor)``.
+
 Example:
     >>> import torch
     >>> from tensordict import TensorDict
@@ -59,7 +63,8 @@ from dataclasses import dataclass
 
 import torch
 from tensordict import TensorDictBase
-from tensordict.nn import TensorDictModuleBase
+from tensordict.nn import TensorDictModule, TensorDictModuleBase
+from torch import nn
 from torchrl.data import Composite, Unbounded
 from torchrl.envs import TensorDictPrimer
 
@@ -295,6 +300,38 @@ class GNEmbedding(TensorDictModuleBase):
             tensordict.set(keys.group_key(group, mkeys.EMBEDDING), embedding)
             tensordict.set((keys.NEXT, group, mkeys.GN_HIDDEN), part)
         return tensordict
+
+
+class Detach(nn.Module):
+    """``x.detach()``: the policy reads E without training the GN module."""
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return x.detach()
+
+
+def detach_embedding(group: str) -> TensorDictModule:
+    """The GN embedding of ``group`` cut from the graph, for a policy that reads it.
+
+    Placed between the :class:`GNEmbedding` and an actor on ``(o_i, E_i)``, it stops the actor
+    loss (and the policy's gradients) from reaching the GN module, which the critic loss alone
+    trains (``joint``, ``finetune``); the values the actor reads are unchanged.
+
+    Args:
+        group (str): The group whose ``(group, "embedding")`` is detached in place.
+
+    Returns:
+        TensorDictModule: Reads and writes ``(group, "embedding")``.
+
+    Example:
+        >>> import torch
+        >>> from tensordict import TensorDict
+        >>> e = torch.ones(2, 3, 8, requires_grad=True)
+        >>> td = detach_embedding("agents")(TensorDict({("agents", "embedding"): e}, [2]))
+        >>> td["agents", "embedding"].requires_grad, torch.equal(td["agents", "embedding"], e)
+        (False, True)
+    """
+    key = keys.group_key(group, mkeys.EMBEDDING)
+    return TensorDictModule(Detach(), in_keys=[key], out_keys=[key])
 
 
 def gn_hidden_primer(

@@ -12,7 +12,13 @@ from marl_gn import keys
 from marl_gn.envs import RandomPolicy, make_env
 from marl_gn.graph import GNModule
 from marl_gn.graph.checkpoint import save_predictor
-from marl_gn.modules import GNEmbedding, build_gn_model, gn_hidden_primer
+from marl_gn.modules import (
+    GNEmbedding,
+    build_gn_model,
+    detach_embedding,
+    gn_hidden_primer,
+    make_actor,
+)
 from marl_gn.modules import keys as mkeys
 
 G = keys.AGENTS
@@ -25,6 +31,38 @@ def test_embedding_equals_the_gn_module_hidden_state():
     x, h = torch.randn(2, 3, 4), torch.randn(2, 3, 8)
     td = gn(TensorDict({(G, keys.NODE_STATE): x, HID: h}, [2]))
     assert torch.equal(td[G, mkeys.EMBEDDING], model(x, h)[1])
+
+
+@pytest.mark.parametrize("detach", [True, False])
+def test_a_policy_reads_the_embedding_detached_without_training_the_gn_module(detach):
+    torch.manual_seed(0)
+    gn = GNEmbedding(GNModule(4, 4), {G: 3})
+    env = make_env("simple_spread", num_agents=3, num_envs=2, backend="torch", seed=0)
+    actor = make_actor(
+        G,
+        obs_dim=18,
+        action_spec=env.action_spec[G, keys.ACTION],
+        n_agents=3,
+        share_params=True,
+        embedding_dim=8,
+    )
+    middle = [detach_embedding(G)] if detach else []
+    policy = TensorDictSequential(gn, *middle, actor)
+    td = TensorDict(
+        {
+            (G, keys.OBSERVATION): torch.randn(5, 3, 18),
+            (G, keys.NODE_STATE): torch.randn(5, 3, 4),
+            HID: torch.randn(5, 3, 8),
+        },
+        [5],
+    )
+    out = policy(td.clone())
+    plain = TensorDictSequential(gn, actor)(td.clone())
+    assert torch.equal(out[G, keys.ACTION], plain[G, keys.ACTION])  # the same values
+    out[G, keys.ACTION].sum().backward()
+    assert all(p.grad is not None for p in actor.parameters())
+    reached = [p.grad is not None for p in gn.parameters()]  # (its decoder never is)
+    assert any(reached) != detach
 
 
 def test_groups_form_one_graph_and_are_split_back():
