@@ -210,6 +210,33 @@ class GNEmbedding(TensorDictModuleBase):
         finally:
             self._passes = None
 
+    def make_tensordict_primer(self, reset_key: str | tuple[str, ...] = keys.RESET):
+        """The environment transform that carries this module's hidden graph, by TorchRL's
+        convention for recurrent modules (``LSTMModule.make_tensordict_primer``).
+
+        What :func:`gn_hidden_primer` gives, without restating the groups, ``H`` and the
+        environment's batch size: zeros in ``(group, "gn_hidden")`` of every group at every
+        (partial) reset, and the key in the observation spec, so that the environment step
+        carries ``("next", group, "gn_hidden")`` to ``t + 1``. TorchRL's
+        ``get_primers_from_module(policy)`` and a ``Collector`` with
+        ``auto_register_policy_transforms=True`` find it in a policy that holds this module.
+
+        Args:
+            reset_key (NestedKey, default "_reset"): The partial-reset flag read at reset: the
+                root one, as the graph spans every group (``VmasEnv``, ``marl_gn.envs``).
+
+        Returns:
+            TensorDictPrimer: Shapes ``[N_g, H]`` per group, expanded to the environment's batch
+            when appended to it (``env.append_transform(...)``).
+        """
+        spec = Composite(
+            {
+                g: Composite({mkeys.GN_HIDDEN: Unbounded((n, self.hidden_size))}, shape=(n,))
+                for g, n in self.groups.items()
+            }
+        )
+        return TensorDictPrimer(spec, default_value=0.0, expand_specs=True, reset_key=reset_key)
+
     def _current_params(self) -> list[torch.Tensor]:
         return [getattr(module, leaf) for module, leaf in self._param_slots]
 

@@ -66,6 +66,30 @@ def test_hidden_graph_is_carried_across_steps_reset_and_stored_in_the_buffer():
     assert sample[HID].shape == sample[NEXT_HID].shape == (8, 3, 8)
 
 
+def test_make_tensordict_primer_is_the_gn_hidden_primer_and_torchrl_finds_it():
+    from torchrl.modules.utils import get_primers_from_module
+
+    groups = {"adversaries": 3, "agents": 1}
+    gn = GNEmbedding(GNModule(4, 4, hidden_size=6), groups)
+    policy = TensorDictSequential(gn, RandomPolicy(make_env("simple_tag", num_envs=3).action_spec))
+    found = get_primers_from_module(policy)  # TorchRL's lookup of a policy's recurrent states
+    env = TransformedEnv(make_env("simple_tag", num_envs=3, seed=0), found)
+    ref = TransformedEnv(make_env("simple_tag", num_envs=3, seed=0), gn_hidden_primer(groups, 6, 3))
+    for g, n in groups.items():
+        key = (g, mkeys.GN_HIDDEN)
+        assert env.observation_spec[key] == ref.observation_spec[key]
+        assert env.observation_spec[key].shape == (3, n, 6)
+    td = env.reset()
+    for g in groups:
+        td[g, mkeys.GN_HIDDEN] = torch.ones(3, groups[g], 6)
+    td[keys.RESET] = torch.tensor([[True], [False], [True]])  # a partial reset of envs 0 and 2
+    td = env.reset(td)
+    for g in groups:
+        assert td[g, mkeys.GN_HIDDEN][[0, 2]].eq(0).all() and td[g, mkeys.GN_HIDDEN][1].eq(1).all()
+    rollout = env.rollout(3, policy)  # the step carries h^t to t + 1
+    assert torch.equal(rollout[HID][:, 1:], rollout[NEXT_HID][:, :-1])
+
+
 def _state_action_td(n=3, batch=4, act=5):
     torch.manual_seed(0)
     return TensorDict(
