@@ -31,7 +31,7 @@ TorchRL's maddpg_iddpg.py; marl_gn's trainer defaults to openai/maddpg's own-act
 Run::
 
     python examples/gn_critic_vmas.py                       # 3 agents, 150k frames
-    python examples/gn_critic_vmas.py --n-agents 5 --total-frames 300000
+    python examples/gn_critic_vmas.py --agents 5 --frames 300000
     python examples/gn_critic_vmas.py --tiny                # seconds: the test's settings
 """
 
@@ -59,20 +59,20 @@ from marl_gn.modules import (
 
 GROUP = "agents"  # VmasEnv's group of a scenario whose agents are all alike
 # --tiny: 6 batches of 64 envs x 25 steps, 360 updates (about 10 s on one core)
-TINY = dict(n_agents=2, num_envs=64, max_steps=25, total_frames=9600, warmup_frames=1600)
-TINY.update(updates_per_batch=60, batch_size=128, lr=3e-3, buffer_size=10_000, eval_episodes=32)
+TINY = dict(agents=2, envs=64, max_steps=25, frames=9600, warmup=1600)
+TINY.update(updates=60, batch_size=128, lr=3e-3, buffer_size=10_000, eval_episodes=32)
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--n-agents", type=int, default=3)
-    p.add_argument("--num-envs", type=int, default=64, help="VMAS envs stepped together")
+    p.add_argument("--agents", type=int, default=3)
+    p.add_argument("--envs", type=int, default=64, help="VMAS envs stepped together")
     p.add_argument("--max-steps", type=int, default=50, help="episode length")
-    p.add_argument("--total-frames", type=int, default=150_000, help="env steps (all envs)")
-    p.add_argument("--warmup-frames", type=int, default=5_000, help="frames before updates")
+    p.add_argument("--frames", type=int, default=150_000, help="env steps (all envs)")
+    p.add_argument("--warmup", type=int, default=5_000, help="frames before updates")
     p.add_argument("--buffer-size", type=int, default=200_000)
     p.add_argument("--batch-size", type=int, default=512)
-    p.add_argument("--updates-per-batch", type=int, default=64, help="per collected batch")
+    p.add_argument("--updates", type=int, default=64, help="per collected batch")
     p.add_argument("--lr", type=float, default=1e-3)
     p.add_argument("--gamma", type=float, default=0.95)
     p.add_argument("--tau", type=float, default=0.01, help="soft update of the targets")
@@ -100,7 +100,7 @@ def make_env(args: argparse.Namespace, num_envs: int, seed: int) -> TransformedE
     env = VmasEnv(
         scenario="navigation",
         num_envs=num_envs,
-        n_agents=args.n_agents,
+        n_agents=args.agents,
         continuous_actions=True,
         max_steps=args.max_steps,
         seed=seed,
@@ -141,7 +141,7 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
     torch.set_num_threads(args.threads)
 
     # Environments: training and evaluation
-    env = make_env(args, args.num_envs, args.seed)
+    env = make_env(args, args.envs, args.seed)
     env_test = make_env(args, args.eval_episodes, args.seed + 1)
     n_agents = len(env.group_map[GROUP])
     obs_dim = env.observation_spec[GROUP, "observation"].shape[-1]
@@ -169,7 +169,7 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
         GROUP,
         sigma_init=args.sigma,
         sigma_end=0.05,
-        annealing_frames=args.total_frames // 2,
+        annealing_frames=args.frames // 2,
     )
     # The collector's policy ends with the embedding: it writes h^t, which the env step carries
     # to the next step's ("agents", "gn_hidden") and the replay buffer stores with the transition.
@@ -180,8 +180,8 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
     collector = Collector(
         env,
         collector_policy,
-        frames_per_batch=args.num_envs * args.max_steps,  # max_steps steps of every env
-        total_frames=args.total_frames,
+        frames_per_batch=args.envs * args.max_steps,  # max_steps steps of every env
+        total_frames=args.frames,
         postproc=expand_done,
         auto_register_policy_transforms=False,
     )
@@ -208,8 +208,8 @@ def main(argv: list[str] | None = None) -> dict[str, float]:
     for batch in collector:
         frames += batch.numel()
         buffer.extend(batch.reshape(-1))
-        if frames >= args.warmup_frames:
-            for _ in range(args.updates_per_batch):
+        if frames >= args.warmup:
+            for _ in range(args.updates):
                 out = loss(buffer.sample())
                 total = out["loss_actor"] + out["loss_value"]
                 optim.zero_grad()

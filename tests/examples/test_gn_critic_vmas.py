@@ -40,13 +40,13 @@ def test_it_imports_public_names_of_marl_gn_modules_only():
 
 
 def test_options_given_beside_tiny_win_over_its_defaults(example):
-    args = example.parse_args(["--tiny", "--n-agents", "4"])
-    assert args.n_agents == 4 and args.total_frames == example.TINY["total_frames"]
-    assert example.parse_args([]).total_frames > example.TINY["total_frames"]
+    args = example.parse_args(["--tiny", "--agents", "4"])
+    assert args.agents == 4 and args.frames == example.TINY["frames"]
+    assert example.parse_args([]).frames > example.TINY["frames"]
 
 
 def test_node_state_is_the_simulators_velocity_then_position(example):
-    env = example.make_env(example.parse_args(["--tiny", "--n-agents", "3"]), 2, seed=0)
+    env = example.make_env(example.parse_args(["--tiny", "--agents", "3"]), 2, seed=0)
     td = env.rollout(3)  # random actions: the agents move
     node = td["next", example.GROUP, keys.NODE_STATE][:, -1]  # [envs, agents, 4] after step 3
     agents = env.base_env._env.agents  # the VMAS simulator's own state (the oracle)
@@ -60,9 +60,9 @@ def test_node_state_is_the_simulators_velocity_then_position(example):
 def test_trained_policy_beats_the_untrained_one_on_the_same_episodes(example):
     result = example.main(["--tiny"])
     tiny = example.TINY
-    assert result["frames"] == tiny["total_frames"]
-    batches = tiny["total_frames"] // (tiny["num_envs"] * tiny["max_steps"])
-    first = tiny["warmup_frames"] // (tiny["num_envs"] * tiny["max_steps"])  # the batch it starts
-    assert result["updates"] == (batches - first + 1) * tiny["updates_per_batch"]
+    assert result["frames"] == tiny["frames"]
+    batches = tiny["frames"] // (tiny["envs"] * tiny["max_steps"])
+    first = tiny["warmup"] // (tiny["envs"] * tiny["max_steps"])  # the batch it starts
+    assert result["updates"] == (batches - first + 1) * tiny["updates"]
     # measured on seeds 0-8: untrained -0.06..0.06, trained 0.17..1.19 (seed 0: -0.04 -> 0.66)
     assert result["eval_return"] > result["eval_return_untrained"] + 0.05
