@@ -41,6 +41,8 @@ PREDICTION_TASKS = ("simple_spread",)
 TRAINING_SEEDS = 2**40
 """Training episodes are seeded at or above this (``seed * 2**32 + frame``-like offsets on top);
 evaluation seeds stay below it, so the two sets of start states are disjoint by construction."""
+VMAS_SEEDS = 2**32
+"""VMAS seeds NumPy's global generator with a seed, which must lie below this."""
 
 
 def recipe_command(config: RecipeConfig) -> Command:
@@ -71,6 +73,18 @@ def check_control(cfg: RecipeConfig) -> None:
                 "control.frames_per_batch",
                 f"must be a multiple of env.num_envs * env.max_steps = {episode_frames} "
                 f"(every batch holds whole episodes), got {c.frames_per_batch}",
+            )
+        )
+    if c.total_frames % c.frames_per_batch:
+        lower = c.total_frames // c.frames_per_batch * c.frames_per_batch
+        upper = lower + c.frames_per_batch
+        fits = f"{lower} or {upper}" if lower else f"{upper}"
+        problems.append(
+            (
+                "control.total_frames",
+                f"must be a multiple of control.frames_per_batch = {c.frames_per_batch} (the "
+                f"run collects whole batches, and would train {upper} frames), got "
+                f"{c.total_frames}; use {fits}",
             )
         )
     if c.exploration.sigma_end > c.exploration.sigma_init:
@@ -139,6 +153,14 @@ def check_control(cfg: RecipeConfig) -> None:
                 "control.eval.seed",
                 f"must be at most 2**40 - control.eval.{what} = "
                 f"{TRAINING_SEEDS - episodes} (seeds above are training's)",
+            )
+        )
+    if e.backend == "vmas" and c.eval.seed >= VMAS_SEEDS:
+        problems.append(
+            (
+                "control.eval.seed",
+                f"must be below 2**32 with env.backend: vmas (VMAS seeds NumPy, which takes "
+                f"seeds below 2**32), got {c.eval.seed}",
             )
         )
     if c.action == "gumbel_softmax" and c.exploration.kind != "none":
@@ -243,6 +265,12 @@ def check_predict(cfg: RecipeConfig) -> None:
             f"episodes of env.max_steps={cfg.env.max_steps} steps are shorter than the horizon "
             f"{p.horizon}; set env.max_steps >= predict.horizon",
             key="predict.horizon",
+        )
+    if cfg.env.backend == "vmas" and p.eval_seed >= VMAS_SEEDS:
+        raise RecipeError(
+            f"must be below 2**32 with env.backend: vmas (VMAS seeds NumPy, which takes seeds "
+            f"below 2**32), got {p.eval_seed}",
+            key="predict.eval_seed",
         )
     if p.window > cfg.env.max_steps:
         raise RecipeError(f"must be <= env.max_steps={cfg.env.max_steps}", key="predict.window")

@@ -29,6 +29,11 @@ def _check_device(value: str) -> str | None:
     return None
 
 
+MAX_SEED = 2**31 - 1
+"""The largest ``seed``: torch's generator reads only the low 32 bits of a seed (0 and 2**32 draw
+the same networks), VMAS refuses seeds of 2**32 and above, and the training episodes' seeds
+(``2**40 + seed * 2**32 + ...``, :func:`marl_gn.control.trainer._batch_seed`) stay below 2**64."""
+
 MAX_NAME = 100
 """The longest recipe name: it names a folder (file systems allow 255 bytes per name)."""
 
@@ -108,8 +113,9 @@ class RecipeConfig:
 
     name: str = setting("recipe", check=_check_name)
     """Name of the recipe, used for the run folder and the W&B group (default: the file's stem)."""
-    seed: int = setting(0, ge=0)
-    """Seeds Python, NumPy, torch and the environments."""
+    seed: int = setting(0, ge=0, le=MAX_SEED)
+    """Seeds Python, NumPy, torch and the environments; at most 2**31 - 1 (torch reads the low 32
+    bits of a seed, and the training episodes' seeds are derived from it)."""
     deterministic: bool = False
     """Use deterministic algorithms in torch (slower; errors on ops that have none)."""
     device: str = setting("cpu", check=_check_device)

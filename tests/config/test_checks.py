@@ -14,6 +14,9 @@ from marl_gn.config import (
 
 CONTROL = [
     (["control.frames_per_batch=30"], "control.frames_per_batch"),
+    (["control.total_frames=150"], "control.total_frames"),  # a batch is 100 frames
+    (["control.total_frames=50"], "control.total_frames"),  # less than one batch
+    (["env.backend=vmas", f"control.eval.seed={2**32}"], "control.eval.seed"),
     (["control.exploration.sigma_end=0.5"], "control.exploration.sigma_end"),
     (
         ["control.algorithm=gn_maddpg", "control.embedding.mode=frozen"],
@@ -81,3 +84,27 @@ def test_unknown_command():
 def test_every_shipped_recipe_loads_valid_for_its_command(name):
     cfg = load_recipe(name, command="auto")
     check_recipe(cfg, recipe_command(cfg))
+
+
+def test_a_total_of_frames_that_is_not_whole_batches_is_refused_with_the_totals_that_are():
+    """The run collects whole batches: 250 frames in batches of 100 would train 300, and 50
+    would train 100, while recipe.yaml said otherwise."""
+    with pytest.raises(RecipeError, match=r"would train 300 frames\), got 250; use 200 or 300$"):
+        load_recipe({}, ["control.total_frames=250"], command="train")
+    with pytest.raises(RecipeError, match=r"would train 100 frames\), got 50; use 100$"):
+        load_recipe({}, ["control.total_frames=50"], command="train")
+    assert load_recipe({}, ["control.total_frames=300"], command="train").control.total_frames
+
+
+def test_seeds_are_bounded_where_torch_and_vmas_can_take_them():
+    """``seed`` up to 2**31 - 1 (torch reads a seed's low 32 bits: 0 and 2**32 would train the
+    same networks); with VMAS, which seeds NumPy, evaluation seeds below 2**32."""
+    assert load_recipe({}, [f"seed={2**31 - 1}"]).seed == 2**31 - 1
+    for seed in (2**31, 2**32, 2**64):
+        with pytest.raises(RecipeError, match=rf"seed: invalid value {seed} \(allowed: >= 0, <="):
+            load_recipe({}, [f"seed={seed}"])
+    vmas = ["env.backend=vmas", "env.num_agents=3", "predict.horizon=25"]
+    with pytest.raises(RecipeError, match="predict.eval_seed: must be below 2\\*\\*32"):
+        load_recipe({}, [*vmas, f"predict.eval_seed={2**32}"], command="predict")
+    load_recipe({}, [*vmas, f"control.eval.seed={2**32 - 1}"], command="train")
+    load_recipe({}, [f"control.eval.seed={2**32}"], command="train")  # torch: no such bound
