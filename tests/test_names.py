@@ -28,6 +28,8 @@ def allowed(section: type, name: str) -> set[str]:
     hint = typing.get_type_hints(section)[name]
     while typing.get_origin(hint) is list:
         (hint,) = typing.get_args(hint)
+    if type(None) in typing.get_args(hint):  # Literal[...] | None: null is the default's
+        (hint,) = [a for a in typing.get_args(hint) if a is not type(None)]
     assert typing.get_origin(hint) is typing.Literal, f"{section.__name__}.{name}: not a Literal"
     return set(typing.get_args(hint))
 

@@ -37,7 +37,7 @@ class PretrainConfig:
     policy is the expert of action prediction, when ``expert`` is set), ``RUN_DIR/pretrain`` (the
     prediction run, whose ``predictor.pt`` becomes the embedding), then the control run itself,
     with the embedding ``frozen`` (the paper) or ``finetune``. Each stage gets this recipe's
-    ``seed``, ``env.task`` and ``env.num_agents``."""
+    ``seed``, ``env.task``, ``env.num_agents``, ``env.backend`` and ``env.task_kwargs``."""
 
     recipe: str | None = None
     """A prediction recipe (name or file, e.g. ``predict_state_gn``); null for no pretraining."""
@@ -62,17 +62,21 @@ class EmbeddingConfig:
     checkpoint: str | None = None
     """Predictor checkpoint (written by ``marl-gn predict``) holding a ``gn`` model on node states,
     for ``frozen`` and ``finetune``."""
-    inputs: Literal["node_state", "node_state_action"] = "node_state"
-    """What a new (``joint``) GN module reads per agent: ``node_state`` ``[vx, vy, x, y]``, or
+    inputs: Literal["node_state", "node_state_action"] | None = None
+    """What the GN module reads per agent: ``node_state`` ``[vx, vy, x, y]``, or
     ``node_state_action``, the node state and the agent's action (then E_t carries every agent's
-    action at t, as a next-state predictor's does). A loaded model reads what it was trained on:
-    an action predictor node states, a state predictor node states and actions."""
+    action at t, as a next-state predictor's does). Null: ``node_state`` for a new (``joint``)
+    module, and for a loaded one what it was trained on (an action predictor reads node states,
+    a state predictor node states and actions; the run notes which in its ``recipe.yaml``). A
+    value given with a loaded module must be what it reads."""
     hidden_size: int = setting(8, ge=1)
-    """Size H of E_i, the GN module's hidden node state, for a new model (paper: 8)."""
+    """Size H of E_i, the GN module's hidden node state (paper: 8); a loaded module must have
+    this size."""
     hidden_features: int = setting(8, ge=1)
-    """Width of the GN module's MLPs for a new model (paper: 8)."""
+    """Width of the GN module's MLPs (paper: 8); a loaded module must have this width (a
+    predictor of ``marl-gn predict`` has ``predict.model.hidden_size``)."""
     num_steps: int = setting(1, ge=1)
-    """Message-passing steps per time step, for a new model."""
+    """Message-passing steps per time step; a loaded module must have as many."""
     graph: Literal["full", "knn", "radius"] = "full"
     """The agents' graph: ``full``, every ordered pair (the paper, N(N-1) edges); ``knn``, each
     agent receives from its ``k`` nearest agents, rebuilt from the positions at every step (N k

@@ -85,6 +85,7 @@ class GNModule(nn.Module):
             check_size(arg, value, owner="GNModule")
         self.in_features, self.out_features = in_features, out_features
         self.hidden_size, self.num_steps = hidden_size, num_steps
+        self.hidden_features = hidden_features
         mlp = {"hidden_features": hidden_features, "num_layers": num_layers}
         self.encoder = MLP(in_features, hidden_size, **mlp)
         self.core = GNBlock(

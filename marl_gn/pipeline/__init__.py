@@ -11,8 +11,18 @@ from marl_gn.pipeline.stages import (
     EXPERT_DIR,
     PRETRAIN_DIR,
     STAGE_FILE,
+    check_training,
+    stage_model,
     stage_recipes,
     train_recipe,
 )
 
-__all__ = ["EXPERT_DIR", "PRETRAIN_DIR", "STAGE_FILE", "stage_recipes", "train_recipe"]
+__all__ = [
+    "EXPERT_DIR",
+    "PRETRAIN_DIR",
+    "STAGE_FILE",
+    "check_training",
+    "stage_model",
+    "stage_recipes",
+    "train_recipe",
+]

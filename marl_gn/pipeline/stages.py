@@ -31,10 +31,19 @@ from marl_gn import control  # control.train is looked up at each call (tests re
 from marl_gn.config import LoggerConfig, RecipeConfig, RecipeError, load_recipe, merge_overrides
 from marl_gn.config.control import PretrainConfig
 from marl_gn.control.checkpoint import CHECKPOINT_FILE
+from marl_gn.control.embedding import TARGET_INPUTS, LoadedModel, check_loaded_model
 from marl_gn.control.trainer import TrainResult
 from marl_gn.prediction.train import PREDICTOR_FILE, train_predictor
 from marl_gn.runs.metrics import MetricLogger
-from marl_gn.runs.run_dir import LOG_FILE, METRICS_FILE, PRETRAIN_DIR, create_run_dir, setup_logging
+from marl_gn.runs.run_dir import (
+    LOG_FILE,
+    METRICS_FILE,
+    PRETRAIN_DIR,
+    RECIPE_FILE,
+    add_recipe_notes,
+    create_run_dir,
+    setup_logging,
+)
 
 EXPERT_DIR = "expert"
 STAGE_FILE = "stage.yaml"
@@ -62,14 +71,15 @@ class StageRecipes:
 def stage_recipes(cfg: RecipeConfig, run_dir: str | Path) -> StageRecipes:
     """Resolve the stages of ``cfg`` for the run folder ``run_dir``.
 
-    The expert and prediction recipes get ``cfg``'s ``seed``, ``env.task``, ``env.num_agents``
-    and ``env.backend`` (then their own overrides win nothing over these), their run folder, and
-    the prediction recipe the expert's folder as ``predict.expert``.
+    The expert and prediction recipes get ``cfg``'s ``seed``, ``env.task``, ``env.num_agents``,
+    ``env.backend`` and ``env.task_kwargs`` (then their own overrides win nothing over these),
+    their run folder, and the prediction recipe the expert's folder as ``predict.expert``.
 
     Raises:
-        RecipeError: A stage's recipe does not load or does not fit (named by its file), or
-            ``control.embedding.aux_weight`` asks a state-prediction loss of an action
-            predictor's decoder.
+        RecipeError: A stage's recipe does not load or does not fit (named by its file), an
+            expert with stages of its own, a prediction stage whose model cannot be the
+            embedding (:func:`stage_model`), or ``control.embedding.aux_weight`` asks a
+            state-prediction loss of an action predictor's decoder.
     """
     pre, run_dir = cfg.control.embedding.pretrain, Path(run_dir)
     if not pre.recipe:
@@ -92,12 +102,21 @@ def stage_recipes(cfg: RecipeConfig, run_dir: str | Path) -> StageRecipes:
             merge_overrides(pre.expert_overrides, common, [f"run.dir={expert_dir}"]),
             command="train",
         )
+        expert = _same_world(expert, cfg)
+        if expert.control.embedding.pretrain.recipe:
+            raise RecipeError(
+                f"{pre.expert} has stages of its own (control.embedding.pretrain.recipe: "
+                f"{expert.control.embedding.pretrain.recipe}), which an expert stage does not run; "
+                "give an expert recipe without pretraining",
+                key="control.embedding.pretrain.expert",
+            )
         data = ["predict.policy=checkpoint", f"predict.expert={expert_dir}"]
     pretrain = load_recipe(
         pre.recipe,
         merge_overrides(pre.overrides, common, data, [f"run.dir={run_dir / PRETRAIN_DIR}"]),
         command="predict",
     )
+    pretrain = _same_world(pretrain, cfg)
     if cfg.control.embedding.aux_weight > 0 and pretrain.predict.target != "state":
         raise RecipeError(
             f"predicts the change of the node states with the GN decoder, and {pre.recipe} "
@@ -105,6 +124,7 @@ def stage_recipes(cfg: RecipeConfig, run_dir: str | Path) -> StageRecipes:
             "decoder has no state target; use aux_weight 0",
             key="control.embedding.aux_weight",
         )
+    stage_model(pre.recipe, pretrain)
     emb = replace(  # the control stage proper: the pretrained embedding, no stages of its own
         cfg.control.embedding,
         checkpoint=str(run_dir / PRETRAIN_DIR / PREDICTOR_FILE),
@@ -112,6 +132,84 @@ def stage_recipes(cfg: RecipeConfig, run_dir: str | Path) -> StageRecipes:
     )
     control = replace(cfg, control=replace(cfg.control, embedding=emb))
     return StageRecipes(expert, pretrain, control)
+
+
+def _same_world(stage: RecipeConfig, cfg: RecipeConfig) -> RecipeConfig:
+    """``stage`` with the run's ``env.task_kwargs`` (the world its node states come from),
+    whatever the stage's recipe says."""
+    return replace(stage, env=replace(stage.env, task_kwargs=dict(cfg.env.task_kwargs)))
+
+
+def stage_model(name: str, pretrain: RecipeConfig) -> LoadedModel:
+    """The GN module that the prediction stage ``pretrain`` (of recipe ``name``) will write, for
+    :func:`~marl_gn.control.embedding.check_loaded_model`.
+
+    Raises:
+        RecipeError: A model that cannot be the embedding (not ``gn``, edge features, an action
+            predictor on observations).
+    """
+    p, key = pretrain.predict, "control.embedding.pretrain.recipe"
+    problem = None
+    if p.model.name != "gn":
+        problem = f"trains a {p.model.name!r} model"
+    elif p.model.edge_features:
+        problem = "trains a GN module with edge features (predict.model.edge_features)"
+    elif p.target == "action" and p.inputs != "node_state":
+        problem = f"trains an action predictor on {p.inputs} (predict.inputs)"
+    if problem:
+        raise RecipeError(
+            f"{name} {problem}; the embedding needs a 'gn' model on node states without edge "
+            "features (set it in control.embedding.pretrain.overrides)",
+            key=key,
+        )
+    return LoadedModel(
+        f"the prediction stage ({name})",
+        TARGET_INPUTS[p.target],
+        p.model.hidden_size,
+        p.model.hidden_size,  # a predictor's MLPs are as wide as its hidden state
+        p.model.message_passing_steps,
+        target=p.target,
+        task=pretrain.env.task,
+        backend=pretrain.env.backend,
+        num_agents=pretrain.env.num_agents,
+    )
+
+
+def check_training(
+    cfg: RecipeConfig, run_dir: str | Path | None = None, *, resume: bool = False
+) -> list[str]:
+    """Refuse what :func:`train_recipe` could not honour, before any folder or stage exists.
+
+    Resolves the stages (:func:`stage_recipes`) and checks the embedding that the control stage
+    loads against the recipe (:func:`~marl_gn.control.embedding.check_loaded_model`): the
+    prediction stage's model, or the predictor in ``control.embedding.checkpoint``, read from
+    the file. On ``resume`` only a prediction stage still to run is checked (the run started
+    with the rest, and a resumed run cannot change the embedding).
+
+    Args:
+        cfg (RecipeConfig): The training recipe.
+        run_dir (str | Path | None): The run folder, where known (its stage folders are named
+            in the stages' recipes); default ``run.dir`` or ``run.root``.
+        resume (bool, default False): ``cfg`` continues the run in ``run_dir``.
+
+    Returns:
+        list[str]: The settings honoured differently, for the run's ``recipe.yaml``.
+
+    Raises:
+        RecipeError, MissingFileError, FileFormatError: What cannot be honoured or read.
+    """
+    run_dir = Path(run_dir if run_dir is not None else cfg.run.dir or cfg.run.root)
+    stages = stage_recipes(cfg, run_dir)
+    e = cfg.control.embedding
+    if cfg.control.algorithm != "gn_maddpg" or e.mode == "joint":
+        return []
+    if stages.pretrain is not None:
+        if resume and is_done(run_dir / PRETRAIN_DIR):
+            return []
+        return check_loaded_model(cfg, stage_model(e.pretrain.recipe, stages.pretrain))
+    if e.checkpoint and not resume:
+        return check_loaded_model(cfg, LoadedModel.of_checkpoint(e.checkpoint, e.mode))
+    return []
 
 
 def is_done(stage_dir: str | Path) -> bool:
@@ -143,7 +241,10 @@ def train_recipe(
 ) -> TrainResult:
     """Train a control recipe with its stages (see the module docstring) into ``run_dir``.
 
-    Without ``control.embedding.pretrain`` this is :func:`marl_gn.control.train`.
+    Without ``control.embedding.pretrain`` this is :func:`marl_gn.control.train`. What it could
+    not honour is refused before any stage runs (:func:`check_training`); the settings honoured
+    differently are logged and, on a new run, written at the top of ``RUN_DIR/recipe.yaml`` as
+    comment lines (``# note: ...``).
 
     Args:
         cfg (RecipeConfig): The resolved recipe (saved in ``run_dir`` already).
@@ -155,9 +256,17 @@ def train_recipe(
 
     Returns:
         TrainResult: Of the control stage; of the expert stage when that was interrupted.
+
+    Raises:
+        RecipeError, MissingFileError, FileFormatError: As :func:`check_training`.
     """
     run_dir = Path(run_dir)
+    notes = check_training(cfg, run_dir, resume=resume)  # before any stage runs
     stages = stage_recipes(cfg, run_dir)
+    for note in notes:
+        log.info("note: %s", note)
+    if notes and not resume:
+        add_recipe_notes(run_dir / RECIPE_FILE, notes)
     if stages.expert is not None and not is_done(run_dir / EXPERT_DIR):
         expert_dir = run_dir / EXPERT_DIR
         again = (expert_dir / CHECKPOINT_FILE).is_file()

@@ -83,6 +83,34 @@ def create_run_dir(config: RecipeConfig, *, resume: bool = False) -> Path:
     return path
 
 
+NOTE_PREFIX = "# note: "
+"""The comment lines at the top of a run's ``recipe.yaml`` that record a setting the run honoured
+differently than the recipe says (a loaded embedding's inputs, its number of agents)."""
+
+
+def add_recipe_notes(path: str | Path, notes: list[str]) -> None:
+    """Write ``notes`` at the top of the recipe file ``path``, one comment line each, after the
+    comment lines already there; YAML readers skip them. Nothing when ``path`` is not a file.
+
+    Example:
+        >>> import tempfile
+        >>> with tempfile.TemporaryDirectory() as d:
+        ...     path = Path(d) / RECIPE_FILE
+        ...     _ = path.write_text("seed: 0")
+        ...     add_recipe_notes(path, ["env.num_agents: trained with 6 agents"])
+        ...     print(path.read_text().strip())
+        # note: env.num_agents: trained with 6 agents
+        seed: 0
+    """
+    path = Path(path)
+    if not path.is_file() or not notes:
+        return
+    lines = path.read_text().splitlines()
+    head = next((i for i, line in enumerate(lines) if not line.startswith("#")), len(lines))
+    lines[head:head] = [NOTE_PREFIX + note for note in notes]
+    path.write_text("\n".join(lines) + "\n")
+
+
 def first_missing(path: str | Path) -> Path | None:
     """The outermost folder of ``path`` (itself included) that does not exist yet: what creating
     ``path`` will create. ``None`` when ``path`` exists."""

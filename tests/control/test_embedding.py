@@ -132,3 +132,105 @@ def test_a_checkpoint_without_statistics_loads_but_refuses_normalize_checkpoint(
     with pytest.raises(RecipeError, match="old.pt holds none") as info:
         _build(tiny, *_loaded(old), "control.embedding.normalize=checkpoint")
     assert info.value.key == "control.embedding.normalize"
+
+
+def _gn_checkpoint(path, *, target="action", hidden_size=8, meta=None):
+    """A GN predictor checkpoint of ``target`` with ``meta`` (``None``: as marl-gn predict's)."""
+    in_features, out_features = (4, 5) if target == "action" else (9, 4)
+    kwargs = {"in_features": in_features, "out_features": out_features}
+    kwargs |= {"hidden_size": hidden_size, "hidden_features": hidden_size}
+    written = {"task": "simple_spread", "backend": "torch", "num_agents": 3, "target": target}
+    meta = written if meta is None else meta
+    return save_predictor(path, GNModule(**kwargs), model_name="gn", model_kwargs=kwargs, meta=meta)
+
+
+def _fit(tiny, path, *overrides):
+    from marl_gn.control.embedding import LoadedModel, check_loaded_model
+
+    cfg = tiny("control.algorithm=gn_maddpg", *_loaded(path), *overrides)
+    return check_loaded_model(cfg, LoadedModel.of_checkpoint(path))
+
+
+def test_a_loaded_gn_module_that_fits_the_recipe_is_noted_where_it_reads_what_inputs_null_says(
+    tiny, tmp_path
+):
+    action, state = (
+        _gn_checkpoint(tmp_path / "a.pt"),
+        _gn_checkpoint(tmp_path / "s.pt", target="state"),
+    )
+    assert _fit(tiny, action) == [
+        f"control.embedding.inputs: node_state ({action} is an action predictor)"
+    ]
+    assert _fit(tiny, action, "control.embedding.inputs=node_state") == []  # what it says
+    assert _fit(tiny, state, "control.embedding.inputs=node_state_action") == []
+    assert _fit(
+        tiny, state, "env.backend=pettingzoo", "control.embedding.inputs=node_state_action"
+    ) == [
+        f"env.backend: {state} was trained on torch, this run is on pettingzoo (the same "
+        "simulator semantics)"
+    ]
+
+
+def test_a_loaded_gn_module_trained_with_another_n_is_noted_and_unrecorded_metadata_too(
+    tiny, tmp_path
+):
+    six = _gn_checkpoint(
+        tmp_path / "six.pt",
+        meta={"task": "simple_spread", "backend": "torch", "num_agents": 6, "target": "action"},
+    )
+    (note,) = _fit(tiny, six, "control.embedding.inputs=node_state")
+    assert note == (
+        f"env.num_agents: {six} was trained with 6 agents, this run has 3 (the GN module is "
+        "size-agnostic)"
+    )
+    bare = _gn_checkpoint(tmp_path / "bare.pt", meta={})
+    (note,) = _fit(tiny, bare, "control.embedding.inputs=node_state")
+    assert note.endswith("does not record its task, backend, target, num_agents (not checked)")
+
+
+@pytest.mark.parametrize(
+    ("checkpoint", "overrides", "key", "message"),
+    [
+        ({"hidden_size": 16}, [], "hidden_size", "8, but the GN module of {p} has hidden_size 16"),
+        (
+            {},
+            ["control.embedding.hidden_features=16"],
+            "hidden_features",
+            "set control.embedding.hidden_features=8",
+        ),
+        (
+            {},
+            ["control.embedding.num_steps=2"],
+            "num_steps",
+            "2, but the GN module of {p} has num_steps 1",
+        ),
+        (
+            {},
+            ["control.embedding.inputs=node_state_action"],
+            "inputs",
+            "node_state_action, but {p} is an action predictor",
+        ),
+        (
+            {"meta": {"task": "simple_tag"}},
+            [],
+            "checkpoint",
+            "{p} predicts simple_tag, and this run's env.task is simple_spread",
+        ),
+        ({"meta": {"backend": "vmas"}}, [], "checkpoint", "{p} was trained on the vmas backend"),
+        (
+            {"meta": {"target": "state"}},
+            [],
+            "checkpoint",
+            "{p} holds a predictor of target 'state' whose GN module reads node_state",
+        ),
+    ],
+    ids=["hidden_size", "hidden_features", "num_steps", "inputs", "task", "backend", "target"],
+)
+def test_a_loaded_gn_module_that_cannot_be_what_the_recipe_says_is_refused(
+    tiny, tmp_path, checkpoint, overrides, key, message
+):
+    path = _gn_checkpoint(tmp_path / "p.pt", **checkpoint)
+    with pytest.raises(RecipeError) as info:
+        _fit(tiny, path, *overrides)
+    assert info.value.key == f"control.embedding.{key}"
+    assert message.format(p=path) in info.value.message

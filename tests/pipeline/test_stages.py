@@ -30,12 +30,14 @@ STAGES = {
 
 
 def test_stage_recipes_share_seed_task_and_n_and_chain_their_folders(tmp_path):
+    world = ["env.task_kwargs.world_scale=2.0"]  # the world the node states come from
     cfg = load_recipe(
-        "gn_maddpg_pretrained_action", ["seed=7", "env.num_agents=4"], command="train"
+        "gn_maddpg_pretrained_action", ["seed=7", "env.num_agents=4", *world], command="train"
     )
     stages = stage_recipes(cfg, tmp_path)
     for stage in (stages.expert, stages.pretrain):
         assert (stage.seed, stage.env.num_agents, stage.env.task) == (7, 4, "simple_spread")
+        assert stage.env.task_kwargs == {"world_scale": 2.0}
     assert stages.expert.control.algorithm == "maddpg"
     assert stages.expert.run.dir == str(tmp_path / EXPERT_DIR)
     p = stages.pretrain.predict
@@ -132,3 +134,72 @@ def test_resume_continues_in_the_stage_where_the_run_stopped(tmp_path, marl_gn):
     assert (run_dir / PRETRAIN_DIR / STAGE_FILE).is_file()
     assert (run_dir / EXPERT_DIR / "checkpoint.pt").stat().st_mtime == expert_mtime
     assert (run_dir / "checkpoint.pt").is_file()
+
+
+@pytest.mark.parametrize(
+    ("overrides", "key", "message"),
+    [
+        (
+            ["control.embedding.pretrain.overrides=[predict.model.hidden_size=16]"],
+            "control.embedding.hidden_size",
+            "8, but the GN module of the prediction stage (predict_state_gn) has hidden_size 16",
+        ),
+        (
+            ["control.embedding.pretrain.recipe=predict_state_in"],
+            "control.embedding.pretrain.recipe",
+            "predict_state_in trains a 'in' model; the embedding needs a 'gn' model",
+        ),
+        (
+            ["control.embedding.pretrain.overrides=[predict.model.edge_features=true]"],
+            "control.embedding.pretrain.recipe",
+            "trains a GN module with edge features",
+        ),
+        (
+            ["control.embedding.inputs=node_state"],
+            "control.embedding.inputs",
+            "node_state, but the prediction stage (predict_state_gn) is a state predictor",
+        ),
+        (
+            [
+                "control.embedding.pretrain.expert=gn_maddpg_pretrained_state",
+                "control.embedding.pretrain.expert_overrides=[]",
+            ],
+            "control.embedding.pretrain.expert",
+            "gn_maddpg_pretrained_state has stages of its own",
+        ),
+    ],
+    ids=["hidden-size", "not-gn", "edge-features", "inputs", "nested-stages"],
+)
+def test_what_the_stages_cannot_honour_is_refused_before_any_stage_runs(
+    tmp_path, overrides, key, message
+):
+    from marl_gn.config import RecipeError
+    from marl_gn.pipeline import check_training, train_recipe
+
+    recipe = (
+        "gn_maddpg_pretrained_action" if "expert" in overrides[0] else "gn_maddpg_pretrained_state"
+    )
+    cfg = load_recipe(recipe, overrides, command="train")
+    for check in (lambda: check_training(cfg), lambda: train_recipe(cfg, tmp_path)):
+        with pytest.raises(RecipeError) as info:
+            check()
+        assert info.value.key == key and message in info.value.message
+    assert not any(tmp_path.iterdir())  # no stage ran
+
+
+def test_a_gn_maddpg_expert_is_a_stage_like_any_other_and_the_loaded_inputs_are_noted(tmp_path):
+    """The expert's recipe decides its algorithm (expert_overrides that drop
+    control.algorithm=maddpg train a gn_maddpg expert: its policy carries its hidden graph as
+    the data's expert); with ``inputs: null`` the run notes what the loaded module reads."""
+    from marl_gn.pipeline import check_training
+
+    cfg = load_recipe(
+        "gn_maddpg_pretrained_action",
+        ["control.embedding.pretrain.expert_overrides=[control.total_frames=200]"],
+        command="train",
+    )
+    assert stage_recipes(cfg, tmp_path).expert.control.algorithm == "gn_maddpg"
+    assert check_training(cfg, tmp_path) == [
+        "control.embedding.inputs: node_state (the prediction stage (predict_action_gn) is an "
+        "action predictor)"
+    ]

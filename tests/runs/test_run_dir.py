@@ -46,3 +46,21 @@ def test_the_log_follows_sys_stderr_when_it_is_replaced(tmp_path, monkeypatch):
     logging.getLogger("marl_gn").info("two")
     assert "two" in second.getvalue()
     assert "one" in (tmp_path / "log.txt").read_text()
+
+
+def test_notes_go_at_the_top_of_the_recipe_after_its_comments_and_load_as_before(tmp_path):
+    from marl_gn.runs.run_dir import NOTE_PREFIX, add_recipe_notes
+
+    cfg = load_recipe("quickstart", [f"run.dir={tmp_path / 'r'}"])
+    path = create_run_dir(cfg) / "recipe.yaml"
+    path.write_text("# resumed at frame 200: seed: 0 -> 0\n" + path.read_text())
+    add_recipe_notes(path, ["env.num_agents: trained with 6 agents", "x: y"])
+    lines = path.read_text().splitlines()
+    assert lines[:3] == [
+        "# resumed at frame 200: seed: 0 -> 0",
+        NOTE_PREFIX + "env.num_agents: trained with 6 agents",
+        NOTE_PREFIX + "x: y",
+    ]
+    assert load_recipe(path) == cfg
+    add_recipe_notes(tmp_path / "missing.yaml", ["x"])  # no recipe there: nothing to note
+    assert not (tmp_path / "missing.yaml").exists()
