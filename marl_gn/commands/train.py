@@ -50,6 +50,7 @@ def run(args: argparse.Namespace) -> int:
             if not args.recipe:
                 raise RecipeError("give a RECIPE, or --resume RUN_DIR", source="marl-gn train")
             cfg = load_recipe(args.recipe, args.overrides, command="train")  # before the folder
+            _check_training(cfg)
             with new_run(cfg) as run_dir:
                 _remove_stale_temporaries(run_dir)
                 return _train(cfg, run_dir, args)
@@ -82,22 +83,62 @@ def _resumed_recipe(args: argparse.Namespace):
     cfg = load_recipe(run_dir / RECIPE_FILE, [*extra, *args.overrides], command="train")
     changes = check_resume(saved, cfg)  # refuses what the checkpoint cannot honour
     staged = bool(cfg.control.embedding.pretrain.recipe)  # may stop before a checkpoint
-    if not staged and not (run_dir / CHECKPOINT_FILE).is_file():
+    checkpoint = run_dir / CHECKPOINT_FILE
+    if not staged and not checkpoint.is_file():
         raise RecipeError(f"no checkpoint to resume in {run_dir}", source="--resume")
-    return replace(cfg, run=replace(cfg.run, dir=str(run_dir))), run_dir, changes
+    if checkpoint.is_file():
+        _check_frames(cfg, run_dir, _frames_done(checkpoint))
+    cfg = replace(cfg, run=replace(cfg.run, dir=str(run_dir)))
+    _check_training(cfg, run_dir, resume=True)  # the stages not run yet, with their overrides
+    return cfg, run_dir, changes
+
+
+def _check_training(cfg, run_dir: Path | None = None, *, resume: bool = False) -> None:
+    """What the pipeline would refuse before its first stage, refused before anything is written
+    (:func:`marl_gn.pipeline.check_training`)."""
+    from marl_gn.pipeline import check_training
+
+    check_training(cfg, run_dir, resume=resume)
+
+
+def _frames_done(checkpoint: Path) -> int:
+    from marl_gn.control import load_checkpoint
+
+    return int(load_checkpoint(checkpoint, mmap=True)["counters"]["frames"])  # not the buffer
+
+
+def _check_frames(cfg, run_dir: Path, done: int) -> None:
+    """Refuse a resume with nothing to train: the run is finished, or ``control.total_frames``
+    lies below the frames it trained (the checkpoint cannot be untrained)."""
+    total, batch = cfg.control.total_frames, cfg.control.frames_per_batch
+    if total < done:
+        raise RecipeError(
+            f"{total} is below the {done} frames {run_dir} has trained; give at least "
+            f"{done + batch} to train it longer, or evaluate it as it is (marl-gn evaluate "
+            f"{run_dir})",
+            source="--resume",
+            key="control.total_frames",
+        )
+    if total == done:
+        raise RecipeError(
+            f"{run_dir} is finished ({done} of control.total_frames {total} frames); to train "
+            f"it longer: marl-gn train --resume {run_dir} control.total_frames={done + batch} "
+            "(or more)",
+            source="--resume",
+        )
 
 
 def _record_changes(cfg, run_dir: Path, changes) -> None:
     """Write the resumed run's recipe, with a comment line per change and the frame it took."""
     from marl_gn.config import save_recipe
-    from marl_gn.control import CHECKPOINT_FILE, load_checkpoint
+    from marl_gn.control import CHECKPOINT_FILE
     from marl_gn.runs.run_dir import RECIPE_FILE
 
     frame = 0
-    if (run_dir / CHECKPOINT_FILE).is_file():  # mmap: the counters without reading the buffer
-        frame = int(load_checkpoint(run_dir / CHECKPOINT_FILE, mmap=True)["counters"]["frames"])
+    if (run_dir / CHECKPOINT_FILE).is_file():
+        frame = _frames_done(run_dir / CHECKPOINT_FILE)
     path = run_dir / RECIPE_FILE
-    notes = [line for line in path.read_text().splitlines() if line.startswith("# resumed")]
+    notes = [line for line in path.read_text().splitlines() if line.startswith("#")]  # kept
     notes += [f"# resumed at frame {frame}: {k}: {a!r} -> {b!r}" for k, a, b in changes]
     save_recipe(cfg, path)
     path.write_text("\n".join(notes) + "\n" + path.read_text())

@@ -41,7 +41,7 @@ from torchrl.data import TensorDictReplayBuffer
 from torchrl.envs import TransformedEnv
 
 from marl_gn import keys
-from marl_gn.config import RecipeConfig, check_control, recipe_to_dict
+from marl_gn.config import RecipeConfig, RecipeError, check_control, recipe_to_dict
 from marl_gn.config.checks import TRAINING_SEEDS
 from marl_gn.control.algorithm import MultiAgentDDPG, build_algorithm
 from marl_gn.control.builders import build_env, build_optimizers, build_replay_buffer, check_memory
@@ -120,6 +120,9 @@ class Training:
             buffer=self.buffer,
             schedulers=self.schedulers,
         )
+        if (frames := self.counters["frames"]) > self.cfg.control.total_frames:  # no untraining
+            done = f"below the {frames} frames of {self.checkpoint_path}"
+            raise RecipeError(done, source="--resume", key="control.total_frames")
         fresh = build_optimizers(self.cfg, self.algo)  # the recipe's rates, not the saved ones
         for name, opt in self.optimizers.items():
             for group, new in zip(opt.param_groups, fresh[name].param_groups, strict=True):
@@ -204,7 +207,7 @@ def train(
         TrainResult: Counters, whether it was interrupted, and the last evaluation.
 
     Raises:
-        RecipeError: Settings that do not fit together.
+        RecipeError: Settings that do not fit, or fewer ``total_frames`` than a resumed run has.
         NonFiniteLossError: A NaN or Inf loss (the last good checkpoint is kept).
     """
     check_control(cfg)

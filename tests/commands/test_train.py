@@ -216,8 +216,9 @@ def test_a_run_folder_in_use_is_refused_and_free_again_when_its_process_ends(
     proc.send_signal(signal.SIGINT)
     proc.communicate(timeout=60)
     assert proc.returncode == 130
-    resumed = marl_gn(
-        "train", "--resume", str(run_dir), "control.total_frames=300", "--no-progress"
+    frames = load_checkpoint(run_dir / CHECKPOINT_FILE)["counters"]["frames"]  # where it stopped
+    resumed = marl_gn(  # one batch more
+        "train", "--resume", str(run_dir), f"control.total_frames={frames + 50}", "--no-progress"
     )
     assert resumed.returncode == 0, resumed.stderr
 

@@ -80,7 +80,7 @@ def test_training_state_round_trips_into_freshly_built_objects(tmp_path, tiny):
     for p in run.algo.parameters():  # something no fresh build has
         p.data.add_(0.5)
     run.buffer.extend(TensorDict({"x": torch.arange(40.0)}, batch_size=[40]))
-    run.counters.update(frames=1234, updates=7, batches=5)
+    run.counters.update(frames=250, updates=7, batches=5)  # within control.total_frames
     run.wandb_id = "abc123"
     run.save(elapsed_s=9.5)
 
@@ -92,7 +92,7 @@ def test_training_state_round_trips_into_freshly_built_objects(tmp_path, tiny):
         )
     )
     rng = fresh.restore()
-    assert fresh.counters == {"frames": 1234, "updates": 7, "batches": 5, "elapsed_s": 9.5}
+    assert fresh.counters == {"frames": 250, "updates": 7, "batches": 5, "elapsed_s": 9.5}
     assert fresh.wandb_id == "abc123" and set(rng) == {"torch", "numpy", "python"}
     for name, value in run.algo.state_dict().items():
         assert torch.equal(value, fresh.algo.state_dict()[name]), name

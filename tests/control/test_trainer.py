@@ -241,3 +241,13 @@ def test_a_warmup_longer_than_the_run_says_so(tiny, tmp_path, caplog):
         result = train(cfg, tmp_path)
     assert result.updates == 0
     assert "makes no update" in caplog.text
+
+
+def test_a_resume_below_the_frames_trained_is_refused_and_writes_nothing(tiny, tmp_path):
+    from marl_gn.config import RecipeError
+
+    train(tiny("control.total_frames=100"), tmp_path)
+    before = {p.name: p.stat().st_mtime_ns for p in tmp_path.iterdir()}
+    with pytest.raises(RecipeError, match=r"control.total_frames: below the 100 frames of "):
+        train(tiny("control.total_frames=50"), tmp_path, resume=True)
+    assert {p.name: p.stat().st_mtime_ns for p in tmp_path.iterdir()} == before
