@@ -43,8 +43,8 @@ class PredictConfig:
     ``checkpoint``, the deterministic policy of the trained control run in ``expert`` (the
     paper's expert of action prediction is a MADDPG policy)."""
     expert: str | None = None
-    """A ``marl-gn train`` run folder (``ddpg`` or ``maddpg``, same task and N), for
-    ``policy: checkpoint``."""
+    """A ``marl-gn train`` run folder (any algorithm; the same task, N and observation and
+    action sizes), for ``policy: checkpoint``."""
     iterations: int = setting(100_000, ge=1)
     """Gradient steps (paper: 100,000)."""
     batch_size: int = setting(200, ge=1)

@@ -13,7 +13,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import torch
-from torch import Tensor
+from torch import Tensor, nn
+from torchrl.envs import TransformedEnv
+from torchrl.modules.utils import get_primers_from_module
 
 from marl_gn import keys
 
@@ -89,11 +91,12 @@ def make_data_policy(name: str, env, *, expert: str | Path | None = None) -> Cal
             training run in ``expert``.
         env: The environment the policy acts in.
         expert (str | Path | None): A ``marl-gn train`` run folder, for ``checkpoint``. Its
-            policy must act on what ``env`` observes (same task and number of agents) and
-            read no GN embedding (the data environments carry no hidden graph).
+            policy must act on what ``env`` observes (same task, number of agents and sizes); a
+            GN-MADDPG policy's hidden graph is carried by :func:`collect_trajectories`.
 
     Raises:
-        ValueError: An unknown name, or an expert that does not fit ``env``.
+        ValueError: An unknown name.
+        RecipeError: An expert that does not fit ``env``, or a folder without a training run.
     """
     from marl_gn.envs import GreedySpreadPolicy, RandomPolicy
 
@@ -107,21 +110,27 @@ def make_data_policy(name: str, env, *, expert: str | Path | None = None) -> Cal
 
 
 def _expert_policy(expert: str | Path | None, env) -> Callable:
-    from marl_gn.control.policy import load_run_policy
+    from marl_gn.config import RecipeError
+    from marl_gn.control.algorithm import group_dims
+    from marl_gn.control.builders import build_env
+    from marl_gn.control.policy import load_run_policy, run_recipe
 
     if expert is None:
-        raise ValueError("predict.expert: the checkpoint policy needs a training run folder")
+        raise RecipeError("the checkpoint policy needs a training run folder", key="predict.expert")
     algo = load_run_policy(expert)
-    if algo.embedding is not None:
-        raise ValueError(
-            f"predict.expert: {expert} is a gn_maddpg run; the expert must be a ddpg or maddpg "
-            "policy (its input needs no GN hidden graph)"
+    theirs, ours = group_dims(build_env(run_recipe(expert), num_envs=1)), group_dims(env)
+    if theirs != ours:
+
+        def sizes(dims):
+            return ", ".join(f"{g}: {n} agents, o_i {o}, a_i {a}" for g, (n, o, a) in dims.items())
+
+        raise RecipeError(
+            f"{expert} acts on {sizes(theirs)}, and this data on {sizes(ours)}; give a run of "
+            "this task, number of agents and simulator",
+            key="predict.expert",
         )
-    n = {g: len(i) for g, i in env.group_map.items()}
-    if n != algo.groups:
-        raise ValueError(f"predict.expert: {expert} acts for {algo.groups} agents, not {n}")
     algo.requires_grad_(False)
-    return algo.policy
+    return algo.policy  # a GN-MADDPG policy's hidden graph: see collect_trajectories
 
 
 def collect_trajectories(env, policy: Callable, *, num_steps: int | None = None) -> Trajectories:
@@ -129,7 +138,9 @@ def collect_trajectories(env, policy: Callable, *, num_steps: int | None = None)
 
     Args:
         env: a simple_spread environment from :func:`marl_gn.envs.make_env`, ``num_envs = E``.
-        policy (callable): a TensorDict policy writing ``("agents", "action")``.
+        policy (callable): a TensorDict policy writing ``("agents", "action")``. One with a
+            recurrent state (a GN-MADDPG policy's hidden graph) gets the transform that carries
+            it, by TorchRL's convention (``get_primers_from_module``), on a wrapper of ``env``.
         num_steps (int, optional): steps per episode, at most ``env.max_steps`` (default).
 
     Returns:
@@ -147,6 +158,9 @@ def collect_trajectories(env, policy: Callable, *, num_steps: int | None = None)
     num_steps = env.max_steps if num_steps is None else num_steps
     if num_steps > env.max_steps:
         raise ValueError(f"num_steps ({num_steps}) exceeds the episode length ({env.max_steps})")
+    primer = get_primers_from_module(policy, warn=False) if isinstance(policy, nn.Module) else None
+    if primer is not None:  # a policy with a GN embedding: the environment carries its graph
+        env = TransformedEnv(env, primer)
     with torch.no_grad():
         td = env.rollout(num_steps, policy, break_when_any_done=False)
     group = keys.AGENTS

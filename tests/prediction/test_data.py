@@ -1,6 +1,9 @@
+import importlib.util
+
 import pytest
 import torch
 
+from marl_gn.config import RecipeError
 from marl_gn.envs import make_env
 from marl_gn.prediction.data import collect_trajectories, make_data_policy
 
@@ -84,14 +87,35 @@ def test_a_trained_control_policy_is_the_expert_of_the_data(tmp_path):
         first = reference(td)["agents", "action"]
     torch.testing.assert_close(data.action[:, 0], first)
     assert data.action.std() > 0  # not a constant
-    with pytest.raises(ValueError, match="acts for .* agents, not"):
-        make_data_policy("checkpoint", make_env("simple_spread", num_agents=4), expert=run_dir)
-    with pytest.raises(ValueError, match="needs a training run folder"):
+    four = make_env("simple_spread", num_agents=4)
+    with pytest.raises(
+        RecipeError, match=r"acts on agents: 3 agents, o_i 18, a_i 5, and this data"
+    ):
+        make_data_policy("checkpoint", four, expert=run_dir)
+    if importlib.util.find_spec("vmas"):  # VMAS's Cooperative Navigation is its own
+        vmas = make_env("simple_spread", num_agents=3, backend="vmas")
+        with pytest.raises(RecipeError, match=r"this data on agents: 3 agents, o_i 14, a_i 2"):
+            make_data_policy("checkpoint", vmas, expert=run_dir)
+    with pytest.raises(RecipeError, match="needs a training run folder"):
         make_data_policy("checkpoint", env)
 
 
-def test_an_expert_with_a_gn_embedding_is_refused(tmp_path):
+def test_an_expert_with_a_gn_embedding_acts_with_its_hidden_graph_carried(tmp_path):
+    """A GN-MADDPG expert: the data's actions are its policy's, step by step, with the hidden
+    graph of t - 1 in the embedding at t (zeros at the reset), as in its training."""
+    from torchrl.envs.utils import step_mdp
+
+    from marl_gn.control.policy import load_run_policy
+    from marl_gn.modules import keys as mkeys
+
     run_dir = _trained(tmp_path, "gn_maddpg")
-    env = make_env("simple_spread", num_agents=3, num_envs=1, max_steps=5, seed=0)
-    with pytest.raises(ValueError, match="is a gn_maddpg run"):
-        make_data_policy("checkpoint", env, expert=run_dir)
+    env = make_env("simple_spread", num_agents=3, num_envs=2, max_steps=5, seed=0)
+    data = collect_trajectories(env, make_data_policy("checkpoint", env, expert=run_dir))
+    algo = load_run_policy(run_dir)
+    env.set_seed(0)
+    td = env.reset().set(("agents", mkeys.GN_HIDDEN), torch.zeros(2, 3, 8))
+    with torch.no_grad():
+        for t in range(3):
+            td = algo.policy(td)
+            torch.testing.assert_close(data.action[:, t], td["agents", "action"])
+            td = step_mdp(env.step(td))  # h^t, written to ("next", ...), is read at t + 1
