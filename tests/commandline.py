@@ -33,3 +33,40 @@ def overridden(*lists):
         for override in overrides:
             merged[override.partition("=")[0]] = override
     return list(merged.values())
+
+
+TINY_PREDICT = (
+    "[predict.iterations=30,predict.eval_every=10,predict.eval_episodes=4,"
+    "predict.episodes_per_refresh=4]"
+)
+"""Overrides of a prediction stage (``control.embedding.pretrain.overrides``) that train it in
+seconds."""
+TINY_EXPERT = (
+    "[control.algorithm=maddpg,"
+    + ",".join(o for o in TINY if not o.startswith(("control.log_every", "logger.")))
+    + "]"
+)
+"""Overrides of an expert stage (``control.embedding.pretrain.expert_overrides``): the recipe's
+MADDPG expert, tiny."""
+TINY_STAGES = {
+    "gn_maddpg_pretrained_state": [f"control.embedding.pretrain.overrides={TINY_PREDICT}"],
+    "gn_maddpg_pretrained_action": [
+        f"control.embedding.pretrain.overrides={TINY_PREDICT}",
+        f"control.embedding.pretrain.expert_overrides={TINY_EXPERT}",
+    ],
+}
+"""Per recipe with stages, what makes its stages tiny too."""
+
+RECIPE_DIR = Path(__file__).resolve().parents[1] / "recipes"
+
+
+def train_recipes() -> list[str]:
+    """Every shipped recipe of ``marl-gn train``, by name (``base.yaml`` holds the settings they
+    share)."""
+    from marl_gn.config import load_recipe, recipe_command
+
+    return sorted(
+        p.stem
+        for p in RECIPE_DIR.glob("*.yaml")
+        if p.stem != "base" and recipe_command(load_recipe(p)) == "train"
+    )

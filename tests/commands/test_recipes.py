@@ -1,13 +1,11 @@
-"""Every shipped control recipe loads and trains with tiny overrides."""
-
-from pathlib import Path
+"""Every shipped control recipe loads and trains with tiny overrides (its stages too)."""
 
 import pytest
 
-from marl_gn.config import load_recipe
-from marl_gn.control import train
+from commandline import RECIPE_DIR, train_recipes
 
-RECIPE_DIR = Path(__file__).resolve().parents[2] / "recipes"
+TRAIN_RECIPES = train_recipes()
+
 CONTROL_RECIPES = [
     "quickstart",
     "quickstart_paper",
@@ -16,6 +14,8 @@ CONTROL_RECIPES = [
     "maddpg_spread",
     "matd3_spread",
     "gn_maddpg_spread",
+    "gn_maddpg_pretrained_state",
+    "gn_maddpg_pretrained_action",
     "maddpg_speaker_listener",
     "maddpg_tag",
     "maddpg_adversary",
@@ -25,13 +25,15 @@ CONTROL_RECIPES = [
 
 def test_the_control_recipes_are_shipped():
     assert {p.stem for p in RECIPE_DIR.glob("*.yaml")} >= set(CONTROL_RECIPES)
+    assert set(TRAIN_RECIPES) == set(CONTROL_RECIPES)  # a new one is trained below too
 
 
-@pytest.mark.parametrize("recipe", CONTROL_RECIPES)
-def test_recipe_trains_with_tiny_overrides(recipe, tmp_path, tiny_overrides):
-    cfg = load_recipe(recipe, tiny_overrides)
-    result = train(cfg, tmp_path)
+@pytest.mark.parametrize("recipe", TRAIN_RECIPES)
+def test_recipe_trains_with_tiny_overrides(recipe, recipe_run):
+    cfg, result, run_dir = recipe_run(recipe)
     assert (result.frames, result.updates) == (200, 3 * cfg.control.updates_per_batch)
     assert result.final_eval["eval/return"] == result.final_eval["eval/return"]  # not NaN
+    assert result.final_episodes == 2 and "final/return" in result.final
     if cfg.env.task == "simple_spread":
         assert "eval/normalized_score" in result.final_eval
+    assert (run_dir / "recipe.yaml").is_file() and (run_dir / "checkpoint.pt").is_file()
