@@ -109,7 +109,8 @@ def test_a_predictor_that_cannot_be_the_embedding_is_refused_before_any_folder(
 def test_a_predictor_of_another_n_trains_and_the_run_notes_it_in_recipe_yaml(tmp_path, capsys):
     path = predictor(tmp_path / "six.pt", num_agents=6)
     run_dir = tmp_path / "run"
-    assert main(["train", "quickstart", *TINY, *frozen(path), f"run.dir={run_dir}"]) == 0
+    args = overridden(TINY, ["control.total_frames=100"])
+    assert main(["train", "quickstart", *args, *frozen(path), f"run.dir={run_dir}"]) == 0
     recipe = (run_dir / "recipe.yaml").read_text().splitlines()
     assert recipe[:2] == [
         f"# note: control.embedding.inputs: node_state ({path} is an action predictor)",
@@ -117,10 +118,10 @@ def test_a_predictor_of_another_n_trains_and_the_run_notes_it_in_recipe_yaml(tmp
         "module is size-agnostic)",
     ]
     capsys.readouterr()
-    resumed = ["train", "--resume", str(run_dir), "control.total_frames=250", "--no-progress"]
+    resumed = ["train", "--resume", str(run_dir), "control.total_frames=150", "--no-progress"]
     assert main(resumed) == 0, capsys.readouterr().err
     kept = (run_dir / "recipe.yaml").read_text().splitlines()
-    assert kept[:3] == [*recipe[:2], "# resumed at frame 200: control.total_frames: 200 -> 250"]
+    assert kept[:3] == [*recipe[:2], "# resumed at frame 100: control.total_frames: 100 -> 150"]
 
 
 @pytest.mark.parametrize(

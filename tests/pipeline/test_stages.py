@@ -49,8 +49,10 @@ def test_stage_recipes_share_seed_task_and_n_and_chain_their_folders(tmp_path):
     assert stage_recipes(plain, tmp_path).control is plain
 
 
-@pytest.mark.parametrize("recipe", STAGES)
+@pytest.mark.parametrize("recipe", ["gn_maddpg_pretrained_action"])  # the state one: in-process
 def test_a_pretrained_recipe_runs_from_marl_gn_train_alone(recipe, tmp_path, marl_gn):
+    """Its three stages through the real command (tests/commands/test_recipes.py checks both
+    pretrained recipes the same way in-process)."""
     run_dir = tmp_path / "run"
     out = marl_gn(
         "train", recipe, *TINY_CONTROL, *STAGES[recipe], f"run.dir={run_dir}", "--no-progress"
