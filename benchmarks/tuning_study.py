@@ -132,9 +132,11 @@ STUDIES: dict[str, Study] = {
             "gn_maddpg": [],
             "maddpg": ["control.algorithm=maddpg"],
             "ddpg": ["control.algorithm=ddpg"],
+            "gn_maddpg_hidden32": ["control.embedding.hidden_size=32"],
         },
         doc="GN-MADDPG, MADDPG and DDPG with the tuned settings at N = 10 (150k frames: the N = 6 "
-        "curves flatten by 50k), 3 seeds",
+        "curves flatten by 50k), 3 seeds; GN-MADDPG with an embedding of 32 numbers per agent "
+        "instead of the paper's 8",
     ),
     "n3_frozen": Study(
         "quickstart_paper",
