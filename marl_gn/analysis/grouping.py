@@ -91,16 +91,12 @@ def load_run(path: str | Path) -> Run:
     """Read one run folder (recipe and metrics).
 
     Raises:
-        RecipeError: The recipe does not load, or ``metrics.csv`` is not a metrics file.
+        RecipeError: The recipe does not load.
+        FileFormatError: ``metrics.csv`` is not a metrics file (:func:`marl_gn.runs.read_metrics`).
     """
     path = Path(path)
     config = load_recipe(path / RECIPE_FILE)
-    try:
-        metrics = read_metrics(path)
-    except (KeyError, ValueError, TypeError) as err:
-        raise RecipeError(
-            f"not a metrics file ({type(err).__name__}: {err})", source=str(path / METRICS_FILE)
-        ) from err
+    metrics = read_metrics(path)  # a row cut by a kill is left out, with a warning
     kind = "predict" if any(m.startswith("predict/") for m in metrics) else "train"
     return Run(path, config, metrics, kind)
 

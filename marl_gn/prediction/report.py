@@ -148,10 +148,12 @@ def write_outputs(
     """
     run_dir = Path(run_dir)
     rows = error_rows(errors, horizon)
-    with (run_dir / ERRORS_CSV).open("w", newline="") as f:
+    tmp = run_dir / f".{ERRORS_CSV}.tmp"  # renamed when whole: plot never reads a cut file
+    with tmp.open("w", newline="") as f:
         writer = csv.DictWriter(f, fieldnames=list(rows[0]))
         writer.writeheader()
         writer.writerows(rows)
+    tmp.replace(run_dir / ERRORS_CSV)
     (run_dir / ERRORS_MD).write_text(markdown_table(rows))
     states = data.states_through_time()[:SAVED_EPISODES, : horizon + 1]
     saved = {

@@ -1,9 +1,11 @@
 """The metric logger facade used by every ``marl-gn`` command.
 
 Metrics always go to the run folder's ``metrics.csv`` (one row per metric and step:
-``step,metric,value,wall_time``, flushed at every call, so a crash loses nothing). Weights & Biases
-and TensorBoard are added through TorchRL's loggers. Names follow one scheme, checked here:
-``train/...``, ``eval/...``, ``final/...``, ``predict/...`` and ``time/...`` (see
+``step,metric,value,wall_time``, flushed at every call, so a crash loses nothing). A last line
+without its line end is a row that a kill cut short: every reader (:func:`read_metrics`, and the
+logger continuing a file) leaves it out and says so in one warning, never parses it.
+Weights & Biases and TensorBoard are added through TorchRL's loggers. Names follow one scheme,
+checked here: ``train/...``, ``eval/...``, ``final/...``, ``predict/...`` and ``time/...`` (see
 ``docs/metrics.md``).
 Videos (:meth:`MetricLogger.log_video`) and the final summary (:meth:`MetricLogger.set_summary`)
 go to W&B only; runs there are grouped by recipe, with a job type and tags (:func:`run_tags`).
@@ -12,6 +14,7 @@ go to W&B only; runs there are grouped by recipe, with a job type and tags (:fun
 from __future__ import annotations
 
 import csv
+import io
 import logging
 import math
 import re
@@ -23,6 +26,7 @@ from typing import Any
 import torch
 
 from marl_gn.config import LoggerConfig
+from marl_gn.errors import FileFormatError
 from marl_gn.runs.run_dir import METRICS_FILE
 from marl_gn.runs.wandb_mode import resolve_wandb_mode
 
@@ -54,15 +58,95 @@ def check_metric_name(name: str) -> str:
 
 
 def read_metrics(path: str | Path) -> dict[str, list[tuple[int, float]]]:
-    """Read a ``metrics.csv`` (or the run folder holding it) into ``{metric: [(step, value)]}``."""
+    """Read a ``metrics.csv`` (or the run folder holding it) into ``{metric: [(step, value)]}``.
+
+    A last line without its line end (a row cut by a kill while it was written) is left out,
+    with one warning per file.
+
+    Raises:
+        FileFormatError: The file is not a metrics file: another header, a row that is not
+            ``step,metric,value,wall_time`` (the message names its line), or not UTF-8.
+
+    Example:
+        >>> import tempfile
+        >>> with tempfile.TemporaryDirectory() as d:
+        ...     lines = ["step,metric,value,wall_time", "10,eval/return,-20.716,1.0", "20,eval/ret"]
+        ...     _ = Path(d, METRICS_FILE).write_text("\\n".join(lines))  # the last line cut
+        ...     read_metrics(d)
+        {'eval/return': [(10, -20.716)]}
+    """
     path = Path(path)
     if path.is_dir():
         path = path / METRICS_FILE
     out: dict[str, list[tuple[int, float]]] = {}
-    with path.open(newline="") as f:
-        for row in csv.DictReader(f):
-            out.setdefault(row["metric"], []).append((int(row["step"]), float(row["value"])))
+    for step, metric, value, _ in read_metric_rows(path):
+        out.setdefault(metric, []).append((int(step), float(value)))
     return out
+
+
+_WARNED: set[Path] = set()  # the files whose cut last line was reported, once each
+
+
+def read_metric_rows(path: str | Path) -> list[list[str]]:
+    """The whole rows of a ``metrics.csv`` below its header, checked, as the strings it holds.
+
+    Raises:
+        FileFormatError: As :func:`read_metrics`.
+    """
+    path = Path(path)
+    data = path.read_bytes()
+    end = data.rfind(b"\n") + 1
+    if end < len(data):  # the last line has no line end: a write cut short
+        if path.resolve() not in _WARNED:
+            _WARNED.add(path.resolve())
+            log.warning(
+                "%s: its last line has no line end (a row cut short when the run was stopped): "
+                "left out (%d bytes)",
+                path,
+                len(data) - end,
+            )
+        data = data[:end]
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as err:
+        raise FileFormatError(
+            path, f"is not a metrics file: not UTF-8 text (byte {err.start}); {_REMEDY}"
+        ) from None
+    rows = [row for row in csv.reader(io.StringIO(text, newline="")) if row]
+    if not rows:  # empty, or its header was cut
+        return []
+    if tuple(rows[0]) != CSV_COLUMNS:
+        raise FileFormatError(
+            path,
+            f"is not a metrics file: its first line is {_shown(rows[0])}, not "
+            f"{','.join(CSV_COLUMNS)}; {_REMEDY}",
+        )
+    for n, row in enumerate(rows[1:], start=2):
+        if not _is_row(row):
+            raise FileFormatError(
+                path,
+                f"line {n} is not a metrics row ({','.join(CSV_COLUMNS)}): {_shown(row)}; "
+                "remove or fix that line (marl-gn writes whole rows only)",
+            )
+    return rows[1:]
+
+
+_REMEDY = "give the metrics.csv that marl-gn wrote, or leave this run out"
+
+
+def _is_row(row: list[str]) -> bool:
+    if len(row) != len(CSV_COLUMNS) or not row[1]:
+        return False
+    try:
+        int(row[0]), float(row[2])
+    except ValueError:
+        return False
+    return True
+
+
+def _shown(row: list[str]) -> str:
+    text = ",".join(row)
+    return repr(text if len(text) <= 80 else text[:77] + "...")
 
 
 def run_tags(task: str, *labels: str, backend: str, num_agents: int | None) -> list[str]:
@@ -118,9 +202,9 @@ class MetricLogger:
         self.run_dir.mkdir(parents=True, exist_ok=True)
         self.config = config
         self.csv_path = self.run_dir / METRICS_FILE
-        if resume_step is not None and self.csv_path.exists():
-            self._truncate(resume_step)
-        new_file = not self.csv_path.exists()
+        if self.csv_path.exists():
+            self._continue(resume_step)
+        new_file = not self.csv_path.exists() or self.csv_path.stat().st_size == 0
         self._file = self.csv_path.open("a", newline="")
         self._csv = csv.writer(self._file)
         if new_file:
@@ -169,13 +253,17 @@ class MetricLogger:
         """The W&B run id (store it in checkpoints to resume the same W&B run)."""
         return None if self.wandb is None else self.wandb.experiment.id
 
-    def _truncate(self, step: int) -> None:
-        with self.csv_path.open(newline="") as f:
-            rows = [r for r in csv.reader(f)]
-        kept = [rows[0]] + [r for r in rows[1:] if int(r[0]) <= step]
+    def _continue(self, step: int | None) -> None:
+        """Keep the whole rows of the existing file (those at or before ``step`` when given):
+        a row cut by a kill would otherwise join the next one written."""
+        rows = read_metric_rows(self.csv_path)
+        kept = rows if step is None else [r for r in rows if int(r[0]) <= step]
+        whole = self.csv_path.read_bytes().endswith(b"\n") or self.csv_path.stat().st_size == 0
+        if len(kept) == len(rows) and whole:
+            return
         tmp = self.csv_path.with_suffix(".tmp")
         with tmp.open("w", newline="") as f:
-            csv.writer(f).writerows(kept)
+            csv.writer(f).writerows([CSV_COLUMNS, *kept])
         tmp.replace(self.csv_path)
 
     def log(self, metrics: Mapping[str, float | int | torch.Tensor], step: int) -> None:

@@ -95,13 +95,14 @@ def first_missing(path: str | Path) -> Path | None:
 
 def run_has_results(path: str | Path) -> bool:
     """Whether the run in ``path`` produced something to keep: a ``.pt`` file (checkpoint,
-    predictor) or a row of ``metrics.csv``, in the folder or a stage's folder below it."""
+    predictor) or a whole row of ``metrics.csv`` (a line cut by a kill is none), in the folder or
+    a stage's folder below it."""
     path = Path(path)
     if any(path.rglob("*.pt")):
         return True
     for metrics in path.rglob(METRICS_FILE):
         with open(metrics, "rb") as f:
-            if sum(1 for _ in f) > 1:  # a header and at least one row
+            if sum(line.endswith(b"\n") for line in f) > 1:  # a header and a whole row
                 return True
     return False
 

@@ -147,3 +147,62 @@ def test_reading_a_run_file_that_is_still_being_written_waits_then_reads_what_is
     stored = read_offline_run(late, wait=10.0)
     timer.join()
     assert [row["train/loss"] for row in stored.history] == [0.5]
+
+
+HEADER = "step,metric,value,wall_time\r\n"
+
+
+def _written(tmp_path, *rows: str, tail: str = "") -> None:
+    (tmp_path / "metrics.csv").write_text(HEADER + "".join(f"{r}\r\n" for r in rows) + tail)
+
+
+def test_a_last_line_cut_by_a_kill_is_left_out_with_one_warning(tmp_path, caplog):
+    import logging
+
+    _written(tmp_path, "100,eval/return,-20.5,1.0", tail="200,eval/return,-2")  # of -20.716
+    log = logging.getLogger("marl_gn")
+    log.addHandler(caplog.handler)  # the marl_gn log may not propagate (setup_logging)
+    try:
+        assert read_metrics(tmp_path) == {"eval/return": [(100, -20.5)]}  # -2 never parsed
+        assert read_metrics(tmp_path) == {"eval/return": [(100, -20.5)]}
+    finally:
+        log.removeHandler(caplog.handler)
+    warnings = [r for r in caplog.records if "no line end" in r.message]
+    assert len(warnings) == 1 and "metrics.csv" in warnings[0].message
+
+
+@pytest.mark.parametrize("tail", ["step,met", "100", "100,eval/return,-20.7,1.0\r"])
+def test_a_cut_anywhere_in_the_last_line_leaves_only_the_whole_rows(tmp_path, tail):
+    (tmp_path / "metrics.csv").write_text(
+        (HEADER if tail != "step,met" else "") + tail
+    )  # the header itself cut, a step, a row without its \n
+    assert read_metrics(tmp_path) == {}
+
+
+@pytest.mark.parametrize(
+    ("content", "message"),
+    [
+        (HEADER + "100,eval/return\r\n", "line 2 is not a metrics row"),
+        (HEADER + "x,eval/return,1.0,1.0\r\n", "line 2 is not a metrics row"),
+        ("a,b\r\n1,2\r\n", "is not a metrics file: its first line is 'a,b'"),
+    ],
+    ids=["short-row", "bad-step", "other-header"],
+)
+def test_a_file_that_is_not_a_metrics_file_says_where_and_what_to_do(tmp_path, content, message):
+    from marl_gn.errors import FileFormatError
+
+    (tmp_path / "metrics.csv").write_text(content)
+    with pytest.raises(FileFormatError, match=message) as err:
+        read_metrics(tmp_path)
+    assert str(tmp_path / "metrics.csv") in str(err.value) and "; " in str(err.value)
+
+
+@pytest.mark.parametrize("resume_step", [None, 100])
+def test_continuing_a_file_whose_last_row_was_cut_never_joins_two_rows(tmp_path, resume_step):
+    _written(tmp_path, "100,eval/return,-20.5,1.0", tail="200,eval/return,-2")
+    with MetricLogger(
+        tmp_path, LoggerConfig(console=False), name="t", resume_step=resume_step
+    ) as logger:
+        logger.log({"eval/return": -19.0}, step=200)
+    assert read_metrics(tmp_path) == {"eval/return": [(100, -20.5), (200, -19.0)]}
+    assert (tmp_path / "metrics.csv").read_text().count("step,metric") == 1

@@ -46,3 +46,12 @@ def test_the_log_follows_sys_stderr_when_it_is_replaced(tmp_path, monkeypatch):
     logging.getLogger("marl_gn").info("two")
     assert "two" in second.getvalue()
     assert "one" in (tmp_path / "log.txt").read_text()
+
+
+def test_a_metrics_row_cut_by_a_kill_is_no_result(tmp_path):
+    from marl_gn.runs.run_dir import run_has_results
+
+    (tmp_path / "metrics.csv").write_bytes(b"step,metric,value,wall_time\r\n50,train/x,1.")
+    assert not run_has_results(tmp_path)  # the run never started: its folder may be removed
+    (tmp_path / "metrics.csv").write_bytes(b"step,metric,value,wall_time\r\n50,train/x,1.0,2\r\n")
+    assert run_has_results(tmp_path)
