@@ -3,7 +3,7 @@
 See ``docs/envs.md`` for the TensorDict layout, the metrics and the differences between backends.
 """
 
-from marl_gn.envs.base import MPEEnvBase
+from marl_gn.envs.base import MPEEnvBase, NonFiniteActionError
 from marl_gn.envs.factory import make_env
 from marl_gn.envs.metrics import episode_metrics, spread_metrics, task_metrics
 from marl_gn.envs.policies import (
@@ -29,6 +29,7 @@ __all__ = [
     "GreedySpreadPolicy",
     "MPEEnvBase",
     "NearestLandmarkPolicy",
+    "NonFiniteActionError",
     "RandomPolicy",
     "SpreadPolicy",
     "TaskSpec",

@@ -3,7 +3,8 @@
 A backend subclasses :class:`MPEEnvBase` and implements three hooks on batched tensors:
 ``_sim_reset(mask)``, ``_sim_step(actions) -> (rewards, terminated, truncated)`` and
 ``_sim_read() -> (observations, velocities, positions, landmarks, goal_index)``. This class turns
-them into one TensorDict per step with the layout of :mod:`marl_gn.keys`.
+them into one TensorDict per step with the layout of :mod:`marl_gn.keys`, and refuses actions
+that are NaN or Inf before any simulator sees them (:class:`NonFiniteActionError`).
 """
 
 from __future__ import annotations
@@ -21,6 +22,49 @@ from torchrl.envs import EnvBase
 from marl_gn import keys
 from marl_gn.envs.metrics import task_metrics
 from marl_gn.envs.tasks import TaskSpec
+from marl_gn.errors import MarlGnError
+
+
+class NonFiniteActionError(MarlGnError, ValueError):
+    """An action given to ``step`` is NaN or Inf: it would turn its world's state, and every
+    observation, reward and metric after it, into NaN until the world's reset. Raised before any
+    world moves, so the environment is as it was."""
+
+
+def check_finite_actions(actions: dict[str, Tensor]) -> None:
+    """Refuse actions that are not all finite, naming the group, the count and the environments.
+
+    One ``isfinite(...).all()`` per group and one host sync per step; the message is built only
+    when the check fails.
+
+    Raises:
+        NonFiniteActionError: A NaN or Inf in any group's actions.
+
+    Example:
+        >>> try:
+        ...     check_finite_actions({"agents": torch.tensor([[[0.5, float("nan")]]])})
+        ... except NonFiniteActionError as err:
+        ...     print(str(err).split("; ")[0])
+        step: group 'agents': 1 of 2 action values are NaN or Inf, in environment(s) [0] of 1
+    """
+    finite = [torch.isfinite(a).all() for a in actions.values()]
+    if bool(torch.stack(finite).all()):
+        return
+    parts = []
+    for g, a in actions.items():
+        bad = ~torch.isfinite(a)
+        if bad.any():
+            envs = bad.reshape(a.shape[0], -1).any(-1).nonzero().flatten().tolist()
+            shown = envs if len(envs) <= 8 else [*envs[:8], "..."]
+            where = ", ".join(str(e) for e in shown)
+            parts.append(
+                f"group {g!r}: {int(bad.sum())} of {a.numel()} action values are NaN or Inf, "
+                f"in environment(s) [{where}] of {a.shape[0]}"
+            )
+    raise NonFiniteActionError(
+        f"step: {'; '.join(parts)}; they would make those worlds NaN until reset, so no world "
+        "was stepped: check the policy that chose them (NaN weights or inputs)"
+    )
 
 
 class MPEEnvBase(EnvBase):
@@ -181,6 +225,7 @@ class MPEEnvBase(EnvBase):
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         actions = {g: tensordict.get((g, keys.ACTION)) for g in self.group_map}
+        check_finite_actions(actions)
         rewards, term, trunc = self._sim_step(actions)
         self._terminated, self._truncated = term.to(self.device), trunc.to(self.device)
         for g, sl in self._slices.items():
