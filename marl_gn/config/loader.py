@@ -110,8 +110,26 @@ def _expanded_size(data: Any, limit: int = MAX_VALUES) -> int:
     return size(data)
 
 
+MAX_RECIPE_BYTES = 100_000
+"""The largest recipe file read, 100 kB (the shipped recipes and a run's resolved ``recipe.yaml``
+are 1-3 kB): a larger file is refused before it is parsed, which takes seconds per MB of plain
+keys (a 20 MB file: 45 s and 1 GB) and more for long lists."""
+
+
+def _size(n: int) -> str:
+    return f"{n / 1e6:.1f} MB" if n >= 1e6 else f"{n / 1e3:.0f} kB"
+
+
 def _read_yaml(path: Path) -> dict[str, Any]:
     try:
+        size = path.stat().st_size
+        if size > MAX_RECIPE_BYTES:
+            raise RecipeError(
+                f"is {_size(size)}, larger than a recipe may be ({_size(MAX_RECIPE_BYTES)}; the "
+                "shipped ones are 1-3 kB); give the "
+                "recipe file you meant: a recipe holds settings, not data",
+                source=str(path),
+            )
         data = parse_yaml(path.read_text(encoding="utf-8"))
     except UnicodeDecodeError as err:
         raise RecipeError(
@@ -131,8 +149,10 @@ def _read_yaml(path: Path) -> dict[str, Any]:
             f"a recipe must be a mapping, got {type(data).__name__}", source=str(path)
         )
     if _expanded_size(data) > MAX_VALUES:
-        raise RecipeError(
-            f"its YAML aliases expand to more than {MAX_VALUES:,} values", source=str(path)
+        raise RecipeError(  # not the file's own values: it holds at most MAX_RECIPE_BYTES / 2
+            f"its YAML aliases expand to more than {MAX_VALUES:,} values (a recipe holds a few "
+            "hundred settings); write the values out, without aliases of aliases",
+            source=str(path),
         )
     return data
 

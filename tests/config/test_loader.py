@@ -198,6 +198,20 @@ def test_nested_yaml_aliases_are_refused_before_they_expand(tmp_path):
     assert load_recipe(small).env.task_kwargs == {"a": [1, 2], "b": [1, 2]}
 
 
+def test_a_recipe_file_too_large_is_refused_before_it_is_parsed(tmp_path, monkeypatch):
+    import marl_gn.config.loader as loader
+
+    def never(text):
+        raise AssertionError("a file above the bound must not be parsed")
+
+    monkeypatch.setattr(loader, "parse_yaml", never)
+    lines = "".join(f"    k{i}: {i}\n" for i in range(12_000))  # plain keys, no alias
+    path = write(tmp_path / "big.yaml", "env:\n  task_kwargs:\n" + lines)
+    assert path.stat().st_size > loader.MAX_RECIPE_BYTES
+    with pytest.raises(RecipeError, match=r"big.yaml: is \d+ kB, larger than a recipe may be"):
+        load_recipe(path)
+
+
 @pytest.mark.parametrize(
     ("override", "message"),
     [
