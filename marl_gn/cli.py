@@ -9,8 +9,12 @@ line and exit with code 2 (add ``--debug`` for the traceback); ``docs/cli.md`` l
 from __future__ import annotations
 
 import argparse
+import logging
 import sys
-from collections.abc import Sequence
+import warnings
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from pathlib import Path
 
 from marl_gn import __version__
 from marl_gn.commands import dashboard, evaluate, plot, predict, recipes, show, sweep, train
@@ -38,11 +42,43 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+_PACKAGE = Path(__file__).resolve().parent
+
+
+@contextmanager
+def third_party_warnings_to_log() -> Iterator[None]:
+    """Keep the warnings of other packages (``torch.jit.script`` deprecated, raised while torchrl
+    imports) off stderr, where the command's own lines and errors go: they are written to the
+    run's ``log.txt`` when one is open, else dropped. marl_gn's own warnings are shown as usual;
+    ``--debug`` shows them all."""
+    shown = warnings.showwarning
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        if Path(filename).resolve().is_relative_to(_PACKAGE):
+            shown(message, category, filename, lineno, file, line)
+            return
+        text = f"{Path(filename).name}:{lineno}: {category.__name__}: {message}"
+        log = logging.getLogger("marl_gn")
+        record = log.makeRecord(log.name, logging.WARNING, filename, lineno, text, None, None)
+        for handler in log.handlers:
+            if isinstance(handler, logging.FileHandler):
+                handler.handle(record)
+
+    warnings.showwarning = show
+    try:
+        yield
+    finally:
+        warnings.showwarning = shown
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``marl-gn`` console script; returns the exit code."""
     args = build_parser().parse_args(argv)
     try:
-        return args.func(args)
+        if args.debug:
+            return args.func(args)
+        with third_party_warnings_to_log():
+            return args.func(args)
     except (MarlGnError, OSError) as err:
         error = err if isinstance(err, MarlGnError) else os_error(err)
         if args.debug or error is None:  # an OSError that is not the machine's or the user's

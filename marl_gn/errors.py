@@ -72,39 +72,48 @@ OS_PROBLEMS = {
 """The errors of the operating system that are the machine's or the user's, not a bug."""
 
 
-def os_error(err: OSError, action: str | None = None) -> MarlGnError | None:
-    """The one-line error for an :class:`OSError` of :data:`OS_PROBLEMS`; ``None`` for others.
+def os_error(
+    err: OSError, action: str | None = None, *, hint: str | None = None
+) -> MarlGnError | None:
+    """The one-line error for an :class:`OSError` of :data:`OS_PROBLEMS`; ``None`` for others:
+    ``<action or file>: <problem>; <what to do>``.
 
     Args:
         err (OSError): The error raised by the operating system.
         action (str | None): What was being done, e.g. ``"writing the checkpoint"``; ``None``
             names the file instead.
+        hint (str | None): What to do, in place of the problem's own advice.
 
     Example:
         >>> import errno
         >>> str(os_error(OSError(errno.ENOSPC, "No space left", "/r/c.pt"), "writing /r/c.pt"))
-        'writing /r/c.pt: the disk is full (free some space, or choose another folder)'
+        'writing /r/c.pt: the disk is full; free some space, or choose another folder'
         >>> str(os_error(PermissionError(errno.EACCES, "Permission denied", "/ro/x")))
-        '/ro/x: permission denied (choose a folder you can write to)'
+        '/ro/x: permission denied; choose a folder you can write to'
+        >>> str(os_error(FileExistsError(errno.EEXIST, "File exists", __file__))).split(": ")[-1]
+        'a file is there, where a folder is needed; choose another path, or move the file away'
         >>> os_error(OSError(errno.EIO, "I/O error"), "reading") is None
         True
     """
     problem = OS_PROBLEMS.get(err.errno)
+    if err.errno == errno.EEXIST and err.filename and not Path(err.filename).is_dir():
+        problem = "a file is there, where a folder is needed"  # mkdir, or a folder below it
     if problem is None:
         return None
     if action is None:
         action, where = str(err.filename or "marl-gn"), ""
     else:
         where = f" ({err.filename})" if err.filename and str(err.filename) not in action else ""
-    hint = {
+    hint = hint or {
         errno.ENOSPC: "free some space, or choose another folder",
         errno.EDQUOT: "free some space, or choose another folder",
         errno.EACCES: "choose a folder you can write to",
         errno.EPERM: "choose a folder you can write to",
         errno.EROFS: "choose a folder you can write to",
+        errno.EEXIST: "choose another path, or move the file away",
     }.get(err.errno, "choose another path")
     error_type = ResourceError if err.errno in (errno.ENOSPC, errno.EDQUOT) else MarlGnError
-    return error_type(f"{action}{where}: {problem} ({hint})")
+    return error_type(f"{action}{where}: {problem}; {hint}")
 
 
 def first_line(err: BaseException) -> str:

@@ -40,6 +40,23 @@ def atomic_save(obj: Any, path: str | Path) -> Path:
     return path
 
 
+def file_in_the_way(path: str | Path) -> Path | None:
+    """The file (not a folder) that stands where a folder of ``path``'s parents must be, so that
+    ``path`` cannot be written; ``None`` when there is none. Checked before any work is done.
+
+    Example:
+        >>> import tempfile
+        >>> with tempfile.TemporaryDirectory() as d:
+        ...     _ = Path(d, "afile").write_text("x")
+        ...     file_in_the_way(Path(d, "afile", "o.png")).name, file_in_the_way(Path(d, "o.png"))
+        ('afile', None)
+    """
+    for folder in Path(path).absolute().parents:
+        if folder.exists():
+            return None if folder.is_dir() else folder
+    return None
+
+
 def tensor_bytes(obj: Any) -> int:
     """Bytes of the tensors in ``obj`` (nested dicts, lists and tuples): about what
     :func:`atomic_save` writes for it.

@@ -121,3 +121,27 @@ def test_overrides_may_follow_the_options():
     assert args.no_progress
     args = build_parser().parse_args(["predict", "predict_state_gn", "seed=1"])
     assert args.overrides == ["seed=1"]
+
+
+def test_warnings_of_other_packages_go_to_the_log_file_not_stderr(tmp_path):
+    import logging
+    import warnings
+
+    import marl_gn.cli
+    from marl_gn.cli import third_party_warnings_to_log
+    from marl_gn.runs import setup_logging
+
+    setup_logging(tmp_path / "log.txt")
+    shown = []  # what would reach stderr
+    with warnings.catch_warnings():
+        warnings.simplefilter("always")
+        warnings.showwarning = lambda message, *args, **kwargs: shown.append(str(message))
+        with third_party_warnings_to_log():
+            warnings.warn_explicit(  # as torch.jit.script warns while torchrl imports
+                "`torch.jit.script` is deprecated", FutureWarning, "/site-packages/torch/x.py", 1
+            )
+            warnings.warn_explicit("marl_gn's own", UserWarning, marl_gn.cli.__file__, 1)
+    assert shown == ["marl_gn's own"]
+    for handler in logging.getLogger("marl_gn").handlers:
+        handler.flush()
+    assert "FutureWarning: `torch.jit.script` is deprecated" in (tmp_path / "log.txt").read_text()

@@ -50,9 +50,9 @@ def create_run_dir_or_error(cfg, *, resume: bool = False) -> Path:
 
     try:
         return create_run_dir(cfg, resume=resume)
-    except FileExistsError as err:
-        raise RecipeError(str(err), source="run.dir") from None
     except OSError as err:
+        if isinstance(err, FileExistsError) and err.errno is None:  # create_run_dir's refusal
+            raise RecipeError(str(err), source="run.dir") from None
         error = os_error(err, "cannot create the run folder")
         if error is None:
             raise

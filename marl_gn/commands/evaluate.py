@@ -18,7 +18,6 @@ video's path is printed after the metrics.
 from __future__ import annotations
 
 import argparse
-import warnings
 from pathlib import Path
 
 from marl_gn.config import RecipeError
@@ -53,15 +52,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    warnings.filterwarnings(
-        "ignore", message=".*torch.jit.script.* is deprecated"
-    )  # torchrl import
     from marl_gn.control import CHECKPOINT_FILE, Evaluator, load_checkpoint
     from marl_gn.control.policy import load_policy, run_recipe
 
     run_dir = Path(args.run_dir)
     if not (run_dir / CHECKPOINT_FILE).is_file():
-        raise RecipeError(f"no checkpoint in {run_dir}", source="marl-gn evaluate")
+        raise RecipeError(_no_checkpoint(run_dir), source="marl-gn evaluate")
     for name, value in (("--episodes", args.episodes), ("--num-agents", args.num_agents)):
         if value is not None and value < 1:
             raise RecipeError(f"must be at least 1, got {value}", source=name)
@@ -89,6 +85,28 @@ def run(args: argparse.Namespace) -> int:
         path = write_video(recorder.record(algo.policy), video, fps=args.fps or DEFAULT_FPS)
         print(f"video: {path}")
     return 0
+
+
+def _no_checkpoint(run_dir: Path) -> str:
+    """Why ``run_dir`` holds no checkpoint to evaluate, and what to give instead."""
+    from marl_gn.control import CHECKPOINT_FILE
+    from marl_gn.runs.run_dir import PREDICTOR_FILE, RECIPE_FILE
+
+    if (run_dir / PREDICTOR_FILE).is_file():
+        return (
+            f"no checkpoint in {run_dir}: it is a run of `marl-gn predict` ({PREDICTOR_FILE}); "
+            "evaluate takes the folder of a `marl-gn train` run"
+        )
+    if (run_dir / RECIPE_FILE).is_file():
+        return (
+            f"no checkpoint in {run_dir}: the run has not written {CHECKPOINT_FILE} (it stopped, "
+            "or is still training, before its first one at control.checkpoint.every_frames); "
+            "evaluate it once it has one"
+        )
+    return (
+        f"no checkpoint in {run_dir} (no run there); give the folder of a `marl-gn train` run, "
+        f"which holds {RECIPE_FILE} and {CHECKPOINT_FILE}"
+    )
 
 
 def video_path(args: argparse.Namespace, run_dir: Path) -> Path | None:

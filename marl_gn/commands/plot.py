@@ -82,8 +82,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from marl_gn.analysis.plots import plot_runs
+    from marl_gn.config import RecipeError
+    from marl_gn.io import file_in_the_way
     from marl_gn.runs import setup_logging
 
+    blocked = file_in_the_way(args.out)
+    if blocked is not None:  # refused before any run is read
+        raise RecipeError(
+            f"{blocked} is a file, where a folder is needed; choose another --out, or move the "
+            "file away",
+            source="--out",
+        )
     setup_logging()  # warnings (seeds cut short, runs left out) go to stderr
     written = plot_runs(
         args.run_dirs,

@@ -77,14 +77,35 @@ def _resumed_recipe(args: argparse.Namespace):
     run_dir = Path(args.resume)
     extra = [args.recipe] if args.recipe else []
     if not (run_dir / RECIPE_FILE).is_file():
-        raise RecipeError(f"no checkpoint to resume in {run_dir} (no run there)", source="--resume")
+        raise RecipeError(
+            f"no checkpoint to resume in {run_dir} (no run there: no {RECIPE_FILE}); give the "
+            "folder of a run that `marl-gn train` wrote",
+            source="--resume",
+        )
     saved = load_recipe(run_dir / RECIPE_FILE, command="train")
     cfg = load_recipe(run_dir / RECIPE_FILE, [*extra, *args.overrides], command="train")
     changes = check_resume(saved, cfg)  # refuses what the checkpoint cannot honour
     staged = bool(cfg.control.embedding.pretrain.recipe)  # may stop before a checkpoint
     if not staged and not (run_dir / CHECKPOINT_FILE).is_file():
-        raise RecipeError(f"no checkpoint to resume in {run_dir}", source="--resume")
+        _no_checkpoint_to_resume(cfg, run_dir)
     return replace(cfg, run=replace(cfg.run, dir=str(run_dir))), run_dir, changes
+
+
+def _no_checkpoint_to_resume(cfg, run_dir: Path) -> None:
+    """Refuse a run folder without a checkpoint: in use by a run that has not written its first
+    one yet (the lock's message names the process), or left by a run stopped before it."""
+    from marl_gn.runs.lock import RunLock
+    from marl_gn.runs.run_dir import RECIPE_FILE
+
+    with RunLock(run_dir):  # RunInUseError: another process trains into it
+        pass
+    raise RecipeError(
+        f"no checkpoint to resume in {run_dir}: the run stopped before its first checkpoint "
+        f"(control.checkpoint.every_frames: {cfg.control.checkpoint.every_frames}), so there is "
+        f"nothing to continue; start it again with `marl-gn train {run_dir / RECIPE_FILE} "
+        "run.dir=<a new folder>`",
+        source="--resume",
+    )
 
 
 def _record_changes(cfg, run_dir: Path, changes) -> None:
@@ -106,11 +127,12 @@ def _record_changes(cfg, run_dir: Path, changes) -> None:
 def _train(cfg, run_dir: Path, args: argparse.Namespace) -> int:
     from marl_gn.analysis.plots import plot_learning_curve
     from marl_gn.control import CHECKPOINT_FILE, NonFiniteLossError
+    from marl_gn.envs import NonFiniteActionError
     from marl_gn.pipeline import train_recipe
 
     try:
         result = train_recipe(cfg, run_dir, resume=bool(args.resume), progress=not args.no_progress)
-    except NonFiniteLossError as err:
+    except (NonFiniteLossError, NonFiniteActionError) as err:  # nothing non-finite is stored
         checkpoint = run_dir / CHECKPOINT_FILE
         where = (
             f"the last good checkpoint is {checkpoint}"

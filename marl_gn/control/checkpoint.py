@@ -177,10 +177,10 @@ def save_training(
     try:
         return save_checkpoint(path, state)
     except OSError as err:
-        error = os_error(err, f"writing {path}")
+        error = os_error(err, f"writing {path}", hint=_then(path))
         if error is None:
             raise
-        raise type(error)(f"{error}; {_then(path)}") from None
+        raise error from None
 
 
 def _mb(size: int) -> str:
@@ -218,6 +218,9 @@ def restore_training(
             contents do not fit the objects built from the recipe.
     """
     state = load_checkpoint(path)
+    wrong = _weights_mismatch(algo.state_dict(), state.get("algo"))
+    if wrong:
+        raise FileFormatError(path, f"does not fit the run's recipe.yaml ({wrong}); {_ANOTHER}")
     try:
         algo.load_state_dict(state["algo"])
         for name, opt in optimizers.items():
@@ -229,5 +232,41 @@ def restore_training(
         return state["counters"], state["wandb_id"], state["rng"]
     except (KeyError, TypeError, ValueError, RuntimeError) as err:  # another run's, or damaged
         raise FileFormatError(
-            path, f"does not fit the run's recipe.yaml ({first_line(err)})"
+            path, f"does not fit the run's recipe.yaml ({_cause(err)}); {_ANOTHER}"
         ) from None
+
+
+_ANOTHER = (
+    "another run wrote it, or it was changed: put back this run's own checkpoint.pt, or start "
+    "a new run with `marl-gn train`"
+)
+
+
+def _weights_mismatch(own: dict[str, torch.Tensor], saved: Any) -> str:
+    """The first difference between the learner's weights and a checkpoint's, named; ``""``
+    when the names and shapes all agree."""
+    if not isinstance(saved, dict):
+        return "no network weights"
+    for name, value in own.items():
+        found = saved.get(name)
+        if found is None:
+            missing = sum(k not in saved for k in own)
+            return f"{missing} weights of the recipe's networks missing, e.g. {name}"
+        shape = getattr(found, "shape", None)
+        if shape != value.shape:
+            shown = "not a tensor" if shape is None else f"of shape {list(shape)}"
+            return f"{name}: {shown} in the file, {list(value.shape)} for the recipe"
+    extra = [k for k in saved if k not in own]
+    if extra:
+        return f"{len(extra)} weights that the recipe's networks do not have, e.g. {extra[0]}"
+    return ""
+
+
+def _cause(err: BaseException) -> str:
+    """The first line of the innermost cause of ``err``, without the TensorDict it prints."""
+    while err.__cause__ is not None:
+        err = err.__cause__
+    if isinstance(err, KeyError):
+        return f"no entry {err.args[0]!r}" if err.args else "a missing entry"
+    text = first_line(err).partition("TensorDict(")[0].rstrip(" :")
+    return text.removesuffix(" in tensordict") or type(err).__name__

@@ -92,7 +92,8 @@ def load_policy(cfg, state: dict, num_agents: int | None = None):
     wrong = [k for k, v in policy.items() if k not in own or own[k].shape != v.shape]
     if wrong:
         raise RecipeError(
-            f"the checkpoint's policy does not fit this recipe (e.g. {wrong[0]})",
+            f"the checkpoint's policy does not fit this recipe (e.g. {wrong[0]}): another "
+            "recipe wrote it; use the checkpoint.pt of the run this recipe.yaml belongs to",
             source="checkpoint",
         )
     algo.load_state_dict(policy, strict=False)

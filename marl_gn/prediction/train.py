@@ -19,7 +19,7 @@ import torch
 from torch import Tensor
 from tqdm.auto import tqdm
 
-from marl_gn.config import RecipeConfig, check_predict, recipe_to_dict
+from marl_gn.config import RecipeConfig, RecipeError, check_predict, recipe_to_dict
 from marl_gn.graph.checkpoint import EMBEDDING_MEAN, EMBEDDING_STD, save_predictor
 from marl_gn.prediction.data import Trajectories, collect_trajectories, make_data_policy
 from marl_gn.prediction.evaluate import (
@@ -111,12 +111,15 @@ def _make_envs(cfg: RecipeConfig):
         device="cpu",
         **env.task_kwargs,
     )
-    train_env = make_env(
-        env.task, num_envs=cfg.predict.episodes_per_refresh, seed=cfg.seed, **common
-    )
-    eval_env = make_env(
-        env.task, num_envs=cfg.predict.eval_episodes, seed=cfg.predict.eval_seed, **common
-    )
+    try:
+        train_env = make_env(
+            env.task, num_envs=cfg.predict.episodes_per_refresh, seed=cfg.seed, **common
+        )
+        eval_env = make_env(
+            env.task, num_envs=cfg.predict.eval_episodes, seed=cfg.predict.eval_seed, **common
+        )
+    except ValueError as err:  # a size or task argument the simulator refuses, as in train
+        raise RecipeError(str(err), source="env") from None
     return train_env, eval_env
 
 

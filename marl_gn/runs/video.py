@@ -25,6 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
+from marl_gn.io import file_in_the_way
+
 VIDEO_SUFFIXES = (".gif", ".mp4")
 DEFAULT_FPS = 10  # mpe2's render_fps: one frame per environment step in real time
 _MP4_MISSING = (
@@ -43,7 +45,8 @@ def check_video_path(path: str | Path) -> Path:
         Path: ``path``.
 
     Raises:
-        ValueError: The suffix is neither ``.gif`` nor ``.mp4``.
+        ValueError: The suffix is neither ``.gif`` nor ``.mp4``, or a file stands where a folder
+            of the path must be.
         ImportError: ``.mp4`` without the ``imageio-ffmpeg`` package.
 
     Example:
@@ -56,6 +59,12 @@ def check_video_path(path: str | Path) -> Path:
     suffix = path.suffix.lower()
     if suffix not in VIDEO_SUFFIXES:
         raise ValueError(f"video file {str(path)!r} must end in {' or '.join(VIDEO_SUFFIXES)}")
+    blocked = file_in_the_way(path)
+    if blocked is not None:
+        raise ValueError(
+            f"{blocked} is a file, where a folder is needed; choose another path, or move the "
+            "file away"
+        )
     if suffix == ".mp4":
         _ffmpeg()
     return path

@@ -6,6 +6,7 @@ import sys
 import time
 
 import numpy as np
+import pytest
 import torch
 from tensordict import TensorDict
 
@@ -102,6 +103,19 @@ def test_training_state_round_trips_into_freshly_built_objects(tmp_path, tiny):
         fresh.optimizers["actor"].state_dict()["param_groups"]
         == run.optimizers["actor"].state_dict()["param_groups"]
     )
+
+
+def test_another_runs_checkpoint_is_refused_naming_the_first_weight_that_differs(tmp_path, tiny):
+    from marl_gn.control.trainer import build_training
+    from marl_gn.errors import FileFormatError
+
+    build_training(tiny("env.num_agents=4"), tmp_path).save(elapsed_s=1.0)  # 4 agents' MADDPG
+    with pytest.raises(FileFormatError) as err:
+        build_training(tiny("env.num_agents=3"), tmp_path).restore()
+    message = str(err.value)
+    assert "does not fit the run's recipe.yaml (" in message and "TensorDict" not in message
+    assert "in the file," in message and "for the recipe)" in message  # the shapes named
+    assert message.endswith("or start a new run with `marl-gn train`")
 
 
 def test_without_the_buffer_the_restored_buffer_stays_empty(tmp_path, tiny):
