@@ -3,7 +3,9 @@
 Subcommands live in :mod:`marl_gn.commands`, one module each, and exist only once they work;
 ``marl-gn --help`` lists them. Expected failures (:mod:`marl_gn.errors`: a bad recipe or file,
 not enough disk or memory, a device that is not there, a path that cannot be written) print one
-line and exit with code 2 (add ``--debug`` for the traceback); ``docs/cli.md`` lists the exit codes.
+line and exit with code 2 (add ``--debug`` for the traceback); SIGINT and SIGTERM, from the first
+line of :func:`main` on, print one line and exit with code 130 (:mod:`marl_gn.interrupts`);
+``docs/cli.md`` lists the exit codes.
 """
 
 from __future__ import annotations
@@ -11,19 +13,30 @@ from __future__ import annotations
 import argparse
 import sys
 from collections.abc import Sequence
+from types import ModuleType
 
 from marl_gn import __version__
-from marl_gn.commands import dashboard, evaluate, plot, predict, recipes, show, sweep, train
 from marl_gn.errors import MarlGnError, os_error
+from marl_gn.interrupts import (
+    EXIT_INTERRUPTED,
+    Interrupt,
+    deferred_interrupts,
+    interrupt_on_signals,
+)
 
-COMMANDS = (show, recipes, predict, train, evaluate, sweep, plot, dashboard)
-"""The subcommand modules, in the order ``marl-gn --help`` lists them."""
 EXIT_USAGE = 2
-EXIT_INTERRUPTED = 130
+
+
+def commands() -> tuple[ModuleType, ...]:
+    """The subcommand modules, in the order ``marl-gn --help`` lists them (imported on the first
+    call: :func:`main` sets its signal handlers first)."""
+    from marl_gn.commands import dashboard, evaluate, plot, predict, recipes, show, sweep, train
+
+    return (show, recipes, predict, train, evaluate, sweep, plot, dashboard)
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The argument parser of ``marl-gn``: one subparser per module of :data:`COMMANDS`."""
+    """The argument parser of ``marl-gn``: one subparser per module of :func:`commands`."""
     parser = argparse.ArgumentParser(
         prog="marl-gn",
         description="Multi-agent reinforcement learning with Graph Networks (TorchRL).",
@@ -31,7 +44,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"marl-gn {__version__}")
     parser.add_argument("--debug", action="store_true", help="show tracebacks of errors")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for module in COMMANDS:
+    for module in commands():
         p = sub.add_parser(module.NAME, help=module.HELP, description=module.__doc__)
         module.add_arguments(p)
         p.set_defaults(func=module.run)
@@ -40,18 +53,54 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``marl-gn`` console script; returns the exit code."""
-    args = build_parser().parse_args(argv)
+    try:
+        with interrupt_on_signals() as interrupt:  # before any import of the commands
+            try:
+                code = _run(argv, interrupt)
+                if interrupt.pending:  # the signal came in an import the command ended with
+                    raise KeyboardInterrupt
+                return code
+            except KeyboardInterrupt as err:
+                interrupt.raised = True  # a signal now does not cut the message
+                return _interrupted(err)
+    except KeyboardInterrupt as err:  # as the handlers were set or put back
+        return _interrupted(err)
+
+
+def _interrupted(err: KeyboardInterrupt) -> int:
+    detail = f"; {err}" if str(err) else ""
+    print(f"marl-gn: interrupted{detail}", file=sys.stderr)
+    return EXIT_INTERRUPTED
+
+
+def _run(argv: Sequence[str] | None, interrupt: Interrupt) -> int:
+    with deferred_interrupts():  # argparse's own clean-up is not safe from an interrupt
+        args = build_parser().parse_args(argv)
     try:
         return args.func(args)
-    except (MarlGnError, OSError) as err:
+    except Exception as err:
+        if not args.debug and (interrupt.pending or _while_interrupted(err)):
+            raise KeyboardInterrupt from None  # the signal came first: it is the outcome
+        if not isinstance(err, (MarlGnError, OSError)):
+            raise
         error = err if isinstance(err, MarlGnError) else os_error(err)
         if args.debug or error is None:  # an OSError that is not the machine's or the user's
             raise
         print(f"marl-gn: error: {error}", file=sys.stderr)
         return EXIT_USAGE
-    except KeyboardInterrupt:
-        print("marl-gn: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
+
+
+def _while_interrupted(err: BaseException) -> bool:
+    """Whether ``err`` was raised while a ``KeyboardInterrupt`` unwound: a clean-up that the
+    interrupt left in a state it does not expect (the interrupt is the outcome, not the error)."""
+    seen: set[int] = set()
+    cause: BaseException | None = err
+    while cause is not None and id(cause) not in seen:
+        if isinstance(cause, KeyboardInterrupt):
+            return True
+        seen.add(id(cause))
+        cause = cause.__context__
+    return False
 
 
 if __name__ == "__main__":

@@ -15,9 +15,9 @@ import pytest
 import marl_gn
 
 ROOT = Path(marl_gn.__file__).parent
-BASE = {"marl_gn", "marl_gn.keys", "marl_gn.io", "marl_gn.errors"}
+BASE = {"marl_gn", "marl_gn.keys", "marl_gn.io", "marl_gn.errors", "marl_gn.interrupts"}
 """Leaf modules any layer may import: the version, TensorDict key names, atomic file writes, the
-expected errors."""
+expected errors, the interrupt on SIGINT/SIGTERM."""
 LAYERS: dict[str, set[str]] = {
     "marl_gn.config": set(),
     "marl_gn.runs": {"marl_gn.config"},
