@@ -9,6 +9,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 from marl_gn.errors import MarlGnError, os_error
+from marl_gn.interrupts import deferred_interrupts
 
 log = logging.getLogger("marl_gn")
 
@@ -65,42 +66,64 @@ def new_run(cfg) -> Iterator[Path]:
     """Create the run folder of ``cfg`` and hold its lock for the ``with`` block; a run that ends
     in an expected error (or Ctrl-C) before it wrote any result leaves no folder behind.
 
-    Unexpected errors keep the folder, with their traceback in its ``log.txt``.
+    Unexpected errors keep the folder, with their traceback in its ``log.txt``. A signal while
+    the folder is made waits until it is whole (:func:`marl_gn.interrupts.deferred_interrupts`).
     """
     from marl_gn.runs.run_dir import first_missing
 
-    created = first_missing(cfg.run.dir or Path(cfg.run.root) / cfg.name)  # before it exists
-    run_dir = create_run_dir_or_error(cfg)
-    if cfg.run.dir is None and created is None:  # <run.root>/<name> was there: the timestamp
-        created = run_dir
-    with run_in(run_dir, created=created, new=True):
-        yield run_dir
+    run_dir = created = None
+    try:
+        with deferred_interrupts():
+            created = first_missing(cfg.run.dir or Path(cfg.run.root) / cfg.name)  # before it is
+            run_dir = create_run_dir_or_error(cfg)
+            if cfg.run.dir is None and created is None:  # <run.root>/<name> was there
+                created = run_dir
+        with run_in(run_dir, created=created, new=True):
+            yield run_dir
+    except KeyboardInterrupt:  # before run_in held the folder: remove it all the same
+        if run_dir is not None and (removed := _remove_unstarted(run_dir, created)):
+            raise removed from None
+        raise
 
 
 @contextmanager
 def run_in(run_dir: Path, *, created: Path | None = None, new: bool = False) -> Iterator[Path]:
     """Hold the lock of ``run_dir`` for the ``with`` block (refused when another process holds
     it); an error is logged to the run's ``log.txt`` with its traceback when it is unexpected,
-    and a ``new`` run that has no result when it fails is removed
-    (:func:`marl_gn.runs.run_dir.remove_unstarted_run`)."""
+    and a ``new`` run that has no result when it fails or is interrupted is removed
+    (:func:`marl_gn.runs.run_dir.remove_unstarted_run`): its ``KeyboardInterrupt`` then says so,
+    for the command's ``marl-gn: interrupted; ...`` line."""
     from marl_gn.runs.lock import RunInUseError, RunLock
-    from marl_gn.runs.run_dir import remove_unstarted_run
 
     try:
         with RunLock(run_dir):
             yield run_dir
     except RunInUseError:
         raise
-    except (MarlGnError, KeyboardInterrupt):
-        if new and remove_unstarted_run(run_dir, created):
-            log.debug("removed %s: the run never started", run_dir)
+    except (MarlGnError, KeyboardInterrupt) as err:
+        removed = _remove_unstarted(run_dir, created) if new else None
+        if removed is not None and isinstance(err, KeyboardInterrupt):
+            raise removed from None
         raise
     except Exception as err:
         if new and isinstance(err, OSError) and os_error(err) is not None:
-            remove_unstarted_run(run_dir, created)
+            _remove_unstarted(run_dir, created)
         else:
             log_to_files("unexpected error, the run folder is kept", err)
         raise
+
+
+def _remove_unstarted(run_dir: Path, created: Path | None) -> KeyboardInterrupt | None:
+    """:func:`marl_gn.runs.run_dir.remove_unstarted_run`, whole whatever signal comes; the
+    interrupt that says what it removed, ``None`` when it removed nothing."""
+    from marl_gn.runs.run_dir import remove_unstarted_run
+
+    with deferred_interrupts():
+        if not remove_unstarted_run(run_dir, created):
+            return None
+    log.debug("removed %s: the run never started", run_dir)
+    what = run_dir if created is not None else f"what it wrote in {run_dir}"
+    return KeyboardInterrupt(f"the run had no result yet: removed {what}")
 
 
 def log_to_files(message: str, err: BaseException) -> None:

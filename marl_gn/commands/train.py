@@ -12,6 +12,8 @@ import argparse
 import logging
 import sys
 import warnings
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import replace
 from pathlib import Path
 
@@ -23,6 +25,8 @@ HELP = "train a control recipe (DDPG, MADDPG, GN-MADDPG); --resume RUN_DIR conti
 
 EXIT_FAILED = 1
 EXIT_INTERRUPTED = 130
+RESUME = "continue with: marl-gn train --resume"
+CHECKPOINT = "checkpoint.pt"  # marl_gn.control.CHECKPOINT_FILE, read without the control layer
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -50,16 +54,30 @@ def run(args: argparse.Namespace) -> int:
             if not args.recipe:
                 raise RecipeError("give a RECIPE, or --resume RUN_DIR", source="marl-gn train")
             cfg = load_recipe(args.recipe, args.overrides, command="train")  # before the folder
-            with new_run(cfg) as run_dir:
+            with new_run(cfg) as run_dir, _how_to_resume(cfg, run_dir):
                 _remove_stale_temporaries(run_dir)
                 return _train(cfg, run_dir, args)
         cfg, run_dir, changes = _resumed_recipe(args)
-        with run_in(run_dir):  # one process per run folder (released however this one ends)
+        # one process per run folder (released however this one ends)
+        with run_in(run_dir), _how_to_resume(cfg, run_dir):
             _remove_stale_temporaries(run_dir)
             create_run_dir_or_error(cfg, resume=True)
             if changes:
                 _record_changes(cfg, run_dir, changes)
             return _train(cfg, run_dir, args)
+
+
+@contextmanager
+def _how_to_resume(cfg, run_dir: Path) -> Iterator[None]:
+    """An interrupt outside the loop's checkpoint-and-stop (start-up, final evaluation, a
+    prediction stage) says how to continue, when the folder holds something to resume."""
+    try:
+        yield
+    except KeyboardInterrupt as err:
+        staged = bool(cfg.control.embedding.pretrain.recipe)  # resumes by its stages
+        if str(err) or not (staged or (run_dir / CHECKPOINT).is_file()):
+            raise
+        raise KeyboardInterrupt(f"{RESUME} {run_dir}") from None
 
 
 def _remove_stale_temporaries(run_dir: Path) -> None:
@@ -125,6 +143,6 @@ def _train(cfg, run_dir: Path, args: argparse.Namespace) -> int:
         print(f"plot:    {plot}")
     print(f"checkpoint: {run_dir / CHECKPOINT_FILE}")
     if result.interrupted:
-        print(f"interrupted; continue with: marl-gn train --resume {run_dir}", file=sys.stderr)
+        print(f"marl-gn: interrupted; {RESUME} {run_dir}", file=sys.stderr)
         return EXIT_INTERRUPTED
     return 0
