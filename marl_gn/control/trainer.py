@@ -9,9 +9,10 @@
    (:func:`~marl_gn.control.checkpoint.restore_training`);
 3. **loop**: for every collected batch, store it and update
    (:func:`~marl_gn.control.update.update_step`), evaluate and log, checkpoint
-   (:func:`~marl_gn.control.checkpoint.save_training`);
+   (:func:`~marl_gn.control.checkpoint.save_training`); SIGINT/SIGTERM end it after a checkpoint;
 4. **finish**: the final evaluation on ``control.eval.final_episodes`` episodes (logged as
-   ``final/...``; not after an interrupt), the W&B summary, the collector shut down.
+   ``final/...``; not after an interrupt; a signal during it raises ``KeyboardInterrupt``, and a
+   resume runs it), the W&B summary, the collector shut down.
 
 Evaluation runs after every ``control.eval.every_frames`` frames and at the end; with
 ``control.eval.video`` each evaluation also writes ``run_dir/videos/eval_<frames>.gif``
@@ -233,8 +234,9 @@ def train(
                     run.save(time.perf_counter() - started)
             show_batch(bar, batch.numel(), metrics)
             if done or stop.requested:
-                result.interrupted = stop.requested and not done
                 break
+        stop.release()  # after the last checkpoint a signal interrupts at once (a resume: the rest)
+        result.interrupted = stop.requested
         if run.counters["frames"] >= cfg.control.total_frames and not stop.requested:  # finish
             _final_evaluation(run, logger, result)
         _finish(run, logger, result, time.perf_counter() - started)
@@ -377,6 +379,7 @@ def _final_evaluation(run: Training, logger: MetricLogger, result: TrainResult) 
     if (episodes := run.cfg.control.eval.final_episodes) == 0:
         return
     hidden = run.algo.embedding.hidden_size if run.algo.embedding is not None else None
+    log.info("final evaluation: %d episodes", episodes)
     evaluator = Evaluator(run.cfg, hidden_size=hidden, episodes=episodes)
     out = evaluator.evaluate(run.algo.policy, critics=critic_values(run.algo))
     result.final = {FINAL_EVALUATION + k.removeprefix("eval/"): v for k, v in out.items()}

@@ -1,4 +1,7 @@
-"""Stopping a long run cleanly on SIGINT/SIGTERM: the loop finishes its step, saves, and stops."""
+"""Stopping a long run cleanly on SIGINT/SIGTERM: the loop finishes its step, saves, and stops.
+
+Outside the loop, a command's signals are :mod:`marl_gn.interrupts`' (``KeyboardInterrupt``).
+"""
 
 from __future__ import annotations
 
@@ -10,9 +13,11 @@ import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 
+from marl_gn.interrupts import EXIT_INTERRUPTED
+
 log = logging.getLogger("marl_gn")
 
-EXIT_INTERRUPTED = 130
+__all__ = ["EXIT_INTERRUPTED", "StopOnSignal", "exit_at_once_on_second_signal"]
 _exit_at_once = False
 
 
@@ -44,7 +49,8 @@ class StopOnSignal:
     except while a checkpoint is written (:meth:`protect`): then it interrupts when the write ends.
 
     Used as a context manager around a training loop; outside the main thread (where handlers
-    cannot be set) it does nothing.
+    cannot be set) it does nothing. Within ``marl-gn`` the handlers it replaces, and puts back,
+    are :func:`marl_gn.interrupts.interrupt_on_signals`'s (the same for both signals).
 
     Example:
         >>> import os, signal
@@ -95,6 +101,12 @@ class StopOnSignal:
             self._old[sig] = signal.signal(sig, self._handle)
         return self
 
-    def __exit__(self, *exc) -> None:
+    def release(self) -> None:
+        """Put the handlers from before back now (a loop's last checkpoint is written: what
+        follows may be interrupted); :attr:`requested` stays. ``__exit__`` calls it too."""
         for sig, handler in self._old.items():
             signal.signal(sig, handler)
+        self._old = {}
+
+    def __exit__(self, *exc) -> None:
+        self.release()
