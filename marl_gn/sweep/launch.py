@@ -16,7 +16,8 @@ from typing import Any
 
 import yaml
 
-from marl_gn.runs.run_dir import LOG_FILE, setup_logging
+from marl_gn.interrupts import deferred_interrupts, interrupt_on_signals
+from marl_gn.runs.run_dir import LOG_FILE, remove_unstarted_run, setup_logging
 from marl_gn.sweep.job import EXIT_INTERRUPTED, run_job
 from marl_gn.sweep.plan import JOB_FILE, PARALLELISM, SWEEP_FILE, SweepPlan
 
@@ -85,6 +86,10 @@ def sweep_job(cfg: Any) -> str:
     exception is caught and recorded in the run folder's ``job.yaml`` (and the traceback in its
     ``log.txt``), so one failed run never stops the others.
 
+    SIGINT and SIGTERM interrupt the job as they do ``marl-gn train`` (in a launcher's worker
+    too): a job with no result yet leaves no folder (the summary counts it missing), a later one
+    its run folder with ``status: interrupted``, which ``marl-gn train --resume`` continues.
+
     Returns:
         str: ``"done"`` or ``"failed"``.
 
@@ -94,39 +99,50 @@ def sweep_job(cfg: Any) -> str:
     from hydra.core.hydra_config import HydraConfig
 
     hc = HydraConfig.get()
-    run_dir = Path(hc.runtime.output_dir)
-    plan_data = yaml.safe_load((Path(hc.sweep.dir) / SWEEP_FILE).read_text())
+    run_dir, sweep_dir = Path(hc.runtime.output_dir), Path(hc.sweep.dir)
+    plan_data = yaml.safe_load((sweep_dir / SWEEP_FILE).read_text())
     plan = SweepPlan.from_dict(plan_data)
     seed = int(cfg.seed)
     point = [o for o in hc.overrides.task if o.partition("=")[0] != "seed"]
     tag = f"[{hc.job.num + 1}/{plan.num_jobs}] {' '.join([*point, f'seed={seed}'])}"
     show = plan_data.get("progress", True)
-    setup_logging(run_dir / LOG_FILE)
     job = {"status": "running", "command": plan.command, "point": point, "seed": seed}
-    _write_job(run_dir, job)
-    if show:
-        print(f"sweep {tag}: {run_dir}", flush=True)
-    start = time.perf_counter()
-    try:
-        if run_job(plan, [*point, f"seed={seed}"], run_dir) == EXIT_INTERRUPTED:
-            raise KeyboardInterrupt
-    except KeyboardInterrupt:
-        _write_job(run_dir, {**job, "status": "interrupted"})
-        raise
-    except Exception as err:
-        message = f"{type(err).__name__}: {err}".strip().splitlines()[0]
-        log.error("sweep job failed: %s (traceback in %s)", message, run_dir / LOG_FILE)
-        with (run_dir / LOG_FILE).open("a") as f:  # the traceback in the run's log only
-            f.write(traceback.format_exc())
-        _write_job(run_dir, {**job, "status": "failed", "error": message})
+    with interrupt_on_signals():
+        try:
+            setup_logging(run_dir / LOG_FILE)
+            _write_job(run_dir, job)
+            if show:
+                print(f"sweep {tag}: {run_dir}", flush=True)
+            start = time.perf_counter()
+            if run_job(plan, [*point, f"seed={seed}"], run_dir) == EXIT_INTERRUPTED:
+                raise KeyboardInterrupt
+        except KeyboardInterrupt:
+            with deferred_interrupts():
+                if not remove_unstarted_run(run_dir, _made_by_hydra(run_dir, sweep_dir)):
+                    _write_job(run_dir, {**job, "status": "interrupted"})
+            raise
+        except Exception as err:
+            message = f"{type(err).__name__}: {err}".strip().splitlines()[0]
+            log.error("sweep job failed: %s (traceback in %s)", message, run_dir / LOG_FILE)
+            with (run_dir / LOG_FILE).open("a") as f:  # the traceback in the run's log only
+                f.write(traceback.format_exc())
+            _write_job(run_dir, {**job, "status": "failed", "error": message})
+            if show:
+                print(f"sweep {tag}: FAILED ({message})", flush=True)
+            return "failed"
+        seconds = round(time.perf_counter() - start, 1)
+        _write_job(run_dir, {**job, "status": "done", "seconds": seconds})
         if show:
-            print(f"sweep {tag}: FAILED ({message})", flush=True)
-        return "failed"
-    seconds = round(time.perf_counter() - start, 1)
-    _write_job(run_dir, {**job, "status": "done", "seconds": seconds})
-    if show:
-        print(f"sweep {tag}: done in {seconds} s", flush=True)
-    return "done"
+            print(f"sweep {tag}: done in {seconds} s", flush=True)
+        return "done"
+
+
+def _made_by_hydra(run_dir: Path, sweep_dir: Path) -> Path:
+    """The outermost folder of ``run_dir`` below the sweep folder (``<point>`` or the seed's)."""
+    try:
+        return sweep_dir / run_dir.relative_to(sweep_dir).parts[0]
+    except (ValueError, IndexError):
+        return run_dir
 
 
 def _write_job(run_dir: Path, job: dict[str, Any]) -> None:
