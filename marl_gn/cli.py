@@ -21,6 +21,8 @@ from marl_gn.interrupts import (
     EXIT_INTERRUPTED,
     Interrupt,
     deferred_interrupts,
+    exit_on_signals,
+    ignore_signals_at_teardown,
     interrupt_on_signals,
 )
 
@@ -52,7 +54,21 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point of the ``marl-gn`` console script; returns the exit code."""
+    """Entry point of the ``marl-gn`` console script; returns the exit code.
+
+    Without ``argv`` (the process's entry point: ``sys.argv``), a signal after the command has
+    ended exits at once with its code, or is ignored in the interpreter's last teardown
+    (:mod:`marl_gn.interrupts`: ``exit_on_signals``, ``ignore_signals_at_teardown``).
+    """
+    if argv is None:
+        ignore_signals_at_teardown()
+    code = _main(argv)
+    if argv is None:
+        exit_on_signals(code)
+    return code
+
+
+def _main(argv: Sequence[str] | None) -> int:
     try:
         with interrupt_on_signals() as interrupt:  # before any import of the commands
             try:

@@ -15,6 +15,10 @@ run folder being made, or removed) is kept whole the same way, and the interrupt
 end. Once the interrupt is raised, further signals are ignored, so that the clean-up runs to its
 end.
 
+After the command, :func:`exit_on_signals` and :func:`ignore_signals_at_teardown` keep a signal
+from turning the command's exit code into 130 or 143 while Python shuts down (seconds, with
+torch loaded).
+
 This module imports nothing of marl_gn, so that ``marl_gn.cli`` installs it before anything heavy.
 The training loop's own handler (:class:`marl_gn.runs.StopOnSignal`, a checkpoint before it
 stops) replaces it for the loop and puts it back after.
@@ -32,13 +36,14 @@ Example:
 
 from __future__ import annotations
 
+import atexit
 import os
 import signal
 import sys
 import threading
 import time
 from collections.abc import Iterator
-from contextlib import contextmanager
+from contextlib import contextmanager, suppress
 from types import FrameType
 
 EXIT_INTERRUPTED = 130
@@ -176,3 +181,36 @@ def deferred_interrupts() -> Iterator[None]:
         interrupt = _current
         if not _deferring and interrupt is not None and interrupt.pending:
             signal.raise_signal(interrupt.signum)  # handled at once, in this thread
+
+
+def exit_on_signals(code: int) -> None:
+    """After the command has ended: SIGINT and SIGTERM end the process at once with ``code``, its
+    exit code, instead of killing it with no message and another code while Python ends its
+    threads and runs its exit functions (seconds, with torch loaded). For the process's entry
+    point only (see :func:`ignore_signals_at_teardown` for what follows); nothing is left to
+    write but the standard streams, which are flushed."""
+
+    def end(signum: int, frame: FrameType | None) -> None:
+        for stream in (sys.stdout, sys.stderr):
+            with suppress(OSError, ValueError):  # closed, or a pipe whose reader is gone
+                stream.flush()
+        os._exit(code)
+
+    if threading.current_thread() is threading.main_thread():
+        for sig in SIGNALS:
+            signal.signal(sig, end)
+
+
+def ignore_signals_at_teardown() -> None:
+    """Ignore SIGINT and SIGTERM once the exit functions have run, in the interpreter's last
+    teardown, where no Python handler runs any more (Python puts back the default handlers, which
+    would end a process that has done its work with exit code 130 or 143 and no message; it
+    keeps ignored ones). Call it at the start of the process's entry point: exit functions run
+    last first, so this one runs after those registered later (torch's, W&B's)."""
+
+    def ignore() -> None:
+        if threading.current_thread() is threading.main_thread():
+            for sig in SIGNALS:
+                signal.signal(sig, signal.SIG_IGN)
+
+    atexit.register(ignore)

@@ -9,9 +9,10 @@ than its marker (a race) is judged by the same promise, for the moment it hit.
 
 The commands of the first moments run at once (a module fixture), so that their imports overlap:
 every command at start-up, train just spawned, train and predict once their folder is made, a
-sweep job in its loop. The later moments run in this process, where the imports are paid: the
-job's run resumed and stopped at its last checkpoint or in its final evaluation, then resumed to
-its end, and a sweep job stopped before its first result.
+sweep job in its loop, and these three again after their line, as Python tears them down (the
+exit code stays). The later moments run in this process, where the imports are paid: the job's
+run resumed and stopped at its last checkpoint or in its final evaluation, then resumed to its
+end, and a sweep job stopped before its first result.
 """
 
 from __future__ import annotations
@@ -80,17 +81,19 @@ class Outcome:
 
 class Command:
     """A ``marl-gn`` process whose output is read as it comes, sent ``sig`` once ``when(self)``
-    holds (``when=None``: right after it is spawned)."""
+    holds (``when=None``: right after it is spawned), then ``then`` (a signal) once it said its
+    last ``marl-gn:`` line, while Python tears it down."""
 
-    def __init__(self, *args: str, sig: int, when=None) -> None:
+    def __init__(self, *args: str, sig: int, when=None, then: int | None = None) -> None:
         self.args = args
         self.proc = subprocess.Popen(
             [*COMMAND, *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=ROOT
         )
         self.out: dict[str, list[str]] = {"stdout": [], "stderr": []}
-        self.sent = False
+        self.sent: list[int] = []
+        steps = [(sig, when)] + ([(then, lambda c: c.said("marl-gn: "))] if then else [])
         self._threads = [threading.Thread(target=self._read, args=(n,)) for n in self.out]
-        self._threads.append(threading.Thread(target=self._signal_when, args=(sig, when)))
+        self._threads.append(threading.Thread(target=self._signal, args=(steps,)))
         for thread in self._threads:
             thread.daemon = True
             thread.start()
@@ -99,19 +102,21 @@ class Command:
         for line in getattr(self.proc, name):
             self.out[name].append(line)
 
-    def _signal_when(self, sig: int, when) -> None:
+    def _signal(self, steps) -> None:
         deadline = time.monotonic() + TIMEOUT
-        while self.proc.poll() is None and time.monotonic() < deadline:
-            if when is None or holds(when, self):
-                self.proc.send_signal(sig)
-                self.sent = True
-                return
-            time.sleep(0.02)
+        for sig, when in steps:
+            while self.proc.poll() is None and time.monotonic() < deadline:
+                if when is None or holds(when, self):
+                    self.proc.send_signal(sig)
+                    self.sent.append(sig)
+                    break
+                time.sleep(0.02)
 
     def said(self, text: str, stream: str = "stderr") -> bool:
         return any(text in line for line in list(self.out[stream]))
 
     def finish(self) -> Outcome:
+        """Wait for the end; fail when it ended before its (first) moment."""
         self.proc.wait(timeout=TIMEOUT)
         for thread in self._threads:
             thread.join(timeout=10)
@@ -173,13 +178,14 @@ def stop(commands) -> None:
 @pytest.fixture(scope="module")
 def first(tmp_path_factory):
     """Step 1, all at once: each command at start-up, train just spawned, train and predict
-    once their folder is made, a sweep job once it wrote its first checkpoint."""
+    once their folder is made, a sweep job once it wrote its first checkpoint; the last three
+    get a second signal after their line, while Python tears torch down (seconds)."""
     tmp = tmp_path_factory.mktemp("first")
     made = lambda c: c.said("run folder:")  # noqa: E731
     commands = {
         "spawned": Command("train", "quickstart", f"run.dir={tmp / 'spawned'}", sig=TERM),
         "made": Command(
-            "train", "quickstart", *LONG, f"run.dir={tmp / 'made'}", sig=TERM, when=made
+            "train", "quickstart", *LONG, f"run.dir={tmp / 'made'}", sig=TERM, when=made, then=INT
         ),
         "predict made": Command(
             "predict",
@@ -188,6 +194,7 @@ def first(tmp_path_factory):
             f"run.dir={tmp / 'predict'}",
             sig=TERM,
             when=made,
+            then=TERM,
         ),
         "sweep job": Command(
             "sweep",
@@ -197,6 +204,7 @@ def first(tmp_path_factory):
             str(tmp / "sweep"),
             sig=TERM,
             when=lambda c: any((tmp / "sweep").rglob(CHECKPOINT_FILE)),
+            then=INT,
         ),
     }
     for (name, sig), template in STARTING.items():
@@ -229,6 +237,7 @@ def test_sigterm_once_the_folder_is_made_removes_it(first):
     tmp, commands = first
     line = interrupted(commands["made"].finish())
     assert gone_or_resumable(line, tmp / "made") == "gone"  # the loop is seconds of imports away
+    assert commands["made"].sent in ([TERM, INT], [TERM])  # (unless it was gone by then)
 
 
 def test_predict_interrupted_leaves_no_folder_or_its_metrics(first):
