@@ -12,6 +12,8 @@ import argparse
 import logging
 import sys
 import warnings
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import replace
 from pathlib import Path
 
@@ -23,6 +25,8 @@ HELP = "train a control recipe (DDPG, MADDPG, GN-MADDPG); --resume RUN_DIR conti
 
 EXIT_FAILED = 1
 EXIT_INTERRUPTED = 130
+RESUME = "continue with: marl-gn train --resume"
+CHECKPOINT = "checkpoint.pt"  # marl_gn.control.CHECKPOINT_FILE, read without the control layer
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -51,16 +55,30 @@ def run(args: argparse.Namespace) -> int:
                 raise RecipeError("give a RECIPE, or --resume RUN_DIR", source="marl-gn train")
             cfg = load_recipe(args.recipe, args.overrides, command="train")  # before the folder
             _check_training(cfg)
-            with new_run(cfg) as run_dir:
+            with new_run(cfg) as run_dir, _how_to_resume(cfg, run_dir):
                 _remove_stale_temporaries(run_dir)
                 return _train(cfg, run_dir, args)
         cfg, run_dir, changes = _resumed_recipe(args)
-        with run_in(run_dir):  # one process per run folder (released however this one ends)
+        # one process per run folder (released however this one ends)
+        with run_in(run_dir), _how_to_resume(cfg, run_dir):
             _remove_stale_temporaries(run_dir)
             create_run_dir_or_error(cfg, resume=True)
             if changes:
                 _record_changes(cfg, run_dir, changes)
             return _train(cfg, run_dir, args)
+
+
+@contextmanager
+def _how_to_resume(cfg, run_dir: Path) -> Iterator[None]:
+    """An interrupt outside the loop's checkpoint-and-stop (start-up, final evaluation, a
+    prediction stage) says how to continue, when the folder holds something to resume."""
+    try:
+        yield
+    except KeyboardInterrupt as err:
+        staged = bool(cfg.control.embedding.pretrain.recipe)  # resumes by its stages
+        if str(err) or not (staged or (run_dir / CHECKPOINT).is_file()):
+            raise
+        raise KeyboardInterrupt(f"{RESUME} {run_dir}") from None
 
 
 def _remove_stale_temporaries(run_dir: Path) -> None:
@@ -78,18 +96,19 @@ def _resumed_recipe(args: argparse.Namespace):
     run_dir = Path(args.resume)
     extra = [args.recipe] if args.recipe else []
     if not (run_dir / RECIPE_FILE).is_file():
-        raise RecipeError(f"no checkpoint to resume in {run_dir} (no run there)", source="--resume")
+        raise RecipeError(
+            f"no checkpoint to resume in {run_dir} (no run there: no {RECIPE_FILE}); give the "
+            "folder of a run that `marl-gn train` wrote",
+            source="--resume",
+        )
     saved = load_recipe(run_dir / RECIPE_FILE, command="train")
     cfg = load_recipe(run_dir / RECIPE_FILE, [*extra, *args.overrides], command="train")
     changes = check_resume(saved, cfg)  # refuses what the checkpoint cannot honour
     staged = bool(cfg.control.embedding.pretrain.recipe)  # may stop before a checkpoint
-    checkpoint = run_dir / CHECKPOINT_FILE
-    if not staged and not checkpoint.is_file():
-        raise RecipeError(f"no checkpoint to resume in {run_dir}", source="--resume")
-    if checkpoint.is_file():
-        _check_frames(cfg, run_dir, _frames_done(checkpoint))
+    if not staged and not (run_dir / CHECKPOINT_FILE).is_file():
+        _no_checkpoint_to_resume(cfg, run_dir)
     cfg = replace(cfg, run=replace(cfg.run, dir=str(run_dir)))
-    _check_training(cfg, run_dir, resume=True)  # the stages not run yet, with their overrides
+    _check_training(cfg, run_dir, resume=True)  # frames left, stages not run yet
     return cfg, run_dir, changes
 
 
@@ -101,42 +120,32 @@ def _check_training(cfg, run_dir: Path | None = None, *, resume: bool = False) -
     check_training(cfg, run_dir, resume=resume)
 
 
-def _frames_done(checkpoint: Path) -> int:
-    from marl_gn.control import load_checkpoint
+def _no_checkpoint_to_resume(cfg, run_dir: Path) -> None:
+    """Refuse a run folder without a checkpoint: in use by a run that has not written its first
+    one yet (the lock's message names the process), or left by a run stopped before it."""
+    from marl_gn.runs.lock import RunLock
+    from marl_gn.runs.run_dir import RECIPE_FILE
 
-    return int(load_checkpoint(checkpoint, mmap=True)["counters"]["frames"])  # not the buffer
-
-
-def _check_frames(cfg, run_dir: Path, done: int) -> None:
-    """Refuse a resume with nothing to train: the run is finished, or ``control.total_frames``
-    lies below the frames it trained (the checkpoint cannot be untrained)."""
-    total, batch = cfg.control.total_frames, cfg.control.frames_per_batch
-    if total < done:
-        raise RecipeError(
-            f"{total} is below the {done} frames {run_dir} has trained; give at least "
-            f"{done + batch} to train it longer, or evaluate it as it is (marl-gn evaluate "
-            f"{run_dir})",
-            source="--resume",
-            key="control.total_frames",
-        )
-    if total == done:
-        raise RecipeError(
-            f"{run_dir} is finished ({done} of control.total_frames {total} frames); to train "
-            f"it longer: marl-gn train --resume {run_dir} control.total_frames={done + batch} "
-            "(or more)",
-            source="--resume",
-        )
+    with RunLock(run_dir):  # RunInUseError: another process trains into it
+        pass
+    raise RecipeError(
+        f"no checkpoint to resume in {run_dir}: the run stopped before its first checkpoint "
+        f"(control.checkpoint.every_frames: {cfg.control.checkpoint.every_frames}), so there is "
+        f"nothing to continue; start it again with `marl-gn train {run_dir / RECIPE_FILE} "
+        "run.dir=<a new folder>`",
+        source="--resume",
+    )
 
 
 def _record_changes(cfg, run_dir: Path, changes) -> None:
     """Write the resumed run's recipe, with a comment line per change and the frame it took."""
     from marl_gn.config import save_recipe
-    from marl_gn.control import CHECKPOINT_FILE
+    from marl_gn.control import CHECKPOINT_FILE, load_checkpoint
     from marl_gn.runs.run_dir import RECIPE_FILE
 
     frame = 0
-    if (run_dir / CHECKPOINT_FILE).is_file():
-        frame = _frames_done(run_dir / CHECKPOINT_FILE)
+    if (run_dir / CHECKPOINT_FILE).is_file():  # mmap: the counters without reading the buffer
+        frame = int(load_checkpoint(run_dir / CHECKPOINT_FILE, mmap=True)["counters"]["frames"])
     path = run_dir / RECIPE_FILE
     notes = [line for line in path.read_text().splitlines() if line.startswith("#")]  # kept
     notes += [f"# resumed at frame {frame}: {k}: {a!r} -> {b!r}" for k, a, b in changes]
@@ -147,11 +156,12 @@ def _record_changes(cfg, run_dir: Path, changes) -> None:
 def _train(cfg, run_dir: Path, args: argparse.Namespace) -> int:
     from marl_gn.analysis.plots import plot_learning_curve
     from marl_gn.control import CHECKPOINT_FILE, NonFiniteLossError
+    from marl_gn.envs import NonFiniteActionError
     from marl_gn.pipeline import train_recipe
 
     try:
         result = train_recipe(cfg, run_dir, resume=bool(args.resume), progress=not args.no_progress)
-    except NonFiniteLossError as err:
+    except (NonFiniteLossError, NonFiniteActionError) as err:  # nothing non-finite is stored
         checkpoint = run_dir / CHECKPOINT_FILE
         where = (
             f"the last good checkpoint is {checkpoint}"
@@ -166,6 +176,6 @@ def _train(cfg, run_dir: Path, args: argparse.Namespace) -> int:
         print(f"plot:    {plot}")
     print(f"checkpoint: {run_dir / CHECKPOINT_FILE}")
     if result.interrupted:
-        print(f"interrupted; continue with: marl-gn train --resume {run_dir}", file=sys.stderr)
+        print(f"marl-gn: interrupted; {RESUME} {run_dir}", file=sys.stderr)
         return EXIT_INTERRUPTED
     return 0

@@ -30,11 +30,11 @@ import yaml
 from marl_gn import control  # control.train is looked up at each call (tests replace it)
 from marl_gn.config import LoggerConfig, RecipeConfig, RecipeError, load_recipe, merge_overrides
 from marl_gn.config.control import PretrainConfig
-from marl_gn.control.checkpoint import CHECKPOINT_FILE
+from marl_gn.control.checkpoint import CHECKPOINT_FILE, load_checkpoint
 from marl_gn.control.embedding import TARGET_INPUTS, LoadedModel, check_loaded_model
 from marl_gn.control.trainer import TrainResult
 from marl_gn.prediction.train import PREDICTOR_FILE, train_predictor
-from marl_gn.runs.metrics import MetricLogger
+from marl_gn.runs.metrics import FINAL_EVALUATION, MetricLogger, read_metrics
 from marl_gn.runs.run_dir import (
     LOG_FILE,
     METRICS_FILE,
@@ -184,7 +184,8 @@ def check_training(
     loads against the recipe (:func:`~marl_gn.control.embedding.check_loaded_model`): the
     prediction stage's model, or the predictor in ``control.embedding.checkpoint``, read from
     the file. On ``resume`` only a prediction stage still to run is checked (the run started
-    with the rest, and a resumed run cannot change the embedding).
+    with the rest, and a resumed run cannot change the embedding), and the run must have
+    something left to do (:func:`_check_frames_left`: frames, or its final evaluation).
 
     Args:
         cfg (RecipeConfig): The training recipe.
@@ -199,6 +200,8 @@ def check_training(
         RecipeError, MissingFileError, FileFormatError: What cannot be honoured or read.
     """
     run_dir = Path(run_dir if run_dir is not None else cfg.run.dir or cfg.run.root)
+    if resume:
+        _check_frames_left(cfg, run_dir)
     stages = stage_recipes(cfg, run_dir)
     e = cfg.control.embedding
     if cfg.control.algorithm != "gn_maddpg" or e.mode == "joint":
@@ -210,6 +213,43 @@ def check_training(
     if e.checkpoint and not resume:
         return check_loaded_model(cfg, LoadedModel.of_checkpoint(e.checkpoint, e.mode))
     return []
+
+
+def _check_frames_left(cfg: RecipeConfig, run_dir: Path) -> None:
+    """Refuse a resume with nothing to do: a ``control.total_frames`` below the frames of the
+    run's checkpoint (it cannot be untrained), or as many with the final evaluation done (or
+    none asked: ``control.eval.final_episodes`` 0). A run stopped at its last batch or in its
+    final evaluation resumes to run it."""
+    checkpoint = run_dir / CHECKPOINT_FILE
+    if not checkpoint.is_file():
+        return
+    done = int(load_checkpoint(checkpoint, mmap=True)["counters"]["frames"])  # not the buffer
+    total, batch = cfg.control.total_frames, cfg.control.frames_per_batch
+    if total < done:
+        raise RecipeError(
+            f"{total} is below the {done} frames {run_dir} has trained; give at least "
+            f"{done + batch} to train it longer, or evaluate it as it is (marl-gn evaluate "
+            f"{run_dir})",
+            source="--resume",
+            key="control.total_frames",
+        )
+    if total == done and _final_evaluation_done(cfg, run_dir, done):
+        raise RecipeError(
+            f"{run_dir} is finished ({done} of control.total_frames {total} frames, its final "
+            f"evaluation done); to train it longer: marl-gn train --resume {run_dir} "
+            f"control.total_frames={done + batch} (or more)",
+            source="--resume",
+        )
+
+
+def _final_evaluation_done(cfg: RecipeConfig, run_dir: Path, frames: int) -> bool:
+    if cfg.control.eval.final_episodes == 0:
+        return True
+    logged = read_metrics(run_dir) if (run_dir / METRICS_FILE).is_file() else {}
+    final = (
+        s for name, series in logged.items() if name.startswith(FINAL_EVALUATION) for s in series
+    )
+    return any(step == frames for step, _ in final)
 
 
 def is_done(stage_dir: str | Path) -> bool:

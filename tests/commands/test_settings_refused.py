@@ -172,7 +172,7 @@ def test_a_resume_with_nothing_to_train_says_so_and_writes_nothing(recipe_run, c
     _, result, run_dir = recipe_run("maddpg_spread")
     before, _ = _files(run_dir), capsys.readouterr()
     code = main(["train", "--resume", str(run_dir), "--no-progress"])
-    done = f"{run_dir} is finished ({result.frames} of control.total_frames {result.frames} frames)"
+    done = f"{run_dir} is finished ({result.frames} of control.total_frames {result.frames} frames"
     one_line_error(code, capsys.readouterr().err, done, "control.total_frames=250")
     code = main(["train", "--resume", str(run_dir), "control.total_frames=100"])
     below = f"--resume: control.total_frames: 100 is below the {result.frames} frames {run_dir}"

@@ -8,7 +8,7 @@ import pytest
 import torch
 import yaml
 
-from commandline import COMMAND, TINY
+from commandline import COMMAND, TINY, overridden
 from marl_gn.config import load_recipe
 from marl_gn.graph.checkpoint import load_predictor
 from marl_gn.pipeline import EXPERT_DIR, PRETRAIN_DIR, STAGE_FILE, stage_recipes
@@ -205,3 +205,30 @@ def test_a_gn_maddpg_expert_is_a_stage_like_any_other_and_the_loaded_inputs_are_
         "control.embedding.inputs: node_state (the prediction stage (predict_action_gn) is an "
         "action predictor)"
     ]
+
+
+def test_a_resume_with_nothing_left_to_do_is_refused_and_one_with_its_final_evaluation_left_runs_it(
+    tmp_path,
+):
+    """Below the frames trained, or at them with the final evaluation done (or none asked), a
+    resume is refused before anything is written; at them with the final evaluation still to
+    run (a run stopped at its last batch, or one given final_episodes now) it runs just that."""
+    from marl_gn.config import RecipeError
+    from marl_gn.pipeline import check_training, train_recipe
+
+    def tiny(*overrides):
+        return load_recipe(
+            "maddpg_spread", overridden(TINY, ["control.total_frames=100", *overrides])
+        )
+
+    train_recipe(tiny(), tmp_path)  # no final evaluation: final_episodes 0
+    before = {p.name: p.stat().st_mtime_ns for p in tmp_path.iterdir()}
+    with pytest.raises(RecipeError, match=r"is below the 100 frames .* give at least 150"):
+        train_recipe(tiny("control.total_frames=50"), tmp_path, resume=True)
+    with pytest.raises(RecipeError, match=r"is finished \(100 of control.total_frames 100 frames"):
+        check_training(tiny(), tmp_path, resume=True)
+    assert {p.name: p.stat().st_mtime_ns for p in tmp_path.iterdir()} == before
+    result = train_recipe(tiny("control.eval.final_episodes=2"), tmp_path, resume=True)
+    assert result.frames == 100 and result.final_episodes == 2 and "final/return" in result.final
+    with pytest.raises(RecipeError, match="its final evaluation done"):
+        check_training(tiny("control.eval.final_episodes=2"), tmp_path, resume=True)
