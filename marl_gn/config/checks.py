@@ -28,6 +28,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 from marl_gn.config.errors import RecipeError
+from marl_gn.config.model import model_problems
 from marl_gn.config.predict import PredictConfig
 from marl_gn.config.schema import RecipeConfig
 
@@ -214,7 +215,7 @@ def check_control(cfg: RecipeConfig) -> None:
                 "gradient than the eager one (docs/control.md); use it with ddpg or maddpg",
             )
         )
-    problems += _training_technique_problems(cfg)
+    problems += _training_technique_problems(cfg) + model_problems(cfg)
     if problems:
         key, message = problems[0]
         raise RecipeError(message, source="recipe", key=key)

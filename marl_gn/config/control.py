@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 from marl_gn.config.fields import setting
+from marl_gn.config.model import ModelConfig
 
 
 @dataclass
@@ -339,6 +340,8 @@ class ControlConfig:
     """Gradient norm clip of actor and critic, separately."""
     td3: TD3Config = field(default_factory=TD3Config)
     """TD3 / MATD3: twin critics, target policy smoothing, delayed policy updates (all off)."""
+    model: ModelConfig = field(default_factory=ModelConfig)
+    """A dynamics model and value expansion of the critics' target (off)."""
     compile: bool = False
     """``torch.compile`` every group's loss (TorchRL's ``DDPGLoss``: actor, critic, GN embedding,
     TD target; inductor, default mode), the same losses as eager to float tolerance. ``ddpg``

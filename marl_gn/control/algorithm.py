@@ -30,9 +30,11 @@ from torchrl.objectives import DDPGLoss, SoftUpdate, ValueEstimators
 from marl_gn import keys
 from marl_gn.config import RecipeConfig
 from marl_gn.control.embedding import build_embedding
+from marl_gn.control.expansion import ValueExpansion, build_dynamics
 from marl_gn.control.losses import OwnActionDDPGLoss
 from marl_gn.control.td3 import OwnActionTD3Loss, TargetSmoothing, TD3DDPGLoss, td3_parts
 from marl_gn.modules import (
+    DynamicsModel,
     EntityEncoder,
     GNEmbedding,
     LocalObservation,
@@ -79,6 +81,8 @@ class MultiAgentDDPG(nn.Module):
         explorations (dict[str, nn.Module]): Per group, the exploration noise.
         embedding (GNEmbedding | None): The GN embedding of ``gn_maddpg``.
         tau (float): Soft-update rate of the targets.
+        dynamics (DynamicsModel | None): The learnt dynamics model of ``control.model``.
+        expansion (ValueExpansion | None): The critics' imagined targets (``control.model``).
         policy_delay (int, default 1): TD3's delayed policy updates: the actors and the targets
             move on every ``policy_delay``-th update. Above 1 the updates are counted in the
             buffer ``update_count`` (in the ``state_dict``, so a resumed run keeps the phase).
@@ -97,6 +101,8 @@ class MultiAgentDDPG(nn.Module):
         embedding: GNEmbedding | None,
         tau: float,
         policy_delay: int = 1,
+        dynamics: DynamicsModel | None = None,
+        expansion: ValueExpansion | None = None,
     ) -> None:
         super().__init__()
         if policy_delay < 1:
@@ -109,6 +115,7 @@ class MultiAgentDDPG(nn.Module):
         self.losses = nn.ModuleDict(losses)
         self.explorations = nn.ModuleDict(explorations)
         self.embedding = embedding
+        self.dynamics, self.expansion = dynamics, expansion
         self.updaters = {g: FlatSoftUpdate(loss, tau=tau) for g, loss in losses.items()}
         self._compiled: dict[str, Callable] | None = None
         # E_t from node states comes before the actors; from node states and the executed
@@ -318,8 +325,9 @@ def build_algorithm(recipe: RecipeConfig, env) -> MultiAgentDDPG:
             sigma_end=x.sigma_end,
             annealing_frames=max(1, x.annealing_frames // cfg.frames_per_batch),
         )
+    dynamics, expansion = build_dynamics(recipe, groups, max(a for _, _, a in dims.values()))
     algo = MultiAgentDDPG(
-        groups, actors, losses, noise, embedding, cfg.tau, policy_delay=cfg.td3.policy_delay
+        groups, actors, losses, noise, embedding, cfg.tau, cfg.td3.policy_delay, dynamics, expansion
     )
     if cfg.compile:
         algo.compile_losses()

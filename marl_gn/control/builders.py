@@ -10,7 +10,7 @@ import os
 
 import torch
 from torchrl.data import LazyTensorStorage, PrioritizedSampler, TensorDictReplayBuffer
-from torchrl.envs import Compose, InitTracker, TransformedEnv
+from torchrl.envs import Compose, InitTracker, StepCounter, TransformedEnv
 
 from marl_gn import keys
 from marl_gn.config import RecipeConfig, RecipeError
@@ -40,6 +40,9 @@ def build_env(
         hidden_size (int | None): Add a zero GN hidden graph at every reset (``gn_maddpg``).
         init_tracker (bool, default False): Add ``is_init`` (Ornstein-Uhlenbeck noise).
 
+    With ``control.model.horizon > 0`` TorchRL's ``StepCounter`` adds ``"step_count"`` (steps
+    since the reset), from which value expansion knows how many steps an episode has left.
+
     Returns:
         TransformedEnv: The environment.
 
@@ -62,6 +65,8 @@ def build_env(
     except ValueError as err:  # a size or task argument the simulator refuses
         raise RecipeError(str(err), source="env") from None
     transforms = []
+    if cfg.control.model.horizon > 0:  # value expansion stops at the episode's end
+        transforms.append(StepCounter(update_done=False))
     if init_tracker:
         transforms.append(InitTracker())
     if hidden_size is not None:
@@ -192,7 +197,8 @@ def build_replay_buffer(cfg: RecipeConfig) -> TensorDictReplayBuffer:
 
 
 def build_optimizers(cfg: RecipeConfig, algo: MultiAgentDDPG) -> dict[str, torch.optim.Adam]:
-    """Separate Adam optimizers: ``actor`` (one parameter group per group) and ``critic``.
+    """Separate Adam optimizers: ``actor`` (one parameter group per group) and ``critic``, and
+    ``model`` for a trained dynamics model (``control.model``, at ``control.model.lr``).
 
     The critic optimizer also holds the GN embedding's trainable parameters (``joint`` and
     ``finetune`` modes), as its own parameter group, at ``control.embedding.lr`` when set.
@@ -207,7 +213,11 @@ def build_optimizers(cfg: RecipeConfig, algo: MultiAgentDDPG) -> dict[str, torch
         if c.embedding.lr is not None:
             group["lr"] = c.embedding.lr
         critic.append(group)
-    return {
+    out = {
         "actor": torch.optim.Adam(actor, lr=c.actor_lr, eps=c.adam_eps, foreach=True),
         "critic": torch.optim.Adam(critic, lr=c.critic_lr, eps=c.adam_eps, foreach=True),
     }
+    if algo.dynamics is not None and c.model.train:
+        params = list(algo.dynamics.parameters())
+        out["model"] = torch.optim.Adam(params, lr=c.model.lr, eps=c.adam_eps, foreach=True)
+    return out

@@ -57,7 +57,9 @@ def grad_norm_metrics(
     out = {}
     for name, values in norms.items():
         for i, norm in enumerate(values):
-            if i < len(algo.groups):
+            if name == "model":  # the dynamics model of control.model
+                out["train/model/grad_norm"] = norm
+            elif i < len(algo.groups):
                 out[f"train/{list(algo.groups)[i]}/{name}_grad_norm"] = norm
             else:
                 out[f"train/{EMBEDDING_GROUP}/grad_norm"] = norm

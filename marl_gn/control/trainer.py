@@ -14,12 +14,11 @@
    ``final/...``; not after an interrupt; a signal during it raises ``KeyboardInterrupt``, and a
    resume runs it), the W&B summary, the collector shut down.
 
-Evaluation runs after every ``control.eval.every_frames`` frames and at the end; with
-``control.eval.video`` each evaluation also writes ``run_dir/videos/eval_<frames>.gif``
-(:class:`~marl_gn.control.recording.EpisodeRecorder`), logged as ``eval/video``. The W&B run is
-grouped by recipe, has the algorithm as job type and ends with a summary: the last evaluation,
-the final one, ``train/frames``, ``train/updates`` and ``time/elapsed_s``. The logged update
-and every evaluation add the diagnostics of :mod:`marl_gn.control.diagnostics`.
+Evaluation runs after every ``control.eval.every_frames`` frames and at the end (and with
+``control.eval.video`` writes ``run_dir/videos/eval_<frames>.gif``, logged as ``eval/video``).
+The W&B run is grouped by recipe, has the algorithm as job type and ends with a summary. The
+logged update and every evaluation add the diagnostics of :mod:`marl_gn.control.diagnostics`
+(and of a dynamics model, :func:`~marl_gn.control.expansion.model_errors`).
 
 Determinism: each collection batch starts new episodes from seeds given by the batch index
 (PettingZoo and torch backends), and checkpoints are written between batches with every random
@@ -54,12 +53,13 @@ from marl_gn.control.checkpoint import (
 )
 from marl_gn.control.diagnostics import critic_values, exploration_scales
 from marl_gn.control.evaluation import Evaluator
+from marl_gn.control.expansion import model_errors
 from marl_gn.control.progress import progress_bar, show_batch
 from marl_gn.control.recording import EpisodeRecorder
 from marl_gn.control.result import TrainResult
 from marl_gn.control.returns import NStepReturns, build_returns
 from marl_gn.control.schedules import build_schedulers, rebase
-from marl_gn.control.update import NonFiniteLossError, update_step
+from marl_gn.control.update import NonFiniteLossError, update_step, warm_up_dynamics
 from marl_gn.modules.embedding import gn_hidden_primer
 from marl_gn.runs.metrics import FINAL_EVALUATION, MetricLogger, run_tags
 from marl_gn.runs.run_dir import VIDEO_DIR
@@ -79,15 +79,14 @@ class Training:
     Attributes:
         cfg (RecipeConfig): The recipe.
         run_dir (Path): The run folder.
-        env (TransformedEnv): The training environments (with the GN hidden-graph primer).
+        env (TransformedEnv): The training environments (with their transforms).
         algo (MultiAgentDDPG): The learner.
         buffer (TensorDictReplayBuffer): The replay buffer.
         optimizers (dict[str, Optimizer]): ``actor`` and ``critic``.
         evaluator (Evaluator): The deterministic evaluation.
         recorder (EpisodeRecorder | None): Evaluation videos (``control.eval.video``).
         schedulers (dict[str, LambdaLR]): Learning-rate schedules (``control.lr_schedule``).
-        returns (NStepReturns | None): What the buffer stores of a batch (``control.n_step``,
-            ``control.reward_scale``); ``None``: the batch as collected.
+        returns (NStepReturns | None): What the buffer stores (``control.n_step``, ``None``).
         counters (dict): ``frames``, ``updates``, ``batches``, ``elapsed_s``.
         wandb_id (str | None): The W&B run a resumed run continues.
     """
@@ -246,12 +245,9 @@ def train(
 
 
 def _batch_seed(seed: int, batch_index: int, num_envs: int) -> int:
-    """Seed of environment 0 of a training batch (environment k gets it + k).
-
-    Every (run seed, batch, environment) has its own seed, all at or above
-    :data:`~marl_gn.config.checks.TRAINING_SEEDS`, where no evaluation seed is (``eval.seed +
-    eval.episodes`` is checked to stay below it): training never replays an evaluation start.
-    """
+    """Seed of environment 0 of a training batch (environment k gets it + k): every (run seed,
+    batch, environment) its own, all at or above :data:`~marl_gn.config.checks.TRAINING_SEEDS`,
+    where no evaluation seed is (checked): training never replays an evaluation start."""
     return TRAINING_SEEDS + seed * 2**32 + batch_index * num_envs
 
 
@@ -310,6 +306,8 @@ def _learn(run: Training, batch: TensorDictBase, started: float) -> dict[str, fl
     metrics: dict[str, float] = {}
     logged = _logged(run, batch)
     if frames >= c.warmup_frames and len(run.buffer) >= c.batch_size:
+        if run.counters["updates"] == 0:  # the dynamics model first (control.model)
+            warm_up_dynamics(run.cfg, algo, run.optimizers, run.buffer)
         for i in range(c.updates_per_batch):
             sample = run.buffer.sample()
             metrics, priority = update_step(
@@ -338,6 +336,7 @@ def _learn(run: Training, batch: TensorDictBase, started: float) -> dict[str, fl
             "time/fps": frames / max(elapsed, 1e-9),
             "time/update_s": time.perf_counter() - t0,
             **exploration_scales(algo),
+            **(model_errors(algo, run.buffer, c.model.horizon) if logged else {}),
         }
     )
     return metrics

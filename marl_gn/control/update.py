@@ -2,7 +2,10 @@
 
 :func:`update_step` is the update of the DDPG family (``loss_actor + loss_value`` of every group's
 TorchRL ``DDPGLoss``, separate Adam optimizers, gradient clipping, soft target update), with the
-optional actor regularization and auxiliary GN state-prediction loss. With TD3's delayed policy
+optional actor regularization and auxiliary GN state-prediction loss. With a dynamics model
+(``control.model``) the critics' targets come from its imagined steps
+(:mod:`marl_gn.control.expansion`) and its one-step loss is part of the update (its own Adam
+optimizer, ``model``, clipped as the others). With TD3's delayed policy
 updates (``control.td3.policy_delay`` d) an update that is not the d-th computes the critics'
 loss alone and steps the critic optimizer only: no actor loss, no actor step, no soft update.
 """
@@ -13,9 +16,9 @@ import torch
 from tensordict import TensorDictBase
 from torch.nn.utils import clip_grad_norm_
 
-from marl_gn import keys
 from marl_gn.control.algorithm import MultiAgentDDPG
 from marl_gn.control.diagnostics import update_diagnostics
+from marl_gn.control.expansion import model_batch
 from marl_gn.control.losses import ACTOR_PARAM_OUT
 
 PRIORITY_WEIGHT = "priority_weight"  # written by TorchRL's prioritized replay buffer
@@ -67,6 +70,9 @@ def update_step(
     Raises:
         NonFiniteLossError: A loss is NaN or Inf (nothing is updated).
     """
+    replayed = batch  # the real transitions: the auxiliary and model losses read s_{t+1}
+    if algo.expansion is not None:
+        batch = algo.expansion(algo, batch)  # the critics' targets from imagined steps
     if cross_group_targets:
         algo.write_next_target_actions(batch)
     weight = batch.get(PRIORITY_WEIGHT, None)  # importance weights of prioritized replay
@@ -91,14 +97,16 @@ def update_step(
             metrics["train/actor_reg"] = sum(params)
             total = total + actor_reg * metrics["train/actor_reg"]
     if aux_weight > 0 and algo.embedding is not None:
-        pred, _ = algo.embedding.step(batch)
-        now = torch.cat([batch.get((g, keys.NODE_STATE)) for g in algo.groups], dim=-2)
-        nxt = torch.cat([batch.get((keys.NEXT, g, keys.NODE_STATE)) for g in algo.groups], -2)
+        pred, _ = algo.embedding.step(replayed)
+        now, _, nxt = model_batch(algo, replayed)
         target, scale = nxt - now, algo.embedding.state_scale
         if scale is not None:  # in the units the predictor was trained in
             target = target / scale.to(target)
         metrics["train/loss_aux"] = (pred - target).square().mean()
         total = total + aux_weight * metrics["train/loss_aux"]
+    if "model" in optimizers:  # the dynamics model's one-step loss on the real transitions
+        metrics["train/model/loss"] = algo.dynamics.loss(*model_batch(algo, replayed))
+        total = total + metrics["train/model/loss"]
     bad = [k for k, v in metrics.items() if not torch.isfinite(v)]
     if bad:
         shown = ", ".join(f"{k}={metrics[k].item()}" for k in bad)
@@ -136,3 +144,19 @@ def _actor_param(algo: MultiAgentDDPG, group: str, out, batch: TensorDictBase) -
     them (:class:`~marl_gn.control.losses.OwnActionDDPGLoss`), else from a pass of their own."""
     param = out.get(ACTOR_PARAM_OUT, None)
     return algo.actor_param(group, batch) if param is None else param
+
+
+def warm_up_dynamics(cfg, algo: MultiAgentDDPG, optimizers: dict, buffer) -> None:
+    """``control.model.warmup_updates`` steps of the dynamics model alone on replayed batches
+    (before the first update of the critics), clipped at ``control.max_grad_norm``."""
+    if "model" not in optimizers:
+        return
+    opt = optimizers["model"]
+    for _ in range(cfg.control.model.warmup_updates):
+        loss = algo.dynamics.loss(*model_batch(algo, buffer.sample()))
+        if not torch.isfinite(loss):
+            raise NonFiniteLossError(f"non-finite loss: train/model/loss={loss.item()}")
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        clip_grad_norm_(algo.dynamics.parameters(), cfg.control.max_grad_norm, foreach=True)
+        opt.step()

@@ -30,7 +30,7 @@ from marl_gn.envs.render import draw_circles
 from marl_gn.envs.tasks import get_task
 from marl_gn.envs.torch_random import BatchRandom
 from marl_gn.envs.torch_scenarios import colours, observe, reward, spread_metrics, terminal
-from marl_gn.envs.torch_sim import MOVE_DIM, TorchWorld, world_spec
+from marl_gn.envs.torch_sim import TorchWorld, world_controls, world_spec
 
 _DTYPES = {"float64": torch.float64, "float32": torch.float32}
 
@@ -115,7 +115,6 @@ class TorchMPEEnv(MPEEnvBase):
             device=device,
         )
         self._steps = torch.zeros(num_envs, dtype=torch.long, device=self.world.device)
-        self._accel = {g: self.world.accel[sl] for g, sl in slices.items()}
 
     def _set_seed(self, seed: int | None) -> None:
         self._random.seed(seed)
@@ -125,28 +124,8 @@ class TorchMPEEnv(MPEEnvBase):
         self.world.reset(mask, self._random)
         self._steps = self._steps.masked_fill(mask, 0)
 
-    def _controls(self, actions: dict[str, Tensor]) -> tuple[Tensor, Tensor]:
-        """mpe2's ``_set_action`` for every agent: physical force ``u`` ``[B, A, 2]`` and
-        communication ``c`` ``[B, A, dim_c]``, from actions clipped to ``[0, 1]``."""
-        s, dev, dtype = self.world.spec, self.world.device, self.world.dtype
-        us, cs = [], []
-        for g, sl in self._slices.items():  # one pass per role
-            a = actions[g].to(dev, torch.float32).clamp(0.0, 1.0)
-            b, n = a.shape[:2]
-            if s.movable[sl.start]:
-                # the differences in float32, as mpe2 takes them from float32 actions
-                push = torch.stack([a[..., 2] - a[..., 1], a[..., 4] - a[..., 3]], -1)
-                us.append(push.to(dtype) * self._accel[g])
-                a = a[..., MOVE_DIM:]
-            else:
-                us.append(a.new_zeros(b, n, 2, dtype=dtype))
-            cs.append(
-                a.new_zeros(b, n, s.dim_c, dtype=dtype) if s.silent[sl.start] else a.to(dtype)
-            )
-        return torch.cat(us, 1), torch.cat(cs, 1)
-
     def _sim_step(self, actions: dict[str, Tensor]) -> tuple[Tensor, Tensor, Tensor]:
-        self.world.step(*self._controls(actions))
+        self.world.step(*world_controls(self.world, actions))
         self._steps = self._steps + 1
         trunc = self._steps >= self.max_steps
         return reward(self.world), ~trunc & terminal(self.world), trunc

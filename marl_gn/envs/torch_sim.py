@@ -238,3 +238,30 @@ class TorchWorld:
         self.vel = torch.where(self.movable, vel, self.vel)
         self.comm = c
         self._geometry = None
+
+
+def world_controls(world: TorchWorld, actions: dict[str, Tensor]) -> tuple[Tensor, Tensor]:
+    """mpe2's ``_set_action`` for every agent: the physical force ``u`` ``[B, A, 2]`` and the
+    communication ``c`` ``[B, A, dim_c]`` of :meth:`TorchWorld.step`, from each group's actions
+    ``[B, N_g, act]`` clipped to ``[0, 1]``.
+
+    Example:
+        >>> world = TorchWorld(world_spec("simple_spread", 1), num_envs=1)
+        >>> u, c = world_controls(world, {"agents": torch.tensor([[[0.0, 0.0, 1.0, 0.0, 0.0]]])})
+        >>> u.tolist()  # a push right, times the acceleration 5
+        [[[5.0, 0.0]]]
+    """
+    s, dev, dtype = world.spec, world.device, world.dtype
+    us, cs = [], []
+    for g, sl in s.group_slices().items():  # one pass per role
+        a = actions[g].to(dev, torch.float32).clamp(0.0, 1.0)
+        b, n = a.shape[:2]
+        if s.movable[sl.start]:
+            # the differences in float32, as mpe2 takes them from float32 actions
+            push = torch.stack([a[..., 2] - a[..., 1], a[..., 4] - a[..., 3]], -1)
+            us.append(push.to(dtype) * world.accel[sl])
+            a = a[..., MOVE_DIM:]
+        else:
+            us.append(a.new_zeros(b, n, 2, dtype=dtype))
+        cs.append(a.new_zeros(b, n, s.dim_c, dtype=dtype) if s.silent[sl.start] else a.to(dtype))
+    return torch.cat(us, 1), torch.cat(cs, 1)

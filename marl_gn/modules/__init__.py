@@ -17,6 +17,8 @@
 * :func:`make_critic`: per-agent Q networks with the three views ``ddpg``, ``maddpg``,
   ``gn_maddpg`` (:class:`CriticView`); :func:`make_critic_head`: one more Q head on the same
   input (TD3's twin critic).
+* :class:`DynamicsModel`: a next-state model on every agent's node state and action (a
+  :class:`Predictor`: GN module, Interaction Network or MLP), the world model of value expansion.
 
 See ``docs/control.md``.
 """
@@ -38,6 +40,7 @@ from marl_gn.modules.critic import (
     make_critic,
     make_critic_head,
 )
+from marl_gn.modules.dynamics import DynamicsModel, Predictor, model_kwargs
 from marl_gn.modules.embedding import GNEmbedding, detach_embedding, gn_hidden_primer
 from marl_gn.modules.embedding_norm import EMBEDDING_NORMS, EmbeddingNorm
 from marl_gn.modules.entity import (
@@ -60,12 +63,14 @@ __all__ = [
     "Concat",
     "ConcatNormalized",
     "CriticView",
+    "DynamicsModel",
     "EmbeddingNorm",
     "EntityEncoder",
     "EntitySetEncoder",
     "GNEmbedding",
     "LocalObservation",
     "MultiAgentStackedMLP",
+    "Predictor",
     "TanhBounds",
     "WithAgentId",
     "agent_bounds",
@@ -83,4 +88,5 @@ __all__ = [
     "make_critic",
     "make_critic_head",
     "make_exploration",
+    "model_kwargs",
 ]

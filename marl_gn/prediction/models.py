@@ -3,114 +3,26 @@
 :class:`Predictor` gives the three one interface, ``out, hidden = predictor(x, hidden)``: the
 recurrent GN module carries its hidden graph, the Interaction Network and the MLP return
 ``hidden=None``. Each is a :mod:`marl_gn.graph` model over dense ``[*B, N, F]`` node features.
+:class:`Predictor` and :func:`model_kwargs` live in :mod:`marl_gn.modules.dynamics`, below both
+learning layers (the control layer's value expansion trains the same models online); they are
+re-exported here.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from typing import Any
 
 import torch
-from torch import Tensor, nn
+from torch import Tensor
 
-from marl_gn import keys
-from marl_gn.graph import edge_features, fully_connected
-from marl_gn.graph.checkpoint import GRAPH_MODELS, build_model
+from marl_gn.modules.dynamics import (  # noqa: F401 (re-exported)
+    EDGE_FEATURES,
+    MODEL_NAMES,
+    PREDICTOR_MODELS,
+    Predictor,
+    model_kwargs,
+)
 from marl_gn.prediction.rollout import StepFn
-
-PREDICTOR_MODELS = GRAPH_MODELS
-"""The prediction models by name: the graph layer's models (one list, in ``marl_gn.graph``)."""
-MODEL_NAMES = tuple(PREDICTOR_MODELS)
-EDGE_FEATURES = 3  # relative position (2) and distance of sender to receiver
-
-
-def model_kwargs(
-    name: str,
-    *,
-    num_agents: int,
-    in_features: int,
-    out_features: int,
-    hidden_size: int = 8,
-    num_layers: int = 2,
-    message_passing_steps: int = 1,
-    aggregation: str = "sum",
-    edge_features: bool = False,
-) -> dict[str, Any]:
-    """Constructor arguments of model ``name`` for a prediction task (plain values, storable).
-
-    ``edge_features`` gives the graph models edge attributes ``(p_s - p_r, |p_s - p_r|)`` of size
-    3, computed by :class:`Predictor` from the positions ``x[..., 2:4]`` of its input.
-
-    Example:
-        >>> model_kwargs("mlp", num_agents=3, in_features=9, out_features=4)["num_nodes"]
-        3
-    """
-    if edge_features and name == "mlp":
-        raise ValueError("edge_features: the MLP baseline has no edges")
-    edges = {"edge_in_features": EDGE_FEATURES} if edge_features else {}
-    mlp = {"hidden_features": hidden_size, "num_layers": num_layers}
-    if name == "gn":
-        return {
-            "in_features": in_features,
-            "out_features": out_features,
-            "hidden_size": hidden_size,
-            "hidden_features": hidden_size,
-            "num_layers": num_layers,
-            "num_steps": message_passing_steps,
-            "aggr": aggregation,
-            **edges,
-        }
-    if name == "in":
-        return {"in_features": in_features, "out_features": out_features, **mlp, **edges}
-    if name == "mlp":
-        return {
-            "num_nodes": num_agents,
-            "in_features": in_features,
-            "out_features": out_features,
-            **mlp,
-        }
-    raise ValueError(f"unknown model {name!r} (allowed: {', '.join(MODEL_NAMES)})")
-
-
-class Predictor(nn.Module):
-    """A graph model behind the recurrent interface ``out, hidden = predictor(x, hidden)``.
-
-    Agents are fully connected. A model built with ``edge_in_features`` gets edge attributes
-    ``(p_s - p_r, |p_s - p_r|)`` from the positions ``x[..., 2:4]`` (``[vx, vy, x, y, ...]``).
-
-    Args:
-        name (str): ``gn``, ``in`` or ``mlp``.
-        kwargs (mapping): constructor arguments (:func:`model_kwargs`).
-
-    Example:
-        >>> p = Predictor("in", model_kwargs("in", num_agents=3, in_features=9, out_features=4))
-        >>> out, hidden = p(torch.zeros(5, 3, 9))
-        >>> out.shape, hidden
-        (torch.Size([5, 3, 4]), None)
-
-    Shapes:
-        - x: ``[*B, N, in_features]``; out: ``[*B, N, out_features]``
-    """
-
-    def __init__(self, name: str, kwargs: Mapping[str, Any]):
-        super().__init__()
-        self.name = name
-        self.kwargs = dict(kwargs)
-        self.net = build_model(name, self.kwargs)
-        self.recurrent = name == "gn"
-        self.edge_features = bool(self.kwargs.get("edge_in_features", 0))
-
-    def forward(self, x: Tensor, hidden: Any = None) -> tuple[Tensor, Any]:
-        edges = {}
-        if self.edge_features:
-            edge_index = fully_connected(x.shape[-2], device=x.device)
-            edges["edge_attr"] = edge_features(x[..., keys.POS_SLICE], edge_index)
-        if self.recurrent:
-            return self.net(x, hidden, **edges)
-        return self.net(x, **edges), None
-
-    def extra_repr(self) -> str:
-        return f"name={self.name!r}, recurrent={self.recurrent}"
 
 
 def state_step(predictor: Predictor, scale: Tensor) -> StepFn:

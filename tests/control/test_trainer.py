@@ -34,6 +34,14 @@ TECHNIQUES = [
     "control.reward_scale=0.5",
 ]
 """n-step returns, LayerNorm, agent ids, a learning-rate schedule, Adam's epsilon, reward scale."""
+EXPANSION = [
+    "env.backend=torch",
+    "control.model.kind=gn",
+    "control.model.horizon=2",
+    "control.model.warmup_updates=2",
+    "control.reward_scale=0.5",
+]
+"""A GN dynamics model trained online (warm-up first) and value expansion of the targets."""
 
 
 def _check_final_evaluation_and_diagnostics(result, run_dir, algorithm):
@@ -57,8 +65,8 @@ def _check_final_evaluation_and_diagnostics(result, run_dir, algorithm):
 
 @pytest.mark.parametrize(
     ("algorithm", "techniques"),
-    [("maddpg", []), ("gn_maddpg", []), ("gn_maddpg", TECHNIQUES)],
-    ids=["maddpg", "gn_maddpg", "gn_maddpg_techniques"],
+    [("maddpg", []), ("gn_maddpg", []), ("gn_maddpg", TECHNIQUES), ("maddpg", EXPANSION)],
+    ids=["maddpg", "gn_maddpg", "gn_maddpg_techniques", "maddpg_expansion"],
 )
 def test_killed_and_resumed_run_gives_the_same_metrics(tiny, tmp_path, algorithm, techniques):
     cfg = tiny(
@@ -81,7 +89,12 @@ def test_killed_and_resumed_run_gives_the_same_metrics(tiny, tmp_path, algorithm
     assert (resumed.frames, resumed.updates) == (whole.frames, whole.updates) == (300, 5)
     assert _learning_curves(tmp_path / "resumed") == _learning_curves(tmp_path / "whole")
     assert resumed.final_eval == whole.final_eval
-    if techniques:  # the schedule went on through the resume, to its end after the last update
+    if techniques == EXPANSION:  # the model's loss and errors, every logged update
+        metrics = read_metrics(tmp_path / "resumed")
+        for name, first in (("loss", 100), ("grad_norm", 100), ("position_error_2", 50)):
+            assert [s for s, _ in metrics[f"train/model/{name}"]][0] == first, name
+            assert [s for s, _ in metrics[f"train/model/{name}"]][-1] == 300, name
+    elif techniques:  # the schedule went on through the resume, to its end after the last update
         assert read_metrics(tmp_path / "resumed")["train/lr_actor"][-1] == (300, 0.01 * 0.1)
     assert resumed.final == whole.final
 

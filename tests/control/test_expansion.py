@@ -1,0 +1,189 @@
+"""Model-based value expansion: the imagined targets, checked against the environment itself."""
+
+import pytest
+import torch
+
+from marl_gn import keys
+from marl_gn.config import RecipeError, check_control
+from marl_gn.config.model import MODEL_TASKS
+from marl_gn.control.algorithm import build_algorithm
+from marl_gn.control.builders import build_env, build_optimizers
+from marl_gn.control.expansion import model_errors
+from marl_gn.control.update import update_step
+from marl_gn.envs.imagined import IMAGINED_TASKS
+from marl_gn.envs.torch_env import TorchMPEEnv
+from marl_gn.modules import keys as mkeys
+
+MAX_STEPS = 4  # episodes of 4 steps: a horizon of 3 crosses an episode's end
+
+
+def expanded_setup(tiny, rollout, algorithm, horizon, kind="simulator", *extra):
+    torch.manual_seed(0)
+    cfg = tiny(
+        f"control.algorithm={algorithm}",
+        "env.backend=torch",
+        f"env.max_steps={MAX_STEPS}",
+        "control.frames_per_batch=40",
+        f"control.model.kind={kind}",
+        f"control.model.horizon={horizon}",
+        *extra,
+    )
+    algo = build_algorithm(cfg, build_env(cfg))
+    for loss in algo.losses.values():  # targets unlike the online networks
+        for p in loss.target_actor_network_params.values(True, True):
+            p.data.add_(0.1 * torch.randn_like(p))
+        for p in loss.target_value_network_params.values(True, True):
+            p.data.add_(0.1 * torch.randn_like(p))
+    return cfg, algo, rollout(cfg, algo, frames=40).reshape(-1)
+
+
+def hand_rolled_target(cfg, algo, batch, horizon):
+    """y_i of every transition through a torch environment, one transition at a time."""
+    loss, gamma, g = algo.losses["agents"], cfg.control.gamma, "agents"
+    env = TorchMPEEnv("simple_spread", num_agents=3, num_envs=1, max_steps=100, seed=0)
+    targets, expansions = [], []
+    for i in range(batch.numel()):
+        row = batch[i : i + 1]
+        nxt = row.get(keys.NEXT)
+        s = nxt.get((g, keys.NODE_STATE))
+        td = env.set_state(pos=s[..., 2:], vel=s[..., :2], landmark_pos=nxt.get(keys.LANDMARK_POS))
+        if algo.embedding is not None:
+            td.set((g, mkeys.GN_HIDDEN), nxt.get((g, mkeys.GN_HIDDEN)))
+        done = bool(nxt.get(keys.DONE).any())
+        h = 0 if done else min(horizon, MAX_STEPS - int(nxt.get("step_count")))
+        y = nxt.get((g, keys.REWARD)).clone()
+        for k in range(1, h + 1):
+            td = target_policy(algo, loss, td)
+            hidden = td.get((keys.NEXT, g, mkeys.GN_HIDDEN), None)
+            out = env.step(td.select(*td.keys()).exclude(keys.NEXT)).get(keys.NEXT)
+            y = y + gamma**k * out.get((g, keys.REWARD))
+            td = out.exclude((g, keys.REWARD))
+            if hidden is not None:
+                td.set((g, mkeys.GN_HIDDEN), hidden)
+        td = target_policy(algo, loss, td)
+        with loss.target_value_network_params.to_module(loss.value_network):
+            q = loss.value_network(td).get((g, mkeys.STATE_ACTION_VALUE))
+        targets.append(y + gamma ** (h + 1) * q)
+        expansions.append(h)
+    return torch.cat(targets), expansions
+
+
+def target_policy(algo, loss, td):
+    with torch.no_grad(), loss.target_actor_network_params.to_module(loss.actor_network):
+        td = loss.actor_network(td)
+    if algo.embedding is not None:
+        algo.embedding(td)
+    return td
+
+
+@pytest.mark.parametrize(
+    "algorithm,horizon", [("maddpg", 1), ("maddpg", 3), ("gn_maddpg", 3), ("ddpg", 3)]
+)
+def test_simulator_target_equals_the_environment_rolled_by_hand(tiny, rollout, algorithm, horizon):
+    cfg, algo, batch = expanded_setup(tiny, rollout, algorithm, horizon)
+    before = batch.clone()
+    out = algo.expansion(algo, batch)
+    assert (batch == before).all()  # the replayed transitions are kept as they were
+    with torch.no_grad():
+        _, meta = algo.losses["agents"].loss_value(out)
+    expected, h = hand_rolled_target(cfg, algo, batch, horizon)
+    assert sorted(set(h)) == sorted({0, *range(1, horizon + 1)})  # ends inside the horizon too
+    steps = out.get(("agents", mkeys.STEPS_TO_NEXT_OBS))[:, 0, 0]
+    assert steps.tolist() == [x + 1 for x in h]
+    torch.testing.assert_close(meta["target_value"].reshape(-1), expected.reshape(-1))
+
+
+def test_an_imagined_termination_does_not_bootstrap(tiny, rollout):
+    cfg, algo, batch = expanded_setup(
+        tiny, rollout, "maddpg", 2, "simulator", "env.task_kwargs={terminate_on_success: true}"
+    )
+    nxt = batch.get(keys.NEXT)
+    landmarks = nxt.get(keys.LANDMARK_POS)
+    state = torch.cat([torch.zeros_like(landmarks), landmarks], dim=-1)  # at rest on them
+    nxt.set(("agents", keys.NODE_STATE), state)
+    nxt.set("step_count", torch.ones_like(nxt.get("step_count")))
+    for key in (keys.DONE, keys.TERMINATED, keys.TRUNCATED):
+        nxt.set(key, torch.zeros_like(nxt.get(key)))
+        nxt.set(("agents", key), torch.zeros_like(nxt.get(("agents", key))))
+    out = algo.expansion(algo, batch)
+    steps = out.get(("agents", mkeys.STEPS_TO_NEXT_OBS))[:, 0, 0]
+    assert out.get((keys.NEXT, keys.TERMINATED)).all()  # imagined at the first step
+    assert (steps == 2).all()  # one imagined step, then no bootstrap
+
+
+def test_horizon_zero_is_the_model_free_target(tiny, rollout):
+    cfg, algo, batch = expanded_setup(tiny, rollout, "maddpg", 0, "gn")
+    assert algo.expansion(algo, batch) is batch
+    none = tiny("control.algorithm=maddpg")
+    plain = build_algorithm(none, build_env(none))
+    assert plain.dynamics is None and plain.expansion is None
+    assert not any(k.startswith("dynamics") for k in plain.state_dict())
+    assert any(k.startswith("dynamics") for k in algo.state_dict())
+
+
+def test_a_learnt_model_in_the_update_trains_and_lowers_its_error(tiny, rollout):
+    cfg, algo, _ = expanded_setup(tiny, rollout, "gn_maddpg", 2, "gn", "control.model.lr=3e-3")
+    batch = rollout(cfg, algo, frames=400).reshape(-1)
+    optimizers = build_optimizers(cfg, algo)
+    assert set(optimizers) == {"actor", "critic", "model"}
+
+    class Replay:  # the replay buffer's storage, in collection order
+        storage = batch
+
+        def __len__(self):
+            return batch.numel()
+
+    first = model_errors(algo, Replay(), horizon=2)
+    losses = []
+    for _ in range(200):
+        sample = batch[torch.randint(0, batch.numel(), (64,))]
+        metrics, _ = update_step(algo, optimizers, sample, max_grad_norm=0.5)
+        losses.append(metrics["train/model/loss"])
+    last = model_errors(algo, Replay(), horizon=2)
+    assert set(first) == {"train/model/position_error_1", "train/model/position_error_2"}
+    assert sum(losses[-10:]) < 0.5 * sum(losses[:10])
+    assert last["train/model/position_error_1"] < 0.5 * first["train/model/position_error_1"]
+
+
+@pytest.mark.parametrize(
+    "overrides,key",
+    [
+        (["control.model.horizon=2"], "control.model.horizon"),
+        (["control.model.kind=gn", "env.task=simple_push"], "control.model.kind"),
+        (["control.model.kind=gn", "env.backend=vmas"], "control.model.kind"),
+        (["control.model.kind=gn", "control.model.horizon=2", "control.n_step=3"], "horizon"),
+        (["control.model.kind=simulator", "control.model.checkpoint=x.pt"], "checkpoint"),
+        (["control.model.kind=gn", "control.model.train=false"], "control.model.train"),
+    ],
+)
+def test_settings_that_do_not_fit_are_refused(tiny, overrides, key):
+    with pytest.raises(RecipeError, match=key):
+        check_control(tiny(*overrides))
+
+
+def test_the_recipe_tasks_are_the_imagined_ones():
+    assert MODEL_TASKS == IMAGINED_TASKS
+
+
+def test_a_missing_model_checkpoint_is_a_recipe_error(tiny, tmp_path):
+    cfg = tiny("control.model.kind=in", f"control.model.checkpoint={tmp_path / 'none.pt'}")
+    with pytest.raises(RecipeError, match="control.model.checkpoint"):
+        build_algorithm(cfg, build_env(cfg))
+
+
+def test_model_errors_skip_starts_that_cross_an_episode(tiny, rollout):
+    cfg, algo, _ = expanded_setup(tiny, rollout, "maddpg", 2, "mlp")
+    batch = rollout(cfg, algo, frames=40)  # [env, time]: env rows follow each other
+
+    class Replay:
+        storage = batch.reshape(-1)
+
+        def __len__(self):
+            return batch.numel()
+
+    assert set(model_errors(algo, Replay(), horizon=MAX_STEPS)) == {
+        "train/model/position_error_1",
+        f"train/model/position_error_{MAX_STEPS}",
+    }
+    # no trajectory of 5 steps fits in episodes of 4
+    assert model_errors(algo, Replay(), horizon=MAX_STEPS + 1) == {}
