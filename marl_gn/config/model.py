@@ -6,12 +6,9 @@ See :mod:`marl_gn.control.expansion` and docs/control.md, "A world model in the 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Literal
+from typing import Literal
 
 from marl_gn.config.fields import setting
-
-if TYPE_CHECKING:
-    from marl_gn.config.schema import RecipeConfig
 
 MODEL_TASKS = ("simple_spread", "simple_tag")
 """Tasks whose observations and rewards follow from node states and landmarks alone
@@ -56,8 +53,9 @@ class ModelConfig:
     """Layers of a new model's MLPs."""
 
 
-def model_problems(cfg: RecipeConfig) -> list[tuple[str, str]]:
-    """``(key, message)`` of ``control.model`` settings that do not fit the others."""
+def model_problems(cfg) -> list[tuple[str, str]]:
+    """``(key, message)`` of the ``control.model`` settings of a ``RecipeConfig`` that do not fit
+    the others (the schema imports this module: ``cfg`` is not annotated)."""
     c, m, e = cfg.control, cfg.control.model, cfg.env
     problems = []
     if m.kind == "none":
@@ -91,12 +89,12 @@ def model_problems(cfg: RecipeConfig) -> list[tuple[str, str]]:
         problems.append(
             ("control.model.train", "false keeps the model fixed and needs a checkpoint")
         )
-    if m.horizon > 0 and c.n_step > 1:
+    if c.n_step > 1:
         problems.append(
             (
-                "control.model.horizon",
-                "expands the target from the real next state, which control.n_step > 1 "
-                "replaces by a later one; set one of the two",
+                "control.model.kind",
+                "the model learns from, and expands the target at, the real next state, which "
+                "control.n_step > 1 replaces by a later one; set one of the two",
             )
         )
     return problems

@@ -151,7 +151,7 @@ def test_a_learnt_model_in_the_update_trains_and_lowers_its_error(tiny, rollout)
         (["control.model.horizon=2"], "control.model.horizon"),
         (["control.model.kind=gn", "env.task=simple_push"], "control.model.kind"),
         (["control.model.kind=gn", "env.backend=vmas"], "control.model.kind"),
-        (["control.model.kind=gn", "control.model.horizon=2", "control.n_step=3"], "horizon"),
+        (["control.model.kind=gn", "control.n_step=3"], "control.model.kind: .* control.n_step"),
         (["control.model.kind=simulator", "control.model.checkpoint=x.pt"], "checkpoint"),
         (["control.model.kind=gn", "control.model.train=false"], "control.model.train"),
     ],
