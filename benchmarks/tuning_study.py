@@ -138,6 +138,25 @@ STUDIES: dict[str, Study] = {
         "curves flatten by 50k), 3 seeds; GN-MADDPG with an embedding of 32 numbers per agent "
         "instead of the paper's 8",
     ),
+    "mve_n3": Study(
+        "spread_tuned",
+        [*schedule(100_000, num_agents=3), "control.algorithm=maddpg"],
+        {
+            "model_free": [],
+            "simulator_h3": ["control.model.kind=simulator", "control.model.horizon=3"],
+            **{
+                f"{kind}_h{h}": [
+                    f"control.model.kind={kind}",
+                    f"control.model.horizon={h}",
+                    "control.model.warmup_updates=1000",
+                ]
+                for kind, h in (("gn", 3), ("mlp", 3), ("in", 3), ("gn", 1), ("gn", 5))
+            },
+        },
+        doc="MADDPG with the tuned settings at N = 3 (100k frames) with the critics' targets "
+        "expanded by H imagined steps (issue 23): model-free, the simulator as the model, and "
+        "GN, MLP and IN models trained online (1000 model-only updates first)",
+    ),
     "n3_frozen": Study(
         "quickstart_paper",
         [*schedule(150_000, num_agents=3), "control.eval.every_frames=10000"],
