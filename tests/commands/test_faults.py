@@ -189,7 +189,8 @@ def test_resume_of_another_runs_checkpoint_names_the_weight_not_a_tensordict(
     rows, cols = state["algo"][name].shape
     state["algo"][name] = torch.zeros(rows, cols + 6)  # a critic of a 4-agent run, say
     save_checkpoint(run_dir / CHECKPOINT_FILE, state)
-    code = main(["train", "--resume", str(run_dir), "--no-progress"])
+    longer = "control.total_frames=250"  # a finished run's resume is refused before its file
+    code = main(["train", "--resume", str(run_dir), longer, "--no-progress"])
     line = one_line_error(
         capsys.readouterr().err,
         f"{run_dir / CHECKPOINT_FILE}: does not fit the run's recipe.yaml",
