@@ -82,7 +82,6 @@ TD3 = [
     "control.td3.policy_delay=2",
 ]
 N6 = schedule(100_000, num_agents=6)
-HALF = ["control.total_frames=50000"]  # the first half of a schedule (its evaluations, noise)
 N10 = schedule(150_000, num_agents=10)
 
 STUDIES: dict[str, Study] = {
@@ -144,10 +143,9 @@ STUDIES: dict[str, Study] = {
         [*schedule(100_000, num_agents=3), "control.algorithm=maddpg"],
         {
             "model_free": [],
-            "simulator_h3": [*HALF, "control.model.kind=simulator", "control.model.horizon=3"],
+            "simulator_h3": ["control.model.kind=simulator", "control.model.horizon=3"],
             **{
                 f"{kind}_h{h}": [
-                    *HALF,
                     f"control.model.kind={kind}",
                     f"control.model.horizon={h}",
                     "control.model.warmup_updates=1000",
@@ -155,10 +153,9 @@ STUDIES: dict[str, Study] = {
                 for kind, h in (("gn", 3), ("mlp", 3), ("in", 3), ("gn", 1), ("gn", 5))
             },
         },
-        doc="MADDPG with the tuned settings at N = 3 with the critics' targets expanded by H "
-        "imagined steps (issue 23): model-free for 100k frames; the simulator as the model, and "
-        "GN, MLP and IN models trained online (1000 model-only updates first), for the first "
-        "50k frames of the same schedule (the aim: the model-free final score in half the frames)",
+        doc="MADDPG with the tuned settings at N = 3 (100k frames) with the critics' targets "
+        "expanded by H imagined steps (issue 23): model-free, the simulator as the model, and "
+        "GN, MLP and IN models trained online (1000 model-only updates first)",
     ),
     "n3_frozen": Study(
         "quickstart_paper",
