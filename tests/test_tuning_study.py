@@ -44,3 +44,13 @@ def test_a_tiny_study_runs_once_tabulates_and_collects(tmp_path):
     assert ts.collect(tmp_path, "tiny", tmp_path / "data") == 2
     kept = sorted(p.name for p in (tmp_path / "data" / "tiny" / "paper" / "seed0").iterdir())
     assert kept == ["final_eval.json", "metrics.csv"]
+
+
+def test_every_cell_of_every_study_is_a_recipe_that_trains():
+    from marl_gn.config import check_control, load_recipe, merge_overrides
+
+    ts = _module()
+    for study in ts.STUDIES.values():
+        for overrides in study.cells.values():
+            cfg = load_recipe(study.recipe, merge_overrides(study.base, overrides, ts.COMMON))
+            check_control(cfg)  # a cell that does not fit raises a RecipeError naming it
