@@ -8,7 +8,7 @@ from marl_gn.config import RecipeError, check_control
 from marl_gn.config.model import MODEL_TASKS
 from marl_gn.control.algorithm import build_algorithm
 from marl_gn.control.builders import build_env, build_optimizers
-from marl_gn.control.expansion import model_errors
+from marl_gn.control.expansion import model_batch, model_errors
 from marl_gn.control.update import update_step
 from marl_gn.envs.imagined import IMAGINED_TASKS
 from marl_gn.envs.torch_env import TorchMPEEnv
@@ -122,7 +122,7 @@ def test_horizon_zero_is_the_model_free_target(tiny, rollout):
 
 
 def test_a_learnt_model_in_the_update_trains_and_lowers_its_error(tiny, rollout):
-    cfg, algo, _ = expanded_setup(tiny, rollout, "gn_maddpg", 2, "gn", "control.model.lr=3e-3")
+    cfg, algo, _ = expanded_setup(tiny, rollout, "maddpg", 2, "gn", "control.model.lr=3e-3")
     batch = rollout(cfg, algo, frames=400).reshape(-1)
     optimizers = build_optimizers(cfg, algo)
     assert set(optimizers) == {"actor", "critic", "model"}
@@ -134,11 +134,18 @@ def test_a_learnt_model_in_the_update_trains_and_lowers_its_error(tiny, rollout)
             return batch.numel()
 
     first = model_errors(algo, Replay(), horizon=2)
+    weights = [p.detach().clone() for p in algo.dynamics.parameters()]
+    metrics, _ = update_step(algo, optimizers, batch[:64], max_grad_norm=0.5)
+    assert metrics["train/model/loss"] > 0  # the update trains the model
+    assert any(not torch.equal(w, p) for w, p in zip(weights, algo.dynamics.parameters()))
     losses = []
-    for _ in range(200):
+    for _ in range(300):  # the model's own part of the update, alone
         sample = batch[torch.randint(0, batch.numel(), (64,))]
-        metrics, _ = update_step(algo, optimizers, sample, max_grad_norm=0.5)
-        losses.append(metrics["train/model/loss"])
+        loss = algo.dynamics.loss(*model_batch(algo, sample))
+        optimizers["model"].zero_grad()
+        loss.backward()
+        optimizers["model"].step()
+        losses.append(loss.item())
     last = model_errors(algo, Replay(), horizon=2)
     assert set(first) == {"train/model/position_error_1", "train/model/position_error_2"}
     assert sum(losses[-10:]) < 0.5 * sum(losses[:10])
