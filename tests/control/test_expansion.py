@@ -94,7 +94,7 @@ def test_simulator_target_equals_the_environment_rolled_by_hand(tiny, rollout, a
 
 
 def test_an_imagined_termination_does_not_bootstrap(tiny, rollout):
-    cfg, algo, batch = expanded_setup(
+    _cfg, algo, batch = expanded_setup(
         tiny, rollout, "maddpg", 2, "simulator", "env.task_kwargs={terminate_on_success: true}"
     )
     nxt = batch.get(keys.NEXT)
@@ -112,7 +112,7 @@ def test_an_imagined_termination_does_not_bootstrap(tiny, rollout):
 
 
 def test_horizon_zero_is_the_model_free_target(tiny, rollout):
-    cfg, algo, batch = expanded_setup(tiny, rollout, "maddpg", 0, "gn")
+    _cfg, algo, batch = expanded_setup(tiny, rollout, "maddpg", 0, "gn")
     assert algo.expansion(algo, batch) is batch
     none = tiny("control.algorithm=maddpg")
     plain = build_algorithm(none, build_env(none))
@@ -137,7 +137,9 @@ def test_a_learnt_model_in_the_update_trains_and_lowers_its_error(tiny, rollout)
     weights = [p.detach().clone() for p in algo.dynamics.parameters()]
     metrics, _ = update_step(algo, optimizers, batch[:64], max_grad_norm=0.5)
     assert metrics["train/model/loss"] > 0  # the update trains the model
-    assert any(not torch.equal(w, p) for w, p in zip(weights, algo.dynamics.parameters()))
+    assert any(
+        not torch.equal(w, p) for w, p in zip(weights, algo.dynamics.parameters(), strict=False)
+    )
     losses = []
     for _ in range(300):  # the model's own part of the update, alone
         sample = batch[torch.randint(0, batch.numel(), (64,))]

@@ -92,7 +92,7 @@ def test_killed_and_resumed_run_gives_the_same_metrics(tiny, tmp_path, algorithm
     if techniques == EXPANSION:  # the model's loss and errors, every logged update
         metrics = read_metrics(tmp_path / "resumed")
         for name, first in (("loss", 100), ("grad_norm", 100), ("position_error_2", 50)):
-            assert [s for s, _ in metrics[f"train/model/{name}"]][0] == first, name
+            assert next(s for s, _ in metrics[f"train/model/{name}"]) == first, name
             assert [s for s, _ in metrics[f"train/model/{name}"]][-1] == 300, name
     elif techniques:  # the schedule went on through the resume, to its end after the last update
         assert read_metrics(tmp_path / "resumed")["train/lr_actor"][-1] == (300, 0.01 * 0.1)
