@@ -207,7 +207,7 @@ def build_dynamics(recipe: RecipeConfig, groups: dict[str, int], action_dim: int
         kwargs = info["model_kwargs"]
         if info["model_name"] != m.kind or kwargs.get("in_features") != 4 + action_dim:
             raise RecipeError(
-                f"holds a {info['model_name']!r} model reading {kwargs.get('in_features')} "
+                f"holds the {info['model_name']!r} model, reading {kwargs.get('in_features')} "
                 f"numbers per agent; control.model.kind {m.kind!r} on this task reads "
                 f"{4 + action_dim} (node state and action)",
                 source="control.model.checkpoint",

@@ -196,3 +196,29 @@ def test_model_errors_skip_starts_that_cross_an_episode(tiny, rollout):
     }
     # no trajectory of 5 steps fits in episodes of 4
     assert model_errors(algo, Replay(), horizon=MAX_STEPS + 1) == {}
+
+
+def test_a_predict_checkpoint_starts_the_model_and_must_be_its_kind(tiny, tmp_path):
+    from marl_gn.graph.checkpoint import save_predictor
+    from marl_gn.modules import Predictor, model_kwargs
+
+    kwargs = model_kwargs("in", num_agents=3, in_features=9, out_features=4, hidden_size=16)
+    predictor = Predictor("in", kwargs)
+    meta = {"target": "state", "scale": [0.3, 0.3, 0.03, 0.03]}
+    path = save_predictor(
+        tmp_path / "p.pt", predictor.net, model_name="in", model_kwargs=kwargs, meta=meta
+    )
+    cfg = tiny("control.model.kind=in", f"control.model.checkpoint={path}", "env.backend=torch")
+    algo = build_algorithm(cfg, build_env(cfg))
+    loaded = dict(algo.dynamics.predictor.net.state_dict())
+    assert all(torch.equal(v, loaded[k]) for k, v in predictor.net.state_dict().items())
+    assert algo.dynamics.scale.tolist() == pytest.approx(meta["scale"])
+    frozen = tiny(
+        "control.model.kind=in", f"control.model.checkpoint={path}", "control.model.train=false"
+    )
+    algo = build_algorithm(frozen, build_env(frozen))
+    assert "model" not in build_optimizers(frozen, algo)
+    assert not any(p.requires_grad for p in algo.dynamics.parameters())
+    other = tiny("control.model.kind=gn", f"control.model.checkpoint={path}")
+    with pytest.raises(RecipeError, match="holds the 'in' model, reading 9"):
+        build_algorithm(other, build_env(other))
