@@ -143,7 +143,10 @@ STUDIES: dict[str, Study] = {
         [*schedule(100_000, num_agents=3), "control.algorithm=maddpg"],
         {
             "model_free": [],
-            "simulator_h3": ["control.model.kind=simulator", "control.model.horizon=3"],
+            **{
+                f"simulator_h{h}": ["control.model.kind=simulator", f"control.model.horizon={h}"]
+                for h in (3, 1, 5)
+            },
             **{
                 f"{kind}_h{h}": [
                     f"control.model.kind={kind}",
@@ -154,8 +157,25 @@ STUDIES: dict[str, Study] = {
             },
         },
         doc="MADDPG with the tuned settings at N = 3 (100k frames) with the critics' targets "
-        "expanded by H imagined steps (issue 23): model-free, the simulator as the model, and "
-        "GN, MLP and IN models trained online (1000 model-only updates first)",
+        "expanded by H imagined steps (issue 23): model-free, the simulator as the model (H = 1, "
+        "3, 5), and GN, MLP and IN models trained online (1000 model-only updates first)",
+    ),
+    "mve_n6": Study(
+        "spread_tuned",
+        [*N6, "control.algorithm=maddpg"],
+        {
+            "model_free": [],
+            "simulator_h3": ["control.model.kind=simulator", "control.model.horizon=3"],
+            **{
+                f"{kind}_h3": [
+                    f"control.model.kind={kind}",
+                    "control.model.horizon=3",
+                    "control.model.warmup_updates=1000",
+                ]
+                for kind in ("gn", "mlp", "in")
+            },
+        },
+        doc="mve_n3's cells at N = 6 (the n6_algorithms schedule, 100k frames)",
     ),
     "n3_frozen": Study(
         "quickstart_paper",
