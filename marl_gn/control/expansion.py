@@ -92,7 +92,7 @@ class ValueExpansion:
         total = {g: torch.zeros_like(nxt.get((g, keys.REWARD))) for g in groups}
         steps = torch.ones_like(h)
         term = nxt.get(keys.TERMINATED).reshape(-1).clone()
-        alive, hidden = torch.ones_like(term), None
+        alive = torch.ones_like(term)
         for k in range(1, self.horizon + 1):
             use = (h >= k) & alive
             if not bool(use.any()):
@@ -102,7 +102,7 @@ class ValueExpansion:
                 state = self.world.step(state, landmarks, actions)
             else:
                 joint = torch.cat([actions[g] for g in groups], dim=-2)
-                state, hidden = algo.dynamics(state, joint, hidden)
+                state = algo.dynamics(state, joint)
             obs, rewards, term_k = self.world.outputs(state, landmarks)
             cur = _next_entries(cur, obs, state, slices, landmarks)
             weight = (self.gamma**k * self.reward_scale) * use.to(state.dtype)
@@ -266,9 +266,9 @@ def model_errors(algo, buffer, horizon: int, samples: int = ERROR_SAMPLES) -> di
     ok = (linked & ~ended).all(-1)
     if not bool(ok.any()):
         return {}
-    s, hidden, out = state[ok, 0], None, {}
+    s, out = state[ok, 0], {}
     for k in range(h):
-        s, hidden = algo.dynamics(s, action[ok, k], hidden)
+        s = algo.dynamics(s, action[ok, k])
         if k + 1 in (1, h):
             err = (s[..., keys.POS_SLICE] - nxt[ok, k][..., keys.POS_SLICE]).norm(dim=-1)
             out[f"train/model/position_error_{k + 1}"] = err.mean().item()

@@ -10,9 +10,8 @@ offline (:mod:`marl_gn.prediction`), the control layer's value expansion online
 Example:
     >>> model = DynamicsModel.new("in", num_agents=3, action_dim=5)
     >>> state, action = torch.zeros(2, 3, 4), torch.zeros(2, 3, 5)
-    >>> nxt, hidden = model(state, action)
-    >>> nxt.shape, hidden
-    (torch.Size([2, 3, 4]), None)
+    >>> model(state, action).shape
+    torch.Size([2, 3, 4])
 """
 
 from __future__ import annotations
@@ -132,8 +131,9 @@ class DynamicsModel(nn.Module):
     ``marl-gn predict`` trains a state predictor (its ``one_step`` loss). A new model takes
     ``scale`` from the first batch it trains on (:meth:`loss`: the standard deviation of the
     changes, as ``marl-gn predict`` from its data); a loaded one keeps its checkpoint's. The
-    recurrent ``gn`` model starts every rollout and every training transition from a zero hidden
-    graph (replayed transitions do not carry the model's own hidden graph).
+    model is Markov: the recurrent ``gn`` model reads a zero hidden graph at every step, in
+    training and in rollouts alike (replayed transitions do not carry the model's own hidden
+    graph, and MPE's next state follows from the node states and actions).
 
     Args:
         predictor (Predictor): The model ``f``, ``in_features = 4 + act``, ``out_features = 4``.
@@ -210,9 +210,9 @@ class DynamicsModel(nn.Module):
         """The model's name: ``gn``, ``in`` or ``mlp``."""
         return self.predictor.name
 
-    def forward(self, state: Tensor, action: Tensor, hidden: Any = None) -> tuple[Tensor, Any]:
-        out, hidden = self.predictor(torch.cat([state, action], dim=-1), hidden)
-        return state + out * self.scale, hidden
+    def forward(self, state: Tensor, action: Tensor) -> Tensor:
+        out, _ = self.predictor(torch.cat([state, action], dim=-1))
+        return state + out * self.scale
 
     def loss(self, state: Tensor, action: Tensor, next_state: Tensor) -> Tensor:
         """Mean squared error of the predicted change in units of ``scale`` (from a zero hidden

@@ -19,8 +19,7 @@ def test_a_new_model_takes_its_scale_from_the_first_batch(name):
     torch.testing.assert_close(model.scale, expected)
     model.loss(state, action, state)  # a second batch keeps it
     torch.testing.assert_close(model.scale, expected)
-    out, _ = model(state, action)
-    assert out.shape == state.shape
+    assert model(state, action).shape == state.shape
 
 
 def test_a_predict_checkpoint_loads_as_the_same_model(tmp_path):
@@ -33,7 +32,7 @@ def test_a_predict_checkpoint_loads_as_the_same_model(tmp_path):
     model, info = DynamicsModel.from_checkpoint(path)
     state, action = torch.randn(5, 3, 4), torch.rand(5, 3, 5)
     out, _ = predictor(torch.cat([state, action], -1))
-    torch.testing.assert_close(model(state, action)[0], state + out * torch.tensor(meta["scale"]))
+    torch.testing.assert_close(model(state, action), state + out * torch.tensor(meta["scale"]))
     assert info["model_name"] == "in" and bool(model.scale_known)
 
 
