@@ -12,6 +12,7 @@ CONTROL_RECIPES = [
     "quickstart",
     "quickstart_paper",
     "spread_tuned",
+    "spread_mve",
     "ddpg_spread",
     "maddpg_spread",
     "matd3_spread",
