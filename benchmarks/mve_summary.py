@@ -1,8 +1,8 @@
 """Value expansion against model-free training (issue 23): when each cell reaches the model-free
 score, what its model's error was, and what an update cost.
 
-Reads the runs of a ``tuning_study.py`` study with a ``model_free`` cell (``mve_n3``, ``mve_n6``)
-and prints, per cell, a Markdown row: the final 100-episode score (mean [95% interval] over
+Reads the finished runs (with a final evaluation) of a ``tuning_study.py`` study with a
+``model_free`` cell (``mve_n3``, ``mve_n6``) and prints, per cell, a Markdown row: the final 100-episode score (mean [95% interval] over
 seeds), the mean periodic score (20 episodes) at the middle and at the end of training, the
 first evaluation at which the mean periodic score reaches the model-free cell's last one (``-``:
 never), the model's position error after 1 and H recursive steps on replay, and the time of one
@@ -55,7 +55,8 @@ def summarize(root: Path, name: str) -> str:
     runs = {}
     for cell in study.cells:
         folders = sorted((root / name / cell).glob("seed*/metrics.csv"))
-        runs[cell] = [read_metrics(f.parent) for f in folders]
+        done = (read_metrics(f.parent) for f in folders)  # finished: with a final evaluation
+        runs[cell] = [m for m in done if "final/normalized_score" in m]
     base = [_curve(m, "eval/normalized_score") for m in runs.get("model_free", [])]
     target = np.mean([c[max(c)] for c in base]) if base else np.nan
     lines = [
