@@ -2,8 +2,8 @@
 score, what its model's error was, and what an update cost.
 
 Reads the finished runs (with a final evaluation) of a ``tuning_study.py`` study with a
-``model_free`` cell (``mve_n3``, ``mve_n6``) and prints, per cell, a Markdown row: the final 100-episode score (mean [95% interval] over
-seeds), the mean periodic score (20 episodes) at the middle and at the end of training, the
+``model_free`` cell (``mve_n3``, ``mve_n6``) and prints, per cell, a Markdown row: the final
+100-episode score (mean [95% interval] over seeds), the mean periodic score (20 episodes) at the middle and at the end of training, the
 first evaluation at which the mean periodic score reaches the model-free cell's last one (``-``:
 never), the model's position error after 1 and H recursive steps on replay, and the time of one
 round of updates (``time/update_s``: every cell shares the schedule, so their ratio is the ratio
