@@ -3,12 +3,12 @@ score, what its model's error was, and what an update cost.
 
 Reads the finished runs (with a final evaluation) of a ``tuning_study.py`` study with a
 ``model_free`` cell (``mve_n3``, ``mve_n6``) and prints, per cell, a Markdown row: the final
-100-episode score (mean [95% interval] over seeds), the mean periodic score (20 episodes) at the middle and at the end of training, the
-first evaluation at which the mean periodic score reaches the model-free cell's last one (``-``:
-never), the model's position error after 1 and H recursive steps on replay, and the time of one
-round of updates (``time/update_s``: every cell shares the schedule, so their ratio is the ratio
-of update costs under the study's load), each the mean over seeds of a run's mean over its second
-half of training.
+100-episode score (mean [95% interval] over seeds); the mean periodic score (20 episodes) at the
+middle and at the end of training; the first evaluation at which the mean periodic score reaches
+the model-free cell's last one (``-``: never); the model's position error after 1 and H recursive
+steps on replay; and the time of one round of updates (``time/update_s``: every cell shares the
+schedule, so their ratio is the ratio of update costs under the study's load), each of the last
+two the mean over seeds of a run's mean over its second half of training.
 
 Usage:
     python benchmarks/mve_summary.py mve_n3 --root docs/results/data/tuning
