@@ -234,13 +234,14 @@ def test_a_run_dir_with_run_files_but_no_recipe_is_refused(tiny_overrides, tmp_p
 
 
 def test_resume_refuses_changes_it_cannot_honour_and_records_those_it_applies(
-    tiny_overrides, tmp_path, marl_gn
+    tiny_overrides, tmp_path, capsys
 ):
+    """In this process (``marl_gn.cli.main``, the code of the command without its imports)."""
+    from marl_gn.cli import main
+
     run_dir = tmp_path / "run"
-    first = marl_gn(
-        "train", "maddpg_spread", *tiny_overrides, f"run.dir={run_dir}", "--no-progress"
-    )
-    assert first.returncode == 0, first.stderr
+    args = ["train", "maddpg_spread", *tiny_overrides, f"run.dir={run_dir}", "--no-progress"]
+    assert main(args) == 0, capsys.readouterr().err
     before = (run_dir / "recipe.yaml").read_text()
     for bad, listed in [
         (["env.num_agents=5"], "env.num_agents (3 -> 5)"),
@@ -250,19 +251,14 @@ def test_resume_refuses_changes_it_cannot_honour_and_records_those_it_applies(
         ),
         (["control.algorithm=ddpg"], "control.algorithm ('maddpg' -> 'ddpg')"),
     ]:
-        out = marl_gn("train", "--resume", str(run_dir), *bad, "--no-progress")
-        assert out.returncode == 2 and "Traceback" not in out.stderr
-        assert f"a resumed run cannot change {listed}" in out.stderr
+        capsys.readouterr()
+        code = main(["train", "--resume", str(run_dir), *bad, "--no-progress"])
+        err = capsys.readouterr().err
+        assert code == 2 and "Traceback" not in err
+        assert f"a resumed run cannot change {listed}" in err
         assert (run_dir / "recipe.yaml").read_text() == before  # nothing written
-    out = marl_gn(
-        "train",
-        "--resume",
-        str(run_dir),
-        "control.total_frames=300",
-        "control.actor_lr=0.5",
-        "--no-progress",
-    )
-    assert out.returncode == 0, out.stderr
+    resume = ["control.total_frames=300", "control.actor_lr=0.5", "--no-progress"]
+    assert main(["train", "--resume", str(run_dir), *resume]) == 0, capsys.readouterr().err
     state = load_checkpoint(run_dir / CHECKPOINT_FILE)
     assert state["counters"]["frames"] == 300
     assert all(g["lr"] == 0.5 for g in state["optimizers"]["actor"]["param_groups"])
