@@ -188,8 +188,12 @@ def test_a_non_finite_loss_says_which_checkpoint_is_left(
 
 
 def test_a_run_folder_in_use_is_refused_and_free_again_when_its_process_ends(
-    tiny_overrides, tmp_path, marl_gn
+    tiny_overrides, tmp_path, capsys
 ):
+    """The run trains in a process of its own (it holds the lock); the commands that meet its
+    folder run in this process (``marl_gn.cli.main``, the command's code without its imports)."""
+    from marl_gn.cli import main
+
     run_dir = tmp_path / "run"
     args = [
         "train",
@@ -207,20 +211,21 @@ def test_a_run_folder_in_use_is_refused_and_free_again_when_its_process_ends(
     deadline = time.time() + 120
     while time.time() < deadline and not (run_dir / CHECKPOINT_FILE).exists():
         time.sleep(0.2)
-    second = marl_gn("train", "--resume", str(run_dir), "--no-progress")
-    assert second.returncode == 2
-    (line,) = [x for x in second.stderr.splitlines() if x.startswith("marl-gn:")]
-    assert f"is in use by process {proc.pid}" in line and "Traceback" not in second.stderr
-    again = marl_gn("train", "maddpg_spread", *tiny_overrides, f"run.dir={run_dir}")
-    assert again.returncode == 2 and "already holds a run" in again.stderr
-    proc.send_signal(signal.SIGINT)
-    proc.communicate(timeout=60)
+    try:
+        code = main(["train", "--resume", str(run_dir), "--no-progress"])
+        err = capsys.readouterr().err
+        assert code == 2
+        (line,) = [x for x in err.splitlines() if x.startswith("marl-gn:")]
+        assert f"is in use by process {proc.pid}" in line and "Traceback" not in err
+        code = main(["train", "maddpg_spread", *tiny_overrides, f"run.dir={run_dir}"])
+        assert code == 2 and "already holds a run" in capsys.readouterr().err
+    finally:
+        proc.send_signal(signal.SIGINT)
+        proc.communicate(timeout=60)
     assert proc.returncode == 130
     frames = load_checkpoint(run_dir / CHECKPOINT_FILE)["counters"]["frames"]  # where it stopped
-    resumed = marl_gn(  # one batch more
-        "train", "--resume", str(run_dir), f"control.total_frames={frames + 50}", "--no-progress"
-    )
-    assert resumed.returncode == 0, resumed.stderr
+    more = [f"control.total_frames={frames + 50}", "--no-progress"]  # one batch more
+    assert main(["train", "--resume", str(run_dir), *more]) == 0, capsys.readouterr().err
 
 
 def test_a_run_dir_with_run_files_but_no_recipe_is_refused(tiny_overrides, tmp_path, marl_gn):
