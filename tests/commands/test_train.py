@@ -97,7 +97,10 @@ def test_local_observation_is_refused_where_it_is_not_defined(tiny_overrides):
         check_control(cfg)
 
 
-def test_ctrl_c_checkpoints_exits_130_and_resume_finishes_the_run(tiny_overrides, tmp_path):
+def test_ctrl_c_checkpoints_exits_130_and_resume_finishes_the_run(tiny_overrides, tmp_path, capsys):
+    """Ctrl+C to a real process; the resume in this process (``marl_gn.cli.main``)."""
+    from marl_gn.cli import main
+
     run_dir = tmp_path / "run"
     args = [
         "train",
@@ -124,16 +127,8 @@ def test_ctrl_c_checkpoints_exits_130_and_resume_finishes_the_run(tiny_overrides
     assert f"marl-gn train --resume {run_dir}" in err
     frames = load_checkpoint(run_dir / CHECKPOINT_FILE)["counters"]["frames"]
     assert 100 <= frames < 100000
-    resume = [
-        *COMMAND,
-        "train",
-        "--resume",
-        str(run_dir),
-        f"control.total_frames={frames + 100}",
-        "--no-progress",
-    ]
-    out = subprocess.run(resume, capture_output=True, text=True, timeout=180)
-    assert out.returncode == 0, out.stderr
+    resume = ["train", "--resume", str(run_dir), f"control.total_frames={frames + 100}"]
+    assert main([*resume, "--no-progress"]) == 0, capsys.readouterr().err
     steps = [s for s, _ in read_metrics(run_dir)["train/loss_value"]]
     assert steps == sorted(set(steps)) and steps[-1] == frames + 100  # no gaps, no duplicates
 
