@@ -57,12 +57,15 @@ def test_evaluate_at_another_n_refuses_a_policy_with_agent_ids(tiny_overrides):
 
 @pytest.mark.parametrize("algorithm", ["gn_maddpg", "ddpg"])
 def test_a_policy_on_the_local_observation_evaluates_at_any_n(
-    marl_gn, tiny_overrides, tmp_path, algorithm
+    tiny_overrides, tmp_path, capsys, algorithm
 ):
+    """Trained and evaluated in this process (``marl_gn.cli.main``, the command's code)."""
+    from marl_gn.cli import main
+
     run_dir = tmp_path / "run"
     overrides = [*tiny_overrides, f"control.algorithm={algorithm}", "control.policy_obs=local"]
-    out = marl_gn("train", "quickstart", *overrides, f"run.dir={run_dir}", "--no-progress")
-    assert out.returncode == 0, out.stderr
+    args = ["train", "quickstart", *overrides, f"run.dir={run_dir}", "--no-progress"]
+    assert main(args) == 0, capsys.readouterr().err
     cfg = load_recipe(run_dir / "recipe.yaml")
     state = load_checkpoint(run_dir / CHECKPOINT_FILE)
     trained = load_policy(cfg, state)
@@ -71,9 +74,11 @@ def test_a_policy_on_the_local_observation_evaluates_at_any_n(
         # the very same trained weights, whatever N
         for name, value in algo.actors.state_dict().items():
             assert torch.equal(value, trained.actors.state_dict()[name])
-    out = marl_gn("evaluate", str(run_dir), "--episodes", "2", "--num-agents", "5")
-    assert out.returncode == 0, out.stderr
-    assert "agents: 5" in out.stdout and "eval/normalized_score:" in out.stdout
+    capsys.readouterr()
+    code = main(["evaluate", str(run_dir), "--episodes", "2", "--num-agents", "5"])
+    out, err = capsys.readouterr()
+    assert code == 0, err
+    assert "agents: 5" in out and "eval/normalized_score:" in out
 
 
 def test_a_knn_embedding_runs_at_fewer_agents_than_k_as_the_full_graph(tiny_overrides, tmp_path):
