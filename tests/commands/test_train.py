@@ -17,7 +17,10 @@ from marl_gn.runs import read_metrics
 ROOT = Path(__file__).resolve().parents[2]
 
 
-def test_train_then_evaluate_with_k_episodes(marl_gn, tiny_overrides, tmp_path):
+def test_train_then_evaluate_with_k_episodes(marl_gn, tiny_overrides, tmp_path, capsys):
+    """The real ``marl-gn train``, then its run evaluated in this process (the command's code)."""
+    from marl_gn.cli import main
+
     run_dir = tmp_path / "run"
     overrides = overridden(tiny_overrides, ["control.eval.final_episodes=3"])
     out = marl_gn("train", "quickstart", *overrides, f"run.dir={run_dir}", "--no-progress")
@@ -28,10 +31,11 @@ def test_train_then_evaluate_with_k_episodes(marl_gn, tiny_overrides, tmp_path):
     assert "normalized score" in out.stdout
     assert (run_dir / "learning_curve.png").stat().st_size > 0
     assert [s for s, _ in read_metrics(run_dir)["eval/return"]] == [100, 200]
-    out = marl_gn("evaluate", str(run_dir), "--episodes", "3", "--num-agents", "3")
-    assert out.returncode == 0, out.stderr
-    assert "agents: 3" in out.stdout and "episodes: 3" in out.stdout
-    assert "eval/normalized_score:" in out.stdout
+    code = main(["evaluate", str(run_dir), "--episodes", "3", "--num-agents", "3"])
+    out, err = capsys.readouterr()
+    assert code == 0, err
+    assert "agents: 3" in out and "episodes: 3" in out
+    assert "eval/normalized_score:" in out
 
 
 @pytest.mark.parametrize(
