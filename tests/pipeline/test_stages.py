@@ -87,9 +87,12 @@ def test_an_auxiliary_state_loss_is_refused_for_an_action_predictor_before_any_s
     assert not any(tmp_path.iterdir())
 
 
-def test_resume_continues_in_the_stage_where_the_run_stopped(tmp_path, marl_gn):
+def test_resume_continues_in_the_stage_where_the_run_stopped(tmp_path, capsys):
     """Interrupted in the expert stage, then resumed: the expert continues from its checkpoint,
-    the other stages run; a prediction stage that did not finish starts again."""
+    the other stages run; a prediction stage that did not finish starts again. The run stopped
+    is a real process (Ctrl+C); the resumes run in this process (``marl_gn.cli.main``)."""
+    from marl_gn.cli import main
+
     run_dir = tmp_path / "run"
     long_expert = TINY_EXPERT.replace("control.total_frames=200", "control.total_frames=100000")
     args = [
@@ -119,8 +122,8 @@ def test_resume_continues_in_the_stage_where_the_run_stopped(tmp_path, marl_gn):
     stopped_at = max(s for s, _ in read_metrics(run_dir / EXPERT_DIR)["train/loss_value"])
 
     short = f"control.embedding.pretrain.expert_overrides={TINY_EXPERT}"  # finish it soon
-    out = marl_gn("train", "--resume", str(run_dir), short, "--no-progress")
-    assert out.returncode == 0, out.stderr
+    resume = ["train", "--resume", str(run_dir), short, "--no-progress"]
+    assert main(resume) == 0, capsys.readouterr().err
     steps = [s for s, _ in read_metrics(run_dir / EXPERT_DIR)["train/loss_value"]]
     assert steps == sorted(set(steps)) and steps[-1] >= stopped_at  # continued, no duplicates
     for stage in (EXPERT_DIR, PRETRAIN_DIR):
@@ -131,8 +134,7 @@ def test_resume_continues_in_the_stage_where_the_run_stopped(tmp_path, marl_gn):
     (run_dir / PRETRAIN_DIR / STAGE_FILE).unlink()
     (run_dir / "checkpoint.pt").unlink()
     expert_mtime = (run_dir / EXPERT_DIR / "checkpoint.pt").stat().st_mtime
-    out = marl_gn("train", "--resume", str(run_dir), short, "--no-progress")
-    assert out.returncode == 0, out.stderr
+    assert main(resume) == 0, capsys.readouterr().err
     assert (run_dir / PRETRAIN_DIR / STAGE_FILE).is_file()
     assert (run_dir / EXPERT_DIR / "checkpoint.pt").stat().st_mtime == expert_mtime
     assert (run_dir / "checkpoint.pt").is_file()
