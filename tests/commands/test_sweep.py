@@ -85,32 +85,36 @@ def test_sweep_writes_one_run_per_point_and_seed_and_the_summary(marl_gn, tiny_o
     assert (sweep_dir / "summary.md").read_text() == md
 
 
-def test_a_failed_run_is_marked_and_the_others_kept_with_joblib(marl_gn, tiny_overrides, tmp_path):
+def test_a_failed_run_is_marked_and_the_others_kept_with_joblib(tiny_overrides, tmp_path, capfd):
+    """The command in this process (``marl_gn.cli.main``); its jobs in joblib's workers, which
+    print their lines to the file descriptors they inherit (``capfd``)."""
     # it exists (so the recipe passes the checks) but is torn: the job fails when it loads it
     broken = tmp_path / "broken.pt"
     broken.write_bytes(b"PK\x03\x04 torn")
     pytest.importorskip("hydra_plugins.hydra_joblib_launcher")
     sweep_dir = tmp_path / "sweep"
-    out = marl_gn(
-        "sweep",
-        "quickstart",
-        *tiny_overrides,
-        "control.embedding.mode=joint,frozen",  # frozen loads the (torn) checkpoint, and fails
-        f"control.embedding.checkpoint={broken}",
-        "--seeds",
-        "0",
-        "--launcher",
-        "joblib",
-        "--jobs",
-        "2",
-        "--dir",
-        str(sweep_dir),
-        timeout=300,
+    code = main(
+        [
+            "sweep",
+            "quickstart",
+            *tiny_overrides,
+            "control.embedding.mode=joint,frozen",  # frozen loads the (torn) checkpoint: fails
+            f"control.embedding.checkpoint={broken}",
+            "--seeds",
+            "0",
+            "--launcher",
+            "joblib",
+            "--jobs",
+            "2",
+            "--dir",
+            str(sweep_dir),
+        ]
     )
-    assert out.returncode == 1, out.stderr
+    out, err = capfd.readouterr()
+    assert code == 1, err
     failed = sweep_dir / "control.embedding.mode=frozen" / "seed0"
-    assert f"1 of 2 runs not done: {failed}" in out.stderr
-    assert "seed=0: FAILED (FileFormatError" in out.stdout
+    assert f"1 of 2 runs not done: {failed}" in err
+    assert "seed=0: FAILED (FileFormatError" in out
     job = yaml.safe_load((failed / "job.yaml").read_text())
     assert (
         job["status"] == "failed"
