@@ -17,23 +17,20 @@ def _read_csv(path):
         return list(csv.DictReader(f))
 
 
-def test_sweep_writes_one_run_per_point_and_seed_and_the_summary(marl_gn, tiny_overrides, tmp_path):
+def test_sweep_writes_one_run_per_point_and_seed_and_the_summary(
+    tiny_overrides, tmp_path, capsys, monkeypatch
+):
+    """The command in this process (``marl_gn.cli.main``; the basic launcher runs its jobs in
+    the command's process)."""
     sweep_dir = tmp_path / "sweep"
-    out = marl_gn(
-        "sweep",
-        "maddpg_spread",
-        "--seeds",
-        "0-1",
-        "control.actor_lr=0.01,0.001",
-        *tiny_overrides,
-        "--dir",
-        str(sweep_dir),
-        cwd=tmp_path,  # Hydra must leave nothing in the working directory
-    )
-    assert out.returncode == 0, out.stderr
-    assert "sweep: 4 runs (2 points x 2 seeds) of marl-gn train maddpg_spread" in out.stdout
+    monkeypatch.chdir(tmp_path)  # Hydra must leave nothing in the working directory
+    args = ["sweep", "maddpg_spread", "--seeds", "0-1", "control.actor_lr=0.01,0.001"]
+    code = main([*args, *tiny_overrides, "--dir", str(sweep_dir)])
+    out, err = capsys.readouterr()
+    assert code == 0, err
+    assert "sweep: 4 runs (2 points x 2 seeds) of marl-gn train maddpg_spread" in out
     for i, (lr, seed) in enumerate([(lr, s) for lr in LRS for s in (0, 1)], start=1):
-        assert f"sweep [{i}/4] control.actor_lr={lr} seed={seed}: done in" in out.stdout
+        assert f"sweep [{i}/4] control.actor_lr={lr} seed={seed}: done in" in out
 
     runs = {p.parent.relative_to(sweep_dir).as_posix() for p in sweep_dir.rglob("recipe.yaml")}
     assert runs == {f"control.actor_lr={lr}/seed{s}" for lr in LRS for s in (0, 1)}
@@ -74,13 +71,12 @@ def test_sweep_writes_one_run_per_point_and_seed_and_the_summary(marl_gn, tiny_o
             assert float(row[f"{name}_low"]) == pytest.approx(float(ci.low), rel=1e-12)
             assert float(row[f"{name}_high"]) == pytest.approx(float(ci.high), rel=1e-12)
     md = (sweep_dir / "summary.md").read_text()
-    assert md in out.stdout and "| 0.001 | 2/2 |" in md
+    assert md in out and "| 0.001 | 2/2 |" in md
 
     csv_text = (sweep_dir / "summary.csv").read_text()
     (sweep_dir / "summary.csv").unlink()
     (sweep_dir / "summary.md").unlink()
-    out = marl_gn("sweep", "--summarize", str(sweep_dir))
-    assert out.returncode == 0, out.stderr
+    assert main(["sweep", "--summarize", str(sweep_dir)]) == 0, capsys.readouterr().err
     assert (sweep_dir / "summary.csv").read_text() == csv_text
     assert (sweep_dir / "summary.md").read_text() == md
 
