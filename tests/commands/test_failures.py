@@ -2,7 +2,9 @@
 message and what is left on disk (docs/cli.md, "Exit codes and failures").
 
 The cases follow the numbered list of bad inputs and faults that the command must handle; each
-test names its case.
+test names its case. The parametrized families of case 3 run ``marl_gn.cli.main`` in this
+process (``in_process``: the command's code, exit code and stderr, without the seconds of
+importing torch in a new process for each case); the cases beside them take the real command.
 """
 
 import os
@@ -50,6 +52,21 @@ def trained(tmp_path_factory):
     )
     assert out.returncode == 0, out.stderr
     return run_dir
+
+
+@pytest.fixture
+def in_process(capsys):
+    """``marl-gn ARGS`` as ``marl_gn.cli.main`` runs it in this process; returns a
+    ``CompletedProcess`` as the ``marl_gn`` fixture does."""
+    from marl_gn.cli import main
+
+    def run(*args):
+        capsys.readouterr()
+        code = main(list(args))
+        out, err = capsys.readouterr()
+        return subprocess.CompletedProcess(args, code, out, err)
+
+    return run
 
 
 def copy_run(trained, tmp_path, name="copy"):
@@ -101,10 +118,10 @@ def _bad_file(kind: str, tmp_path: Path, trained: Path) -> Path:
 
 
 @pytest.mark.parametrize("kind", list(FILE_CASES))
-def test_3_a_bad_frozen_embedding_checkpoint(marl_gn, trained, tmp_path, kind):
+def test_3_a_bad_frozen_embedding_checkpoint(in_process, trained, tmp_path, kind):
     path = _bad_file(kind, tmp_path, trained)
     root = tmp_path / "runs"
-    out = marl_gn(
+    out = in_process(
         "train",
         "quickstart",
         "control.embedding.mode=frozen",
@@ -118,7 +135,7 @@ def test_3_a_bad_frozen_embedding_checkpoint(marl_gn, trained, tmp_path, kind):
 
 @pytest.mark.parametrize("content", ["empty", "truncated", "wrong kind"])
 @pytest.mark.parametrize("command", ["resume", "evaluate"])
-def test_3_a_bad_checkpoint_to_resume_or_evaluate(marl_gn, trained, tmp_path, content, command):
+def test_3_a_bad_checkpoint_to_resume_or_evaluate(in_process, trained, tmp_path, content, command):
     run_dir = copy_run(trained, tmp_path)
     checkpoint = run_dir / CHECKPOINT_FILE
     if content == "empty":
@@ -129,7 +146,9 @@ def test_3_a_bad_checkpoint_to_resume_or_evaluate(marl_gn, trained, tmp_path, co
         torch.save({"weights": torch.ones(3)}, checkpoint)
     left = sorted(p.name for p in run_dir.iterdir())
     args = ["train", "--resume"] if command == "resume" else ["evaluate"]
-    out = marl_gn(*args, str(run_dir), "--no-progress" if command == "resume" else "--episodes=2")
+    out = in_process(
+        *args, str(run_dir), "--no-progress" if command == "resume" else "--episodes=2"
+    )
     one_line_error(out, f"{checkpoint}: ", "marl_gn training checkpoint")
     assert sorted(p.name for p in run_dir.iterdir() if p.name != ".lock") == [
         n for n in left if n != ".lock"
@@ -148,9 +167,9 @@ def test_3_a_bad_checkpoint_to_resume_or_evaluate(marl_gn, trained, tmp_path, co
     ],
     ids=["no-cuda", "task-kwargs", "long-name", "dotdot-name", "inf", "duplicate"],
 )
-def test_3_settings_refused_leave_no_run_folder(marl_gn, tmp_path, overrides, fragments):
+def test_3_settings_refused_leave_no_run_folder(in_process, tmp_path, overrides, fragments):
     root = tmp_path / "runs"
-    out = marl_gn("train", "quickstart", *overrides, f"run.root={root}", "--no-progress")
+    out = in_process("train", "quickstart", *overrides, f"run.root={root}", "--no-progress")
     one_line_error(out, *fragments)
     assert nothing_in(root)
 
