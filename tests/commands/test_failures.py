@@ -2,9 +2,10 @@
 message and what is left on disk (docs/cli.md, "Exit codes and failures").
 
 The cases follow the numbered list of bad inputs and faults that the command must handle; each
-test names its case. The parametrized families of case 3 run ``marl_gn.cli.main`` in this
-process (``in_process``: the command's code, exit code and stderr, without the seconds of
-importing torch in a new process for each case); the cases beside them take the real command.
+test names its case. Most cases run ``marl_gn.cli.main`` in this process (``in_process``: the
+command's code, exit code and stderr, without the seconds of importing torch in a new process
+for each case); a copied recipe, a resume of the real run, a run.dir that holds a run, the YAML
+aliases (under a timeout), W&B without a server and a second Ctrl+C take the real command.
 """
 
 import os
@@ -57,12 +58,15 @@ def trained(tmp_path_factory):
 @pytest.fixture
 def in_process(capsys):
     """``marl-gn ARGS`` as ``marl_gn.cli.main`` runs it in this process; returns a
-    ``CompletedProcess`` as the ``marl_gn`` fixture does."""
+    ``CompletedProcess`` (exit code, stdout, stderr) as the ``marl_gn`` fixture does."""
     from marl_gn.cli import main
 
     def run(*args):
         capsys.readouterr()
-        code = main(list(args))
+        try:
+            code = main(list(args))
+        except SystemExit as exit:  # argparse's --help and usage errors, as the process exits
+            code = exit.code
         out, err = capsys.readouterr()
         return subprocess.CompletedProcess(args, code, out, err)
 
@@ -191,26 +195,26 @@ def test_3_run_dir_of_an_existing_run(marl_gn, trained, tmp_path):
     assert {p.name: p.stat().st_mtime for p in run_dir.iterdir()} == before
 
 
-def test_3_a_run_root_that_cannot_be_written(marl_gn, tmp_path):
+def test_3_a_run_root_that_cannot_be_written(in_process, tmp_path):
     if os.geteuid() == 0:  # root writes anywhere but in sysfs, which is read-only
         root = Path("/sys/marl_gn_runs")
     else:
         (tmp_path / "ro").mkdir(mode=0o555)
         root = tmp_path / "ro" / "runs"
-    out = marl_gn("train", "quickstart", f"run.root={root}", "--no-progress")
+    out = in_process("train", "quickstart", f"run.root={root}", "--no-progress")
     one_line_error(out, "run.root: cannot create the run folder", "choose a folder")
     assert not root.exists()
 
 
-def test_3_a_file_in_the_path_of_run_root(marl_gn, tmp_path):
+def test_3_a_file_in_the_path_of_run_root(in_process, tmp_path):
     (tmp_path / "file").write_text("x")
-    out = marl_gn("train", "quickstart", f"run.root={tmp_path / 'file' / 'runs'}")
+    out = in_process("train", "quickstart", f"run.root={tmp_path / 'file' / 'runs'}")
     one_line_error(out, "run.root: cannot create the run folder")
 
 
-def test_3_a_full_disk_stops_with_the_metrics_and_no_torn_file(marl_gn, tmp_path):
+def test_3_a_full_disk_stops_with_the_metrics_and_no_torn_file(in_process, tmp_path):
     run_dir = tmp_path / "run"
-    out = marl_gn(
+    out = in_process(
         "train",
         "quickstart",
         *TINY,
@@ -251,8 +255,8 @@ def test_4_a_checkpoint_holds_the_filled_rows_without_derived_keys(trained):
 
 
 # 7. Paths that would leave their folder.
-def test_7_a_sweep_value_that_leaves_the_sweep_folder(marl_gn, tmp_path):
-    out = marl_gn(
+def test_7_a_sweep_value_that_leaves_the_sweep_folder(in_process, tmp_path):
+    out = in_process(
         "sweep",
         "quickstart",
         "--seeds",
@@ -267,9 +271,9 @@ def test_7_a_sweep_value_that_leaves_the_sweep_folder(marl_gn, tmp_path):
 
 
 # 8. A memory estimate before allocating.
-def test_8_a_replay_buffer_that_cannot_fit_is_refused_with_the_estimate(marl_gn, tmp_path):
+def test_8_a_replay_buffer_that_cannot_fit_is_refused_with_the_estimate(in_process, tmp_path):
     root = tmp_path / "runs"
-    out = marl_gn("train", "quickstart", "env.num_agents=200", f"run.root={root}")
+    out = in_process("train", "quickstart", "env.num_agents=200", f"run.root={root}")
     one_line_error(
         out, "control.replay.size: training needs about", "the replay buffer", "GiB available"
     )
@@ -306,13 +310,13 @@ def test_10_wandb_online_without_a_server_is_one_line(marl_gn, tmp_path):
 
 
 # 11. The smaller items.
-def test_11_an_empty_sweep_grid_is_refused(marl_gn, tmp_path):
-    out = marl_gn("sweep", "quickstart", "--seeds", "0", "seed=[]", "--dir", str(tmp_path / "s"))
+def test_11_an_empty_sweep_grid_is_refused(in_process, tmp_path):
+    out = in_process("sweep", "quickstart", "--seeds", "0", "seed=[]", "--dir", str(tmp_path / "s"))
     one_line_error(out, "seed")
 
 
-def test_11_a_warmup_longer_than_the_run_says_so(marl_gn, tmp_path):
-    out = marl_gn(
+def test_11_a_warmup_longer_than_the_run_says_so(in_process, tmp_path):
+    out = in_process(
         "train",
         "quickstart",
         *overridden(TINY, ["control.warmup_frames=400"]),
@@ -323,11 +327,11 @@ def test_11_a_warmup_longer_than_the_run_says_so(marl_gn, tmp_path):
     assert "makes no update" in out.stderr
 
 
-def test_11_overrides_after_the_options(marl_gn, tmp_path):
-    out = marl_gn("show", "quickstart", "--help")
+def test_11_overrides_after_the_options(in_process, tmp_path):
+    out = in_process("show", "quickstart", "--help")
     assert out.returncode == 0
     run_dir = tmp_path / "run"
-    out = marl_gn("train", "quickstart", "--no-progress", *TINY, f"run.dir={run_dir}", "seed=1")
+    out = in_process("train", "quickstart", "--no-progress", *TINY, f"run.dir={run_dir}", "seed=1")
     assert out.returncode == 0, out.stderr
     assert "seed: 1" in (run_dir / "recipe.yaml").read_text()
 
