@@ -178,9 +178,9 @@ def test_3_settings_refused_leave_no_run_folder(in_process, tmp_path, overrides,
     assert nothing_in(root)
 
 
-def test_3_a_size_for_a_task_of_fixed_size(marl_gn, tmp_path):
+def test_3_a_size_for_a_task_of_fixed_size(in_process, tmp_path):
     root = tmp_path / "runs"
-    out = marl_gn(
+    out = in_process(
         "train", "maddpg_speaker_listener", "env.num_agents=3", f"run.root={root}", "--no-progress"
     )
     one_line_error(out, "num_agents", "fixed number of agents")
