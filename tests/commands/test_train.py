@@ -142,12 +142,13 @@ def test_ctrl_c_checkpoints_exits_130_and_resume_finishes_the_run(tiny_overrides
     assert steps == sorted(set(steps)) and steps[-1] == frames + 100  # no gaps, no duplicates
 
 
-def test_bad_settings_are_one_line_errors_naming_the_key(marl_gn, tmp_path):
-    out = marl_gn("train", "quickstart", "control.algorithm=iddpg")
-    assert out.returncode == 2
-    assert "control.algorithm: invalid value 'iddpg'" in out.stderr
-    out = marl_gn("train", "--resume", str(tmp_path / "nothing"))
-    assert out.returncode == 2 and "no checkpoint to resume" in out.stderr
+def test_bad_settings_are_one_line_errors_naming_the_key(tmp_path, capsys):
+    from marl_gn.cli import main
+
+    assert main(["train", "quickstart", "control.algorithm=iddpg"]) == 2
+    assert "control.algorithm: invalid value 'iddpg'" in capsys.readouterr().err
+    assert main(["train", "--resume", str(tmp_path / "nothing")]) == 2
+    assert "no checkpoint to resume" in capsys.readouterr().err
 
 
 def test_settings_that_do_not_fit_stop_before_the_run_folder_exists(tmp_path, capsys):
@@ -232,13 +233,16 @@ def test_a_run_folder_in_use_is_refused_and_free_again_when_its_process_ends(
     assert main(["train", "--resume", str(run_dir), *more]) == 0, capsys.readouterr().err
 
 
-def test_a_run_dir_with_run_files_but_no_recipe_is_refused(tiny_overrides, tmp_path, marl_gn):
+def test_a_run_dir_with_run_files_but_no_recipe_is_refused(tiny_overrides, tmp_path, capsys):
+    from marl_gn.cli import main
+
     run_dir = tmp_path / "stray"
     run_dir.mkdir()
     (run_dir / "metrics.csv").write_text("step,metric,value,wall_time\n")
-    out = marl_gn("train", "quickstart", *tiny_overrides, f"run.dir={run_dir}", "--no-progress")
-    assert out.returncode == 2 and "Traceback" not in out.stderr
-    assert "holds metrics.csv but no recipe.yaml" in out.stderr
+    code = main(["train", "quickstart", *tiny_overrides, f"run.dir={run_dir}", "--no-progress"])
+    err = capsys.readouterr().err
+    assert code == 2 and "Traceback" not in err
+    assert "holds metrics.csv but no recipe.yaml" in err
     assert sorted(p.name for p in run_dir.iterdir()) == ["metrics.csv"]  # left as it was
 
 
@@ -287,9 +291,11 @@ def test_resume_refuses_changes_it_cannot_honour_and_records_those_it_applies(
     ],
 )
 def test_an_unusable_device_or_embedding_file_is_one_line_and_leaves_no_run_folder(
-    tiny_overrides, tmp_path, marl_gn, override, message
+    tiny_overrides, tmp_path, capsys, override, message
 ):
     import torch
+
+    from marl_gn.cli import main
 
     if override.startswith("device") and torch.cuda.is_available():
         pytest.skip("this machine has CUDA")
@@ -297,8 +303,9 @@ def test_an_unusable_device_or_embedding_file_is_one_line_and_leaves_no_run_fold
     override = override.format(missing=tmp_path / "none.pt", folder=tmp_path)
     frozen = [] if override.startswith("device") else ["control.embedding.mode=frozen"]
     args = ["train", "quickstart", *tiny_overrides, *frozen, override]
-    out = marl_gn(*args, f"run.root={root}", "--no-progress")
-    assert out.returncode == 2 and "Traceback" not in out.stderr, out.stderr
-    (line,) = [x for x in out.stderr.splitlines() if x.startswith("marl-gn:")]
+    code = main([*args, f"run.root={root}", "--no-progress"])
+    err = capsys.readouterr().err
+    assert code == 2 and "Traceback" not in err, err
+    (line,) = [x for x in err.splitlines() if x.startswith("marl-gn:")]
     assert message in line
     assert not root.exists()
