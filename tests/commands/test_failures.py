@@ -41,18 +41,10 @@ def nothing_in(root: Path) -> bool:
 
 
 @pytest.fixture(scope="module")
-def trained(tmp_path_factory):
-    """A finished tiny run of the quickstart (gn_maddpg), made once for the module."""
-    run_dir = tmp_path_factory.mktemp("trained") / "run"
-    out = subprocess.run(
-        [*COMMAND, "train", "quickstart", *TINY, f"run.dir={run_dir}", "--no-progress"],
-        capture_output=True,
-        text=True,
-        cwd=ROOT,
-        timeout=300,
-    )
-    assert out.returncode == 0, out.stderr
-    return run_dir
+def trained(recipe_run):
+    """A finished tiny run of the quickstart (gn_maddpg): the session's (``recipe_run``, which
+    ``test_recipes.py`` and ``test_run_readers.py`` read too). The tests copy what they change."""
+    return recipe_run("quickstart")[2]
 
 
 @pytest.fixture
