@@ -17,23 +17,20 @@ def _read_csv(path):
         return list(csv.DictReader(f))
 
 
-def test_sweep_writes_one_run_per_point_and_seed_and_the_summary(marl_gn, tiny_overrides, tmp_path):
+def test_sweep_writes_one_run_per_point_and_seed_and_the_summary(
+    tiny_overrides, tmp_path, capsys, monkeypatch
+):
+    """The command in this process (``marl_gn.cli.main``; the basic launcher runs its jobs in
+    the command's process)."""
     sweep_dir = tmp_path / "sweep"
-    out = marl_gn(
-        "sweep",
-        "maddpg_spread",
-        "--seeds",
-        "0-1",
-        "control.actor_lr=0.01,0.001",
-        *tiny_overrides,
-        "--dir",
-        str(sweep_dir),
-        cwd=tmp_path,  # Hydra must leave nothing in the working directory
-    )
-    assert out.returncode == 0, out.stderr
-    assert "sweep: 4 runs (2 points x 2 seeds) of marl-gn train maddpg_spread" in out.stdout
+    monkeypatch.chdir(tmp_path)  # Hydra must leave nothing in the working directory
+    args = ["sweep", "maddpg_spread", "--seeds", "0-1", "control.actor_lr=0.01,0.001"]
+    code = main([*args, *tiny_overrides, "--dir", str(sweep_dir)])
+    out, err = capsys.readouterr()
+    assert code == 0, err
+    assert "sweep: 4 runs (2 points x 2 seeds) of marl-gn train maddpg_spread" in out
     for i, (lr, seed) in enumerate([(lr, s) for lr in LRS for s in (0, 1)], start=1):
-        assert f"sweep [{i}/4] control.actor_lr={lr} seed={seed}: done in" in out.stdout
+        assert f"sweep [{i}/4] control.actor_lr={lr} seed={seed}: done in" in out
 
     runs = {p.parent.relative_to(sweep_dir).as_posix() for p in sweep_dir.rglob("recipe.yaml")}
     assert runs == {f"control.actor_lr={lr}/seed{s}" for lr in LRS for s in (0, 1)}
@@ -74,43 +71,46 @@ def test_sweep_writes_one_run_per_point_and_seed_and_the_summary(marl_gn, tiny_o
             assert float(row[f"{name}_low"]) == pytest.approx(float(ci.low), rel=1e-12)
             assert float(row[f"{name}_high"]) == pytest.approx(float(ci.high), rel=1e-12)
     md = (sweep_dir / "summary.md").read_text()
-    assert md in out.stdout and "| 0.001 | 2/2 |" in md
+    assert md in out and "| 0.001 | 2/2 |" in md
 
     csv_text = (sweep_dir / "summary.csv").read_text()
     (sweep_dir / "summary.csv").unlink()
     (sweep_dir / "summary.md").unlink()
-    out = marl_gn("sweep", "--summarize", str(sweep_dir))
-    assert out.returncode == 0, out.stderr
+    assert main(["sweep", "--summarize", str(sweep_dir)]) == 0, capsys.readouterr().err
     assert (sweep_dir / "summary.csv").read_text() == csv_text
     assert (sweep_dir / "summary.md").read_text() == md
 
 
-def test_a_failed_run_is_marked_and_the_others_kept_with_joblib(marl_gn, tiny_overrides, tmp_path):
+def test_a_failed_run_is_marked_and_the_others_kept_with_joblib(tiny_overrides, tmp_path, capfd):
+    """The command in this process (``marl_gn.cli.main``); its jobs in joblib's workers, which
+    print their lines to the file descriptors they inherit (``capfd``)."""
     # it exists (so the recipe passes the checks) but is torn: the job fails when it loads it
     broken = tmp_path / "broken.pt"
     broken.write_bytes(b"PK\x03\x04 torn")
     pytest.importorskip("hydra_plugins.hydra_joblib_launcher")
     sweep_dir = tmp_path / "sweep"
-    out = marl_gn(
-        "sweep",
-        "quickstart",
-        *tiny_overrides,
-        "control.embedding.mode=joint,frozen",  # frozen loads the (torn) checkpoint, and fails
-        f"control.embedding.checkpoint={broken}",
-        "--seeds",
-        "0",
-        "--launcher",
-        "joblib",
-        "--jobs",
-        "2",
-        "--dir",
-        str(sweep_dir),
-        timeout=300,
+    code = main(
+        [
+            "sweep",
+            "quickstart",
+            *tiny_overrides,
+            "control.embedding.mode=joint,frozen",  # frozen loads the (torn) checkpoint: fails
+            f"control.embedding.checkpoint={broken}",
+            "--seeds",
+            "0",
+            "--launcher",
+            "joblib",
+            "--jobs",
+            "2",
+            "--dir",
+            str(sweep_dir),
+        ]
     )
-    assert out.returncode == 1, out.stderr
+    out, err = capfd.readouterr()
+    assert code == 1, err
     failed = sweep_dir / "control.embedding.mode=frozen" / "seed0"
-    assert f"1 of 2 runs not done: {failed}" in out.stderr
-    assert "seed=0: FAILED (FileFormatError" in out.stdout
+    assert f"1 of 2 runs not done: {failed}" in err
+    assert "seed=0: FAILED (FileFormatError" in out
     job = yaml.safe_load((failed / "job.yaml").read_text())
     assert (
         job["status"] == "failed"

@@ -17,7 +17,10 @@ from marl_gn.runs import read_metrics
 ROOT = Path(__file__).resolve().parents[2]
 
 
-def test_train_then_evaluate_with_k_episodes(marl_gn, tiny_overrides, tmp_path):
+def test_train_then_evaluate_with_k_episodes(marl_gn, tiny_overrides, tmp_path, capsys):
+    """The real ``marl-gn train``, then its run evaluated in this process (the command's code)."""
+    from marl_gn.cli import main
+
     run_dir = tmp_path / "run"
     overrides = overridden(tiny_overrides, ["control.eval.final_episodes=3"])
     out = marl_gn("train", "quickstart", *overrides, f"run.dir={run_dir}", "--no-progress")
@@ -28,10 +31,11 @@ def test_train_then_evaluate_with_k_episodes(marl_gn, tiny_overrides, tmp_path):
     assert "normalized score" in out.stdout
     assert (run_dir / "learning_curve.png").stat().st_size > 0
     assert [s for s, _ in read_metrics(run_dir)["eval/return"]] == [100, 200]
-    out = marl_gn("evaluate", str(run_dir), "--episodes", "3", "--num-agents", "3")
-    assert out.returncode == 0, out.stderr
-    assert "agents: 3" in out.stdout and "episodes: 3" in out.stdout
-    assert "eval/normalized_score:" in out.stdout
+    code = main(["evaluate", str(run_dir), "--episodes", "3", "--num-agents", "3"])
+    out, err = capsys.readouterr()
+    assert code == 0, err
+    assert "agents: 3" in out and "episodes: 3" in out
+    assert "eval/normalized_score:" in out
 
 
 @pytest.mark.parametrize(
@@ -57,12 +61,15 @@ def test_evaluate_at_another_n_refuses_a_policy_with_agent_ids(tiny_overrides):
 
 @pytest.mark.parametrize("algorithm", ["gn_maddpg", "ddpg"])
 def test_a_policy_on_the_local_observation_evaluates_at_any_n(
-    marl_gn, tiny_overrides, tmp_path, algorithm
+    tiny_overrides, tmp_path, capsys, algorithm
 ):
+    """Trained and evaluated in this process (``marl_gn.cli.main``, the command's code)."""
+    from marl_gn.cli import main
+
     run_dir = tmp_path / "run"
     overrides = [*tiny_overrides, f"control.algorithm={algorithm}", "control.policy_obs=local"]
-    out = marl_gn("train", "quickstart", *overrides, f"run.dir={run_dir}", "--no-progress")
-    assert out.returncode == 0, out.stderr
+    args = ["train", "quickstart", *overrides, f"run.dir={run_dir}", "--no-progress"]
+    assert main(args) == 0, capsys.readouterr().err
     cfg = load_recipe(run_dir / "recipe.yaml")
     state = load_checkpoint(run_dir / CHECKPOINT_FILE)
     trained = load_policy(cfg, state)
@@ -71,9 +78,11 @@ def test_a_policy_on_the_local_observation_evaluates_at_any_n(
         # the very same trained weights, whatever N
         for name, value in algo.actors.state_dict().items():
             assert torch.equal(value, trained.actors.state_dict()[name])
-    out = marl_gn("evaluate", str(run_dir), "--episodes", "2", "--num-agents", "5")
-    assert out.returncode == 0, out.stderr
-    assert "agents: 5" in out.stdout and "eval/normalized_score:" in out.stdout
+    capsys.readouterr()
+    code = main(["evaluate", str(run_dir), "--episodes", "2", "--num-agents", "5"])
+    out, err = capsys.readouterr()
+    assert code == 0, err
+    assert "agents: 5" in out and "eval/normalized_score:" in out
 
 
 def test_a_knn_embedding_runs_at_fewer_agents_than_k_as_the_full_graph(tiny_overrides, tmp_path):
@@ -97,7 +106,10 @@ def test_local_observation_is_refused_where_it_is_not_defined(tiny_overrides):
         check_control(cfg)
 
 
-def test_ctrl_c_checkpoints_exits_130_and_resume_finishes_the_run(tiny_overrides, tmp_path):
+def test_ctrl_c_checkpoints_exits_130_and_resume_finishes_the_run(tiny_overrides, tmp_path, capsys):
+    """Ctrl+C to a real process; the resume in this process (``marl_gn.cli.main``)."""
+    from marl_gn.cli import main
+
     run_dir = tmp_path / "run"
     args = [
         "train",
@@ -124,26 +136,19 @@ def test_ctrl_c_checkpoints_exits_130_and_resume_finishes_the_run(tiny_overrides
     assert f"marl-gn train --resume {run_dir}" in err
     frames = load_checkpoint(run_dir / CHECKPOINT_FILE)["counters"]["frames"]
     assert 100 <= frames < 100000
-    resume = [
-        *COMMAND,
-        "train",
-        "--resume",
-        str(run_dir),
-        f"control.total_frames={frames + 100}",
-        "--no-progress",
-    ]
-    out = subprocess.run(resume, capture_output=True, text=True, timeout=180)
-    assert out.returncode == 0, out.stderr
+    resume = ["train", "--resume", str(run_dir), f"control.total_frames={frames + 100}"]
+    assert main([*resume, "--no-progress"]) == 0, capsys.readouterr().err
     steps = [s for s, _ in read_metrics(run_dir)["train/loss_value"]]
     assert steps == sorted(set(steps)) and steps[-1] == frames + 100  # no gaps, no duplicates
 
 
-def test_bad_settings_are_one_line_errors_naming_the_key(marl_gn, tmp_path):
-    out = marl_gn("train", "quickstart", "control.algorithm=iddpg")
-    assert out.returncode == 2
-    assert "control.algorithm: invalid value 'iddpg'" in out.stderr
-    out = marl_gn("train", "--resume", str(tmp_path / "nothing"))
-    assert out.returncode == 2 and "no checkpoint to resume" in out.stderr
+def test_bad_settings_are_one_line_errors_naming_the_key(tmp_path, capsys):
+    from marl_gn.cli import main
+
+    assert main(["train", "quickstart", "control.algorithm=iddpg"]) == 2
+    assert "control.algorithm: invalid value 'iddpg'" in capsys.readouterr().err
+    assert main(["train", "--resume", str(tmp_path / "nothing")]) == 2
+    assert "no checkpoint to resume" in capsys.readouterr().err
 
 
 def test_settings_that_do_not_fit_stop_before_the_run_folder_exists(tmp_path, capsys):
@@ -188,8 +193,12 @@ def test_a_non_finite_loss_says_which_checkpoint_is_left(
 
 
 def test_a_run_folder_in_use_is_refused_and_free_again_when_its_process_ends(
-    tiny_overrides, tmp_path, marl_gn
+    tiny_overrides, tmp_path, capsys
 ):
+    """The run trains in a process of its own (it holds the lock); the commands that meet its
+    folder run in this process (``marl_gn.cli.main``, the command's code without its imports)."""
+    from marl_gn.cli import main
+
     run_dir = tmp_path / "run"
     args = [
         "train",
@@ -207,40 +216,45 @@ def test_a_run_folder_in_use_is_refused_and_free_again_when_its_process_ends(
     deadline = time.time() + 120
     while time.time() < deadline and not (run_dir / CHECKPOINT_FILE).exists():
         time.sleep(0.2)
-    second = marl_gn("train", "--resume", str(run_dir), "--no-progress")
-    assert second.returncode == 2
-    (line,) = [x for x in second.stderr.splitlines() if x.startswith("marl-gn:")]
-    assert f"is in use by process {proc.pid}" in line and "Traceback" not in second.stderr
-    again = marl_gn("train", "maddpg_spread", *tiny_overrides, f"run.dir={run_dir}")
-    assert again.returncode == 2 and "already holds a run" in again.stderr
-    proc.send_signal(signal.SIGINT)
-    proc.communicate(timeout=60)
+    try:
+        code = main(["train", "--resume", str(run_dir), "--no-progress"])
+        err = capsys.readouterr().err
+        assert code == 2
+        (line,) = [x for x in err.splitlines() if x.startswith("marl-gn:")]
+        assert f"is in use by process {proc.pid}" in line and "Traceback" not in err
+        code = main(["train", "maddpg_spread", *tiny_overrides, f"run.dir={run_dir}"])
+        assert code == 2 and "already holds a run" in capsys.readouterr().err
+    finally:
+        proc.send_signal(signal.SIGINT)
+        proc.communicate(timeout=60)
     assert proc.returncode == 130
     frames = load_checkpoint(run_dir / CHECKPOINT_FILE)["counters"]["frames"]  # where it stopped
-    resumed = marl_gn(  # one batch more
-        "train", "--resume", str(run_dir), f"control.total_frames={frames + 50}", "--no-progress"
-    )
-    assert resumed.returncode == 0, resumed.stderr
+    more = [f"control.total_frames={frames + 50}", "--no-progress"]  # one batch more
+    assert main(["train", "--resume", str(run_dir), *more]) == 0, capsys.readouterr().err
 
 
-def test_a_run_dir_with_run_files_but_no_recipe_is_refused(tiny_overrides, tmp_path, marl_gn):
+def test_a_run_dir_with_run_files_but_no_recipe_is_refused(tiny_overrides, tmp_path, capsys):
+    from marl_gn.cli import main
+
     run_dir = tmp_path / "stray"
     run_dir.mkdir()
     (run_dir / "metrics.csv").write_text("step,metric,value,wall_time\n")
-    out = marl_gn("train", "quickstart", *tiny_overrides, f"run.dir={run_dir}", "--no-progress")
-    assert out.returncode == 2 and "Traceback" not in out.stderr
-    assert "holds metrics.csv but no recipe.yaml" in out.stderr
+    code = main(["train", "quickstart", *tiny_overrides, f"run.dir={run_dir}", "--no-progress"])
+    err = capsys.readouterr().err
+    assert code == 2 and "Traceback" not in err
+    assert "holds metrics.csv but no recipe.yaml" in err
     assert sorted(p.name for p in run_dir.iterdir()) == ["metrics.csv"]  # left as it was
 
 
 def test_resume_refuses_changes_it_cannot_honour_and_records_those_it_applies(
-    tiny_overrides, tmp_path, marl_gn
+    tiny_overrides, tmp_path, capsys
 ):
+    """In this process (``marl_gn.cli.main``, the code of the command without its imports)."""
+    from marl_gn.cli import main
+
     run_dir = tmp_path / "run"
-    first = marl_gn(
-        "train", "maddpg_spread", *tiny_overrides, f"run.dir={run_dir}", "--no-progress"
-    )
-    assert first.returncode == 0, first.stderr
+    args = ["train", "maddpg_spread", *tiny_overrides, f"run.dir={run_dir}", "--no-progress"]
+    assert main(args) == 0, capsys.readouterr().err
     before = (run_dir / "recipe.yaml").read_text()
     for bad, listed in [
         (["env.num_agents=5"], "env.num_agents (3 -> 5)"),
@@ -250,19 +264,14 @@ def test_resume_refuses_changes_it_cannot_honour_and_records_those_it_applies(
         ),
         (["control.algorithm=ddpg"], "control.algorithm ('maddpg' -> 'ddpg')"),
     ]:
-        out = marl_gn("train", "--resume", str(run_dir), *bad, "--no-progress")
-        assert out.returncode == 2 and "Traceback" not in out.stderr
-        assert f"a resumed run cannot change {listed}" in out.stderr
+        capsys.readouterr()
+        code = main(["train", "--resume", str(run_dir), *bad, "--no-progress"])
+        err = capsys.readouterr().err
+        assert code == 2 and "Traceback" not in err
+        assert f"a resumed run cannot change {listed}" in err
         assert (run_dir / "recipe.yaml").read_text() == before  # nothing written
-    out = marl_gn(
-        "train",
-        "--resume",
-        str(run_dir),
-        "control.total_frames=300",
-        "control.actor_lr=0.5",
-        "--no-progress",
-    )
-    assert out.returncode == 0, out.stderr
+    resume = ["control.total_frames=300", "control.actor_lr=0.5", "--no-progress"]
+    assert main(["train", "--resume", str(run_dir), *resume]) == 0, capsys.readouterr().err
     state = load_checkpoint(run_dir / CHECKPOINT_FILE)
     assert state["counters"]["frames"] == 300
     assert all(g["lr"] == 0.5 for g in state["optimizers"]["actor"]["param_groups"])
@@ -282,9 +291,11 @@ def test_resume_refuses_changes_it_cannot_honour_and_records_those_it_applies(
     ],
 )
 def test_an_unusable_device_or_embedding_file_is_one_line_and_leaves_no_run_folder(
-    tiny_overrides, tmp_path, marl_gn, override, message
+    tiny_overrides, tmp_path, capsys, override, message
 ):
     import torch
+
+    from marl_gn.cli import main
 
     if override.startswith("device") and torch.cuda.is_available():
         pytest.skip("this machine has CUDA")
@@ -292,8 +303,9 @@ def test_an_unusable_device_or_embedding_file_is_one_line_and_leaves_no_run_fold
     override = override.format(missing=tmp_path / "none.pt", folder=tmp_path)
     frozen = [] if override.startswith("device") else ["control.embedding.mode=frozen"]
     args = ["train", "quickstart", *tiny_overrides, *frozen, override]
-    out = marl_gn(*args, f"run.root={root}", "--no-progress")
-    assert out.returncode == 2 and "Traceback" not in out.stderr, out.stderr
-    (line,) = [x for x in out.stderr.splitlines() if x.startswith("marl-gn:")]
+    code = main([*args, f"run.root={root}", "--no-progress"])
+    err = capsys.readouterr().err
+    assert code == 2 and "Traceback" not in err, err
+    (line,) = [x for x in err.splitlines() if x.startswith("marl-gn:")]
     assert message in line
     assert not root.exists()
