@@ -70,3 +70,26 @@ def train_recipes() -> list[str]:
         for p in RECIPE_DIR.glob("*.yaml")
         if p.stem != "base" and recipe_command(load_recipe(p)) == "train"
     )
+
+
+def check_pretrained_run(run_dir: Path, recipe: str) -> None:
+    """What a pretrained recipe's run folder holds once its stages are done: each stage marked
+    done, the predictor of its target, its metrics next to the control run's, and the control
+    run's GN weights equal to the predictor's (frozen)."""
+    import torch
+    import yaml
+
+    from marl_gn.graph.checkpoint import load_predictor
+    from marl_gn.runs import read_metrics
+
+    target = "state" if "state" in recipe else "action"
+    for stage in ["pretrain"] + (["expert"] if target == "action" else []):
+        assert yaml.safe_load((run_dir / stage / "stage.yaml").read_text())["status"] == "done"
+    model, info = load_predictor(run_dir / "pretrain" / "predictor.pt")
+    assert info["meta"]["target"] == target and model.in_features == (9 if target == "state" else 4)
+    metrics = read_metrics(run_dir)
+    assert any(name.startswith("train/pretrain/") for name in metrics)
+    assert "eval/normalized_score" in metrics
+    state = torch.load(run_dir / "checkpoint.pt", weights_only=True)["algo"]
+    for name, value in model.state_dict().items():
+        assert torch.equal(state[f"embedding.model.{name}"], value), name

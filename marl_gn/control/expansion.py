@@ -81,7 +81,7 @@ class ValueExpansion:
         if self.horizon == 0:
             return batch
         groups, nxt = list(algo.groups), batch.get(keys.NEXT)
-        slices = _slices(algo.groups)
+        slices = self.world.groups  # every group's agents, simulator order
         state = torch.cat([nxt.get((g, keys.NODE_STATE)) for g in groups], dim=-2)
         landmarks = nxt.get(keys.LANDMARK_POS)
         steps_done = nxt.get(STEP_COUNT).reshape(-1)
@@ -119,14 +119,6 @@ class ValueExpansion:
 def _where(mask: Tensor, a: TensorDictBase, b: TensorDictBase) -> TensorDictBase:
     """``a`` where ``mask`` ``[B]`` is true, else ``b``, leaf by leaf."""
     return a.apply(lambda x, y: torch.where(mask.view(-1, *[1] * (x.dim() - 1)), x, y), b)
-
-
-def _slices(groups: dict[str, int]) -> dict[str, slice]:
-    out, start = {}, 0
-    for g, n in groups.items():
-        out[g] = slice(start, start + n)
-        start += n
-    return out
 
 
 def _entries(nxt: TensorDictBase, groups: list[str], hidden: bool) -> TensorDictBase:

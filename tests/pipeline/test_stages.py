@@ -5,12 +5,10 @@ import subprocess
 import time
 
 import pytest
-import torch
 import yaml
 
-from commandline import COMMAND, TINY, overridden
+from commandline import COMMAND, TINY, check_pretrained_run, overridden
 from marl_gn.config import load_recipe
-from marl_gn.graph.checkpoint import load_predictor
 from marl_gn.pipeline import EXPERT_DIR, PRETRAIN_DIR, STAGE_FILE, stage_recipes
 from marl_gn.runs import read_metrics
 
@@ -59,20 +57,7 @@ def test_a_pretrained_recipe_runs_from_marl_gn_train_alone(recipe, tmp_path, mar
     )
     assert out.returncode == 0, out.stderr
     assert "normalized score" in out.stdout
-    stages = [PRETRAIN_DIR] + ([EXPERT_DIR] if "expert" in recipe or "action" in recipe else [])
-    for stage in stages:
-        assert yaml.safe_load((run_dir / stage / STAGE_FILE).read_text())["status"] == "done"
-    model, info = load_predictor(run_dir / PRETRAIN_DIR / "predictor.pt")
-    target = "state" if "state" in recipe else "action"
-    assert info["meta"]["target"] == target
-    assert model.in_features == (9 if target == "state" else 4)
-    metrics = read_metrics(run_dir)
-    assert any(name.startswith("train/pretrain/") for name in metrics)
-    assert "eval/normalized_score" in metrics
-    # the embedding stayed frozen: the control run's GN weights are the predictor's
-    state = torch.load(run_dir / "checkpoint.pt", weights_only=True)["algo"]
-    for name, value in model.state_dict().items():
-        assert torch.equal(state[f"embedding.model.{name}"], value), name
+    check_pretrained_run(run_dir, recipe)  # its stages done, the GN frozen at the predictor's
 
 
 def test_an_auxiliary_state_loss_is_refused_for_an_action_predictor_before_any_stage(tmp_path):
