@@ -83,6 +83,7 @@ TD3 = [
 ]
 N6 = schedule(100_000, num_agents=6)
 N10 = schedule(150_000, num_agents=10)
+HALF_N10 = ["control.total_frames=75000", "control.checkpoint.every_frames=75000"]
 
 STUDIES: dict[str, Study] = {
     "n3_ablation": Study(
@@ -176,6 +177,25 @@ STUDIES: dict[str, Study] = {
             },
         },
         doc="mve_n3's cells at N = 6 (the n6_algorithms schedule, 100k frames)",
+    ),
+    "mve_n10": Study(
+        "spread_tuned",
+        [*N10, "control.algorithm=maddpg", *HALF_N10],
+        {
+            "model_free": [],
+            "simulator_h3": ["control.model.kind=simulator", "control.model.horizon=3"],
+            **{
+                f"{kind}_h3": [
+                    f"control.model.kind={kind}",
+                    "control.model.horizon=3",
+                    "control.model.warmup_updates=1000",
+                ]
+                for kind in ("gn", "mlp", "in")
+            },
+        },
+        doc="mve_n6's cells at N = 10 on the first half of n10_algorithms' schedule (75k of its "
+        "150k frames, noise annealed over 90k as there): does expansion reach model-free's "
+        "150k score in half the frames? (model_free: the n10_algorithms maddpg runs)",
     ),
     "n3_frozen": Study(
         "quickstart_paper",
