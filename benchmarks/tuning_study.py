@@ -83,6 +83,13 @@ TD3 = [
 ]
 N6 = schedule(100_000, num_agents=6)
 N10 = schedule(150_000, num_agents=10)
+FROZEN = [
+    "control.embedding.mode=frozen",
+    "control.embedding.pretrain.recipe=predict_state_gn",
+    "control.embedding.normalize=checkpoint",
+]
+KNN4 = ["control.embedding.graph=knn", "control.embedding.k=4"]
+DENSITY = "env.task_kwargs.constant_density=true"
 HALF_N10 = ["control.total_frames=75000", "control.checkpoint.every_frames=75000"]
 
 STUDIES: dict[str, Study] = {
@@ -196,6 +203,32 @@ STUDIES: dict[str, Study] = {
         doc="mve_n6's cells at N = 10 on the first half of n10_algorithms' schedule (75k of its "
         "150k frames, noise annealed over 90k as there): does expansion reach model-free's "
         "150k score in half the frames? (model_free: the n10_algorithms maddpg runs)",
+    ),
+    "frozen_tuned": Study(
+        "spread_tuned",
+        [],
+        {
+            "n3": FROZEN,
+            "n6": [*N6, *FROZEN],
+            "n10": [*N10, *FROZEN],
+        },
+        doc="GN-MADDPG with the paper's frozen state-prediction GN (E standardized by its "
+        "predictor's statistics) and the tuned settings, at N = 3 (the quickstart's 260k "
+        "frames), 6 and 10 (the n6/n10_algorithms schedules): the frozen row of the paper's "
+        "claim, against the joint rows of n3/n6/n10_algorithms",
+    ),
+    "n30_tuned": Study(
+        "spread_tuned",
+        [*schedule(30_000, num_agents=30), "control.replay.size=50000"],
+        {
+            "gn_maddpg_knn4": KNN4,
+            "maddpg": ["control.algorithm=maddpg"],
+            "gn_maddpg_knn4_constant_density": [*KNN4, DENSITY],
+            "maddpg_constant_density": ["control.algorithm=maddpg", DENSITY],
+        },
+        doc="N = 30 with the tuned settings, 30k frames (MADDPG's critic reads every agent: "
+        "what fits here): the local GN-MADDPG on a 4-nearest-neighbour graph and MADDPG, on "
+        "mpe2's world and on the constant-density world (side growing with sqrt(N))",
     ),
     "n3_frozen": Study(
         "quickstart_paper",
