@@ -107,7 +107,19 @@ STUDIES: dict[str, Study] = {
         },
         seeds=(0,),
         doc="GN-MADDPG at N = 3 on the quickstart's schedule (260k frames): the tuned recipe, "
-        "each technique off, the paper's settings, one seed per ablation cell",
+        "each technique off, the paper's settings, one seed per ablation cell (local_only and "
+        "td3_only: seeds 0-2; tuned and paper: n3_algorithms' gn_maddpg and gn_maddpg_paper)",
+    ),
+    "n6_ablation": Study(
+        "spread_tuned",
+        N6,
+        {
+            "paper": PAPER,
+            "local_only": [*PAPER[1:], "control.policy_obs=local"],
+            "td3_only": [*PAPER[:1], *TD3],
+        },
+        doc="n3_ablation's cells at N = 6 (GN-MADDPG, 100k frames, 3 seeds; tuned: "
+        "n6_algorithms' gn_maddpg)",
     ),
     "n3_algorithms": Study(
         "spread_tuned",
