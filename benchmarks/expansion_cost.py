@@ -1,7 +1,8 @@
 """Cost of an update with value expansion against a model-free one, in the same run (issue 23).
 
 For each N and algorithm, the learner of ``train_throughput.py`` (torch backend, batch
-``--batch-size``, torch 1 thread; the tuned recipe's settings through ``--override``) makes
+``--batch-size``, torch 1 thread; the settings of ``--recipe``, by default ``spread_tuned``, the
+model-free settings the studies compare against: the local view and TD3's critics) makes
 ``--updates`` updates per case, the cases interleaved over ``--rounds`` rounds so that the host's
 noise falls on all of them alike; the median time per update of each case and its ratio to the
 model-free update (``control.model.kind=none``) are printed as a Markdown table.
@@ -46,7 +47,8 @@ def main() -> None:
     parser.add_argument("--rounds", type=int, default=5)
     parser.add_argument("--batch-size", type=int, default=512)
     parser.add_argument("--num-envs", type=int, default=8)
-    parser.add_argument("--override", nargs="*", default=["control.policy_obs=local"])
+    parser.add_argument("--recipe", default="spread_tuned", help="the settings, a recipe")
+    parser.add_argument("--override", nargs="*", default=[], help="KEY=VALUE overrides of it")
     args = parser.parse_args()
     torch.set_num_threads(1)
     print("| algorithm | N | case | ms / update | x model-free |")
@@ -63,6 +65,7 @@ def main() -> None:
                     args.num_envs,
                     args.batch_size,
                     [*args.override, *overrides],
+                    recipe=args.recipe,
                 )
                 collector.shutdown()
                 steps[name] = update_fn(algo, optimizers, buffer, cfg)

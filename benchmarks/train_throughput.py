@@ -210,8 +210,11 @@ def fused_maddpg(n: int, args):
     return step
 
 
-def learner(algorithm: str, n: int, backend: str, num_envs: int, batch_size: int, overrides=()):
-    """marl_gn's learner, its optimizers, a filled replay buffer and a collector (recipe defaults).
+def learner(
+    algorithm: str, n: int, backend: str, num_envs: int, batch_size: int, overrides=(), recipe=None
+):
+    """marl_gn's learner, its optimizers, a filled replay buffer and a collector (the defaults,
+    or ``recipe``'s settings: a name from recipes/ or a file).
 
     Returns:
         (MultiAgentDDPG, dict, TensorDictReplayBuffer, Collector, RecipeConfig)
@@ -225,7 +228,7 @@ def learner(algorithm: str, n: int, backend: str, num_envs: int, batch_size: int
 
     mark_absent_modules()  # as the trainer's setup_runtime does
     cfg = load_recipe(
-        {},
+        recipe or {},
         [
             f"control.algorithm={algorithm}",
             f"env.num_agents={n}",
