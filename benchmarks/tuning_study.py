@@ -114,12 +114,13 @@ STUDIES: dict[str, Study] = {
         "spread_tuned",
         N6,
         {
+            "tuned": [],
             "paper": PAPER,
             "local_only": [*PAPER[1:], "control.policy_obs=local"],
             "td3_only": [*PAPER[:1], *TD3],
         },
-        doc="n3_ablation's cells at N = 6 (GN-MADDPG, 100k frames, 3 seeds; tuned: "
-        "n6_algorithms' gn_maddpg)",
+        doc="n3_ablation's cells at N = 6 (GN-MADDPG, 100k frames, 3 seeds; the tuned cell's "
+        "runs are n6_algorithms' gn_maddpg)",
     ),
     "n3_algorithms": Study(
         "spread_tuned",
