@@ -320,7 +320,8 @@ def _interval(values: list[float]) -> str:
 
 def table(root: Path, name: str, study: Study, seeds) -> str:
     """Markdown table: every cell's scores over its finished seeds, mean and 95% interval, for
-    the final 100-episode evaluation and for the last periodic (20-episode) one."""
+    the final 100-episode evaluation and for the last periodic (20-episode) one. Finished: a
+    ``DONE`` marker, or (in collected data, which have none) a final evaluation."""
     lines = [
         "| cell | overrides | seeds | final, 100 episodes | last periodic, 20 episodes | "
         "per seed (final, else periodic) |",
@@ -328,8 +329,8 @@ def table(root: Path, name: str, study: Study, seeds) -> str:
     ]
     for cell, overrides in study.cells.items():
         runs = [run_dir(root, name, cell, s) for s in seeds]
-        found = [scores(r) for r in runs if (r / "DONE").exists()]
-        found = [f for f in found if f]
+        found = [(r, scores(r)) for r in runs if (r / "metrics.csv").exists()]
+        found = [f for r, f in found if f and ((r / "DONE").exists() or "final" in f)]
         if not found:
             continue
         final = [f["final"] for f in found if "final" in f]

@@ -44,6 +44,8 @@ def test_a_tiny_study_runs_once_tabulates_and_collects(tmp_path):
     assert ts.collect(tmp_path, "tiny", tmp_path / "data") == 2
     kept = sorted(p.name for p in (tmp_path / "data" / "tiny" / "paper" / "seed0").iterdir())
     assert kept == ["final_eval.json", "metrics.csv"]
+    # the collected data (no DONE markers) tabulate as the runs do
+    assert ts.table(tmp_path / "data", "tiny", study, (0,)) == "\n".join(rows) + "\n"
 
 
 def test_every_cell_of_every_study_is_a_recipe_that_trains():
