@@ -243,6 +243,29 @@ STUDIES: dict[str, Study] = {
         "what fits here): the local GN-MADDPG on a 4-nearest-neighbour graph and MADDPG, on "
         "mpe2's world and on the constant-density world (side growing with sqrt(N))",
     ),
+    "n6_probe": Study(
+        "spread_tuned",
+        N6,
+        {
+            "lr_1e-3": ["control.actor_lr=0.001", "control.critic_lr=0.001"],
+            "wide": ["control.network.num_cells=128"],
+            "sees_all": ["control.local_obs.landmarks=6", "control.local_obs.agents=5"],
+            "noise_end_0.1": ["control.exploration.sigma_end=0.1"],
+            "updates_16": ["control.updates_per_batch=16"],
+            "batch_1024": ["control.batch_size=1024"],
+            "gamma_0.99": ["control.gamma=0.99"],
+            "simulator_h3": ["control.model.kind=simulator", "control.model.horizon=3"],
+            "gn_model_h3": [
+                "control.model.kind=gn",
+                "control.model.horizon=3",
+                "control.model.warmup_updates=1000",
+            ],
+        },
+        seeds=(0,),
+        doc="one setting at a time on the tuned GN-MADDPG at N = 6 (100k frames; the tuned "
+        "cell: n6_algorithms' gn_maddpg, 0.38): what might lift the N = 6 plateau, and "
+        "GN-MADDPG's own critics with value expansion (issue 23)",
+    ),
     "n3_frozen": Study(
         "quickstart_paper",
         [*schedule(150_000, num_agents=3), "control.eval.every_frames=10000"],
