@@ -276,9 +276,19 @@ STUDIES: dict[str, Study] = {
                 "control.embedding.pretrain.recipe=predict_state_gn",
                 "control.embedding.normalize=checkpoint",
             ],
+            "frozen_action_standardized": [  # gn_maddpg_pretrained_action, its expert at 150k
+                "control.embedding.mode=frozen",
+                "control.embedding.pretrain.recipe=predict_action_gn",
+                "control.embedding.pretrain.expert=quickstart_paper",
+                "control.embedding.pretrain.expert_overrides=[control.algorithm=maddpg,"
+                "control.total_frames=150000,control.exploration.annealing_frames=90000,"
+                "control.eval.every_frames=50000,control.checkpoint.every_frames=150000]",
+                "control.embedding.normalize=checkpoint",
+            ],
         },
-        doc="the paper's frozen state-prediction GN with E standardized by its predictor's "
-        "statistics against the GN trained with the critics, Fig. 6's protocol (150k frames)",
+        doc="the paper's frozen state- and action-prediction GNs with E standardized by their "
+        "predictors' statistics against the GN trained with the critics, Fig. 6's protocol "
+        "(150k frames; the action predictor's MADDPG expert trained for 150k frames first)",
     ),
 }
 
