@@ -174,25 +174,30 @@ STUDIES: dict[str, Study] = {
                     f"control.model.horizon={h}",
                     "control.model.warmup_updates=1000",
                 ]
-                for kind, h in (("gn", 3), ("mlp", 3), ("in", 3), ("gn", 1), ("gn", 5))
+                for h in (3, 1, 5)
+                for kind in ("gn", "mlp", "in")
             },
         },
         doc="MADDPG with the tuned settings at N = 3 (100k frames) with the critics' targets "
-        "expanded by H imagined steps (issue 23): model-free, the simulator as the model (H = 1, "
-        "3, 5), and GN, MLP and IN models trained online (1000 model-only updates first)",
+        "expanded by H imagined steps (issue 23): model-free, the simulator as the model, and GN, "
+        "MLP and IN models trained online (1000 model-only updates first), H = 1, 3 and 5",
     ),
     "mve_n6": Study(
         "spread_tuned",
         [*N6, "control.algorithm=maddpg"],
         {
             "model_free": [],
-            "simulator_h3": ["control.model.kind=simulator", "control.model.horizon=3"],
             **{
-                f"{kind}_h3": [
+                f"simulator_h{h}": ["control.model.kind=simulator", f"control.model.horizon={h}"]
+                for h in (3, 1, 5)
+            },
+            **{
+                f"{kind}_h{h}": [
                     f"control.model.kind={kind}",
-                    "control.model.horizon=3",
+                    f"control.model.horizon={h}",
                     "control.model.warmup_updates=1000",
                 ]
+                for h in (3, 1, 5)
                 for kind in ("gn", "mlp", "in")
             },
         },
