@@ -73,6 +73,8 @@ def _records(data: bytes):
         if kind == 0 and length == 0:  # zero padding up to the end of the block
             pos += room
             continue
+        if pos + _RECORD_HEADER + length > len(data):  # a record still being written
+            return
         chunk = data[pos + _RECORD_HEADER : pos + _RECORD_HEADER + length]
         pos += _RECORD_HEADER + length
         if kind == _FULL:
@@ -103,8 +105,10 @@ def _parsed_records(path: Path, wait: float) -> list:
     """The records of a ``.wandb`` file, waiting up to ``wait`` s for its final ``exit`` record.
 
     W&B's service process writes the file after ``finish()`` returns in the training process, so a
-    file read at once can still be incomplete; a run that was killed never gets its exit record.
+    file read at once can still be incomplete, its last record cut short (read again until the
+    deadline, then up to that record); a run that was killed never gets its exit record.
     """
+    from google.protobuf.message import DecodeError
     from wandb.proto import wandb_internal_pb2 as pb
 
     deadline = time.monotonic() + wait
@@ -115,7 +119,10 @@ def _parsed_records(path: Path, wait: float) -> list:
         records = []
         for raw in _records(data):
             record = pb.Record()
-            record.ParseFromString(raw)
+            try:
+                record.ParseFromString(raw)
+            except DecodeError:  # a record the service process has not finished writing
+                break
             records.append(record)
         if any(r.WhichOneof("record_type") == "exit" for r in records):
             return records

@@ -167,7 +167,9 @@ def test_a_last_line_cut_by_a_kill_is_left_out_with_one_warning(tmp_path, caplog
         assert read_metrics(tmp_path) == {"eval/return": [(100, -20.5)]}
     finally:
         log.removeHandler(caplog.handler)
-    warnings = [r for r in caplog.records if "no line end" in r.message]
+    # one record, captured once or twice (by the handler above and, where marl_gn propagates, by
+    # caplog's own): count records, not captures
+    warnings = list({id(r): r for r in caplog.records if "no line end" in r.message}.values())
     assert len(warnings) == 1 and "metrics.csv" in warnings[0].message
 
 
