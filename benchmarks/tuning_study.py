@@ -92,6 +92,30 @@ KNN4 = ["control.embedding.graph=knn", "control.embedding.k=4"]
 DENSITY = "env.task_kwargs.constant_density=true"
 HALF_N10 = ["control.total_frames=75000", "control.checkpoint.every_frames=75000"]
 
+
+def expansion_cells(horizons: tuple[int, ...]) -> dict[str, list[str]]:
+    """The value-expansion study's cells: ``model_free``, then ``simulator_hH`` for each horizon,
+    then ``gn_hH``, ``mlp_hH`` and ``in_hH`` (models trained online, 1000 model-only updates
+    first) for each horizon, in that order."""
+    learnt = {
+        f"{kind}_h{h}": [
+            f"control.model.kind={kind}",
+            f"control.model.horizon={h}",
+            "control.model.warmup_updates=1000",
+        ]
+        for h in horizons
+        for kind in ("gn", "mlp", "in")
+    }
+    return {
+        "model_free": [],
+        **{
+            f"simulator_h{h}": ["control.model.kind=simulator", f"control.model.horizon={h}"]
+            for h in horizons
+        },
+        **learnt,
+    }
+
+
 STUDIES: dict[str, Study] = {
     "n3_ablation": Study(
         "spread_tuned",
@@ -162,22 +186,7 @@ STUDIES: dict[str, Study] = {
     "mve_n3": Study(
         "spread_tuned",
         [*schedule(100_000, num_agents=3), "control.algorithm=maddpg"],
-        {
-            "model_free": [],
-            **{
-                f"simulator_h{h}": ["control.model.kind=simulator", f"control.model.horizon={h}"]
-                for h in (3, 1, 5)
-            },
-            **{
-                f"{kind}_h{h}": [
-                    f"control.model.kind={kind}",
-                    f"control.model.horizon={h}",
-                    "control.model.warmup_updates=1000",
-                ]
-                for h in (3, 1, 5)
-                for kind in ("gn", "mlp", "in")
-            },
-        },
+        expansion_cells((3, 1, 5)),
         doc="MADDPG with the tuned settings at N = 3 (100k frames) with the critics' targets "
         "expanded by H imagined steps (issue 23): model-free, the simulator as the model, and GN, "
         "MLP and IN models trained online (1000 model-only updates first), H = 1, 3 and 5",
@@ -185,39 +194,13 @@ STUDIES: dict[str, Study] = {
     "mve_n6": Study(
         "spread_tuned",
         [*N6, "control.algorithm=maddpg"],
-        {
-            "model_free": [],
-            **{
-                f"simulator_h{h}": ["control.model.kind=simulator", f"control.model.horizon={h}"]
-                for h in (3, 1, 5)
-            },
-            **{
-                f"{kind}_h{h}": [
-                    f"control.model.kind={kind}",
-                    f"control.model.horizon={h}",
-                    "control.model.warmup_updates=1000",
-                ]
-                for h in (3, 1, 5)
-                for kind in ("gn", "mlp", "in")
-            },
-        },
+        expansion_cells((3, 1, 5)),
         doc="mve_n3's cells at N = 6 (the n6_algorithms schedule, 100k frames)",
     ),
     "mve_n10": Study(
         "spread_tuned",
         [*N10, "control.algorithm=maddpg", *HALF_N10],
-        {
-            "model_free": [],
-            "simulator_h3": ["control.model.kind=simulator", "control.model.horizon=3"],
-            **{
-                f"{kind}_h3": [
-                    f"control.model.kind={kind}",
-                    "control.model.horizon=3",
-                    "control.model.warmup_updates=1000",
-                ]
-                for kind in ("gn", "mlp", "in")
-            },
-        },
+        expansion_cells((3,)),
         doc="mve_n6's cells at N = 10 on the first half of n10_algorithms' schedule (75k of its "
         "150k frames, noise annealed over 90k as there): does expansion reach model-free's "
         "150k score in half the frames? (model_free: the n10_algorithms maddpg runs)",
