@@ -200,10 +200,11 @@ STUDIES: dict[str, Study] = {
     "mve_n10": Study(
         "spread_tuned",
         [*N10, "control.algorithm=maddpg", *HALF_N10],
-        expansion_cells((3,)),
+        expansion_cells((3, 1, 5)),
         doc="mve_n6's cells at N = 10 on the first half of n10_algorithms' schedule (75k of its "
         "150k frames, noise annealed over 90k as there): does expansion reach model-free's "
-        "150k score in half the frames? (model_free: the n10_algorithms maddpg runs)",
+        "150k score in half the frames? H = 1, 3 and 5 as in mve_n6 (model_free: the "
+        "n10_algorithms maddpg runs)",
     ),
     "frozen_tuned": Study(
         "spread_tuned",
