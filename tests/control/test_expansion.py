@@ -17,9 +17,8 @@ from marl_gn.modules import keys as mkeys
 MAX_STEPS = 4  # episodes of 4 steps: a horizon of 3 crosses an episode's end
 
 
-def expanded_setup(tiny, rollout, algorithm, horizon, kind="simulator", *extra):
-    torch.manual_seed(0)
-    cfg = tiny(
+def expanded_overrides(algorithm, horizon, kind="simulator", *extra):
+    return [
         f"control.algorithm={algorithm}",
         "env.backend=torch",
         f"env.max_steps={MAX_STEPS}",
@@ -27,7 +26,12 @@ def expanded_setup(tiny, rollout, algorithm, horizon, kind="simulator", *extra):
         f"control.model.kind={kind}",
         f"control.model.horizon={horizon}",
         *extra,
-    )
+    ]
+
+
+def expanded_setup(tiny, rollout, algorithm, horizon, kind="simulator", *extra):
+    torch.manual_seed(0)
+    cfg = tiny(*expanded_overrides(algorithm, horizon, kind, *extra))
     algo = build_algorithm(cfg, build_env(cfg))
     for loss in algo.losses.values():  # targets unlike the online networks
         for p in loss.target_actor_network_params.values(True, True):
@@ -91,6 +95,46 @@ def test_simulator_target_equals_the_environment_rolled_by_hand(tiny, rollout, a
     steps = out.get(("agents", mkeys.STEPS_TO_NEXT_OBS))[:, 0, 0]
     assert steps.tolist() == [x + 1 for x in h]
     torch.testing.assert_close(meta["target_value"].reshape(-1), expected.reshape(-1))
+
+
+@pytest.mark.parametrize(
+    "device",
+    [
+        "cpu",
+        pytest.param(
+            "cuda", marks=pytest.mark.skipif(not torch.cuda.is_available(), reason="CUDA-only")
+        ),
+    ],
+)
+@pytest.mark.parametrize(
+    "algorithm,kind", [("maddpg", "simulator"), ("maddpg", "gn"), ("gn_maddpg", "in")]
+)
+def test_a_learner_built_on_a_device_expands_as_the_first_one(
+    tiny, rollout, device, algorithm, kind
+):
+    """A second learner of the same recipe on ``device``, given the first one's weights, computes
+    the same expanded targets from the same batch (on CUDA: the imagined world, the model and the
+    rollout on the GPU), and its whole update runs there."""
+    _cfg, algo, batch = expanded_setup(tiny, rollout, algorithm, 3, kind)
+    other_cfg = tiny(*expanded_overrides(algorithm, 3, kind), f"device={device}")
+    other = build_algorithm(other_cfg, build_env(other_cfg))
+    other.load_state_dict(algo.state_dict())
+    on_device = batch.to(device)
+    with torch.no_grad():
+        _, expected = algo.losses["agents"].loss_value(algo.expansion(algo, batch))
+        out = other.expansion(other, on_device)
+        _, got = other.losses["agents"].loss_value(out)
+    assert got["target_value"].device.type == device
+    steps = out.get(("agents", mkeys.STEPS_TO_NEXT_OBS))[:, 0, 0]
+    assert steps.max() == 4  # expanded by the whole horizon somewhere
+    torch.testing.assert_close(
+        got["target_value"].cpu(), expected["target_value"], rtol=1e-4, atol=1e-4
+    )
+    metrics, _ = update_step(
+        other, build_optimizers(other_cfg, other), on_device[:32], max_grad_norm=0.5
+    )
+    assert ("train/model/loss" in metrics) == (kind != "simulator")
+    assert all(torch.isfinite(torch.as_tensor(v)) for v in metrics.values())
 
 
 def test_an_imagined_termination_does_not_bootstrap(tiny, rollout):
