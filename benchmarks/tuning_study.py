@@ -249,11 +249,17 @@ STUDIES: dict[str, Study] = {
                 "control.model.horizon=3",
                 "control.model.warmup_updates=1000",
             ],
+            "in_model_h3": [
+                "control.model.kind=in",
+                "control.model.horizon=3",
+                "control.model.warmup_updates=1000",
+            ],
         },
         seeds=(0,),
         doc="one setting at a time on the tuned GN-MADDPG at N = 6 (100k frames; the tuned "
         "cell: n6_algorithms' gn_maddpg, 0.38): what might lift the N = 6 plateau, and "
-        "GN-MADDPG's own critics with value expansion (issue 23)",
+        "GN-MADDPG's own critics with value expansion (issue 23; the GN and IN models and the "
+        "simulator on seeds 0-2)",
     ),
     "n3_frozen": Study(
         "quickstart_paper",
