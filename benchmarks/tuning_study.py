@@ -93,26 +93,21 @@ DENSITY = "env.task_kwargs.constant_density=true"
 HALF_N10 = ["control.total_frames=75000", "control.checkpoint.every_frames=75000"]
 
 
+def expansion(kind: str, horizon: int) -> list[str]:
+    """The overrides of value expansion by ``horizon`` steps of a ``kind`` model; a learnt one
+    (not the simulator) starts with 1000 model-only updates."""
+    learnt = [] if kind == "simulator" else ["control.model.warmup_updates=1000"]
+    return [f"control.model.kind={kind}", f"control.model.horizon={horizon}", *learnt]
+
+
 def expansion_cells(horizons: tuple[int, ...]) -> dict[str, list[str]]:
     """The value-expansion study's cells: ``model_free``, then ``simulator_hH`` for each horizon,
-    then ``gn_hH``, ``mlp_hH`` and ``in_hH`` (models trained online, 1000 model-only updates
-    first) for each horizon, in that order."""
-    learnt = {
-        f"{kind}_h{h}": [
-            f"control.model.kind={kind}",
-            f"control.model.horizon={h}",
-            "control.model.warmup_updates=1000",
-        ]
-        for h in horizons
-        for kind in ("gn", "mlp", "in")
-    }
+    then ``gn_hH``, ``mlp_hH`` and ``in_hH`` (models trained online) for each horizon, in that
+    order."""
     return {
         "model_free": [],
-        **{
-            f"simulator_h{h}": ["control.model.kind=simulator", f"control.model.horizon={h}"]
-            for h in horizons
-        },
-        **learnt,
+        **{f"simulator_h{h}": expansion("simulator", h) for h in horizons},
+        **{f"{kind}_h{h}": expansion(kind, h) for h in horizons for kind in ("gn", "mlp", "in")},
     }
 
 
@@ -243,17 +238,9 @@ STUDIES: dict[str, Study] = {
             "updates_16": ["control.updates_per_batch=16"],
             "batch_1024": ["control.batch_size=1024"],
             "gamma_0.99": ["control.gamma=0.99"],
-            "simulator_h3": ["control.model.kind=simulator", "control.model.horizon=3"],
-            "gn_model_h3": [
-                "control.model.kind=gn",
-                "control.model.horizon=3",
-                "control.model.warmup_updates=1000",
-            ],
-            "in_model_h3": [
-                "control.model.kind=in",
-                "control.model.horizon=3",
-                "control.model.warmup_updates=1000",
-            ],
+            "simulator_h3": expansion("simulator", 3),
+            "gn_model_h3": expansion("gn", 3),
+            "in_model_h3": expansion("in", 3),
         },
         seeds=(0,),
         doc="one setting at a time on the tuned GN-MADDPG at N = 6 (100k frames; the tuned "
