@@ -63,6 +63,48 @@ CASES = {
         "control.algorithm=maddpg",
         "control.replay.prioritized=true",
     ],
+    # the tuned recipe's paths: TD3 critics, the local view, the joint actor update, the entity
+    # critic, value expansion, and the paper's frozen-free DDPG under TD3
+    "gn_maddpg_td3_local": [
+        "control.algorithm=gn_maddpg",
+        "control.policy_obs=local",
+        "control.td3.twin_critics=true",
+        "control.td3.target_noise=0.1",
+        "control.td3.target_noise_clip=0.25",
+        "control.td3.policy_delay=2",
+    ],
+    "maddpg_td3_joint": [
+        "control.algorithm=maddpg",
+        "control.actor_update=joint",
+        "control.td3.twin_critics=true",
+        "control.td3.target_noise=0.1",
+        "control.td3.target_noise_clip=0.25",
+    ],
+    "ddpg_td3_entity_critic": [
+        "control.algorithm=ddpg",
+        "control.critic_obs=entity",
+        "control.td3.twin_critics=true",
+        "control.td3.policy_delay=2",
+    ],
+    "gn_maddpg_policy_sees_e": [
+        "control.algorithm=gn_maddpg",
+        "control.policy_sees_embedding=true",
+        "control.actor_reg=0.001",
+    ],
+    "maddpg_mve_gn": [
+        "control.algorithm=maddpg",
+        "control.policy_obs=local",
+        "control.model.kind=gn",
+        "control.model.horizon=2",
+        "control.model.warmup_updates=5",
+    ],
+    "maddpg_tag_td3": [
+        "env.task=simple_tag",
+        "control.algorithm=maddpg",
+        "control.td3.twin_critics=true",
+        "control.td3.target_noise=0.1",
+        "control.td3.target_noise_clip=0.25",
+    ],
 }
 
 
