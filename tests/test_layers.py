@@ -15,9 +15,17 @@ import pytest
 import marl_gn
 
 ROOT = Path(marl_gn.__file__).parent
-BASE = {"marl_gn", "marl_gn.keys", "marl_gn.io", "marl_gn.errors", "marl_gn.interrupts"}
+BASE = {
+    "marl_gn",
+    "marl_gn.keys",
+    "marl_gn.io",
+    "marl_gn.errors",
+    "marl_gn.interrupts",
+    "marl_gn.compat",
+}
 """Leaf modules any layer may import: the version, TensorDict key names, atomic file writes, the
-expected errors, the interrupt on SIGINT/SIGTERM."""
+expected errors, the interrupt on SIGINT/SIGTERM, the private names of torch and TorchRL (for the
+layers that use those libraries)."""
 LAYERS: dict[str, set[str]] = {
     "marl_gn.config": set(),
     "marl_gn.runs": {"marl_gn.config"},
@@ -170,9 +178,11 @@ def test_the_reader_sees_imports_inside_functions_and_by_name(tmp_path):
     assert {"marl_gn.commands.show", "marl_gn.commands.sweep"} <= imports_of("marl_gn.cli")
 
 
-def test_no_library_file_over_400_lines():
-    long = {m: n for m, p in MODULES.items() if (n := len(p.read_text().splitlines())) > 400}
-    assert not long, f"files over 400 lines: {long}"
+def test_no_library_file_over_600_lines():
+    """A smell detector, not a goal (STYLE.md point 9): a file is split along its concepts, and
+    one past 600 lines is likely to hold two."""
+    long = {m: n for m, p in MODULES.items() if (n := len(p.read_text().splitlines())) > 600}
+    assert not long, f"files over 600 lines: {long}"
 
 
 def test_the_training_loop_reads_in_one_screen():

@@ -37,7 +37,6 @@ def allowed(section: type, name: str) -> set[str]:
 PAIRS = [
     ("env.task", schema.EnvConfig, "task", TASKS),
     ("env.backend", schema.EnvConfig, "backend", BACKENDS),
-    ("control.algorithm", ControlConfig, "algorithm", CRITIC_VIEWS),
     ("control.embedding.mode", EmbeddingConfig, "mode", EMBEDDING_MODES),
     ("control.embedding.normalize", EmbeddingConfig, "normalize", EMBEDDING_NORMS),
     ("control.exploration.kind", ExplorationConfig, "kind", EXPLORATION_KINDS),
@@ -51,6 +50,20 @@ PAIRS = [
 @pytest.mark.parametrize(("key", "section", "name", "registry"), PAIRS, ids=[p[0] for p in PAIRS])
 def test_schema_names_are_the_implemented_names(key, section, name, registry):
     assert allowed(section, name) == set(registry), key
+
+
+def test_algorithm_names_are_the_declarations_and_their_views_are_implemented():
+    """``control.algorithm`` takes the registry of declarations itself (a registered algorithm
+    is a valid recipe value), and every declaration names an implemented critic view."""
+    from dataclasses import fields
+
+    from marl_gn.config.algorithms import ALGORITHMS
+
+    (field,) = [f for f in fields(ControlConfig) if f.name == "algorithm"]
+    assert field.metadata["choices"] is ALGORITHMS
+    assert {"ddpg", "maddpg", "gn_maddpg"} <= set(ALGORITHMS)
+    for name, spec in ALGORITHMS.items():
+        assert spec.name == name and spec.critic_view in CRITIC_VIEWS, name
 
 
 def test_the_prediction_layer_keeps_no_list_of_its_own():

@@ -371,8 +371,9 @@ def build_report(spec: Dashboard, *, entity: str):
 
 def workspace_viewspec(workspace) -> dict[str, Any]:
     """The view W&B stores for ``workspace`` (JSON-ready), as ``workspace.save()`` sends it."""
-    # wandb_workspaces has no public serializer: save() sends _to_model() (0.4.13, pinned)
-    return workspace._to_model().model_dump(by_alias=True, exclude_none=True, mode="json")
+    from marl_gn.compat import workspace_model  # torch-free import of this module kept
+
+    return workspace_model(workspace).model_dump(by_alias=True, exclude_none=True, mode="json")
 
 
 def write_dashboard(spec: Dashboard, path: str | Path, *, report: bool = False) -> Path:

@@ -27,6 +27,7 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any, Literal
 
+from marl_gn.config.algorithms import ALGORITHMS
 from marl_gn.config.errors import RecipeError
 from marl_gn.config.model import model_problems
 from marl_gn.config.predict import PredictConfig
@@ -93,6 +94,14 @@ def check_control(cfg: RecipeConfig) -> None:
             ("control.exploration.sigma_end", "must not exceed control.exploration.sigma_init")
         )
     emb, pre = c.embedding, c.embedding.pretrain
+    spec = ALGORITHMS[c.algorithm]  # the schema has checked the name
+    if c.actor_update not in spec.actor_updates:
+        problems.append(
+            (
+                "control.actor_update",
+                f"{c.algorithm} takes {' or '.join(spec.actor_updates)}, got {c.actor_update!r}",
+            )
+        )
     if emb.edge_features and emb.mode != "joint":
         problems.append(
             (
@@ -116,21 +125,21 @@ def check_control(cfg: RecipeConfig) -> None:
                 "nothing); use mode finetune or joint, or aux_weight 0",
             )
         )
-    if c.algorithm == "gn_maddpg" and emb.mode != "joint" and not emb.checkpoint and not pre.recipe:
+    if spec.has_embedding and emb.mode != "joint" and not emb.checkpoint and not pre.recipe:
         problems.append(
             (
                 "control.embedding.checkpoint",
                 f"mode {emb.mode!r} needs a checkpoint (or control.embedding.pretrain.recipe)",
             )
         )
-    if pre.recipe and (c.algorithm != "gn_maddpg" or emb.mode == "joint"):
+    if pre.recipe and (not spec.has_embedding or emb.mode == "joint"):
         problems.append(
             (
                 "control.embedding.pretrain.recipe",
-                "pretrains the embedding of gn_maddpg in mode frozen or finetune",
+                "pretrains the GN embedding (of gn_maddpg) in mode frozen or finetune",
             )
         )
-    if emb.checkpoint and c.algorithm == "gn_maddpg" and emb.mode != "joint":
+    if emb.checkpoint and spec.has_embedding and emb.mode != "joint":
         path = Path(emb.checkpoint)
         if not path.is_file():
             what = "is a folder" if path.is_dir() else "does not exist"
@@ -207,12 +216,14 @@ def check_control(cfg: RecipeConfig) -> None:
         problems.append(
             ("device", f"{cfg.device!r}, but CUDA is not available on this machine; use cpu")
         )
-    if c.compile and c.algorithm == "gn_maddpg":
+    if c.compile and not spec.compilable:
+        compilable = [name for name, a in ALGORITHMS.items() if a.compilable]
         problems.append(
             (
                 "control.compile",
-                "is not offered for gn_maddpg: the compiled loss gave the GN module another "
-                "gradient than the eager one (docs/control.md); use it with ddpg or maddpg",
+                f"is not offered for {c.algorithm}: the compiled loss gave the GN module another "
+                f"gradient than the eager one (docs/control.md); use it with "
+                f"{' or '.join(compilable)}",
             )
         )
     problems += _training_technique_problems(cfg) + model_problems(cfg)
@@ -234,7 +245,7 @@ def _training_technique_problems(cfg: RecipeConfig) -> list[tuple[str, str]]:
         )
     if c.n_step > 1 and c.gamma == 0:
         problems.append(("control.n_step", "needs control.gamma > 0 (gamma 0 is TD(0))"))
-    if c.n_step > 1 and c.algorithm == "gn_maddpg" and c.embedding.aux_weight > 0:
+    if c.n_step > 1 and ALGORITHMS[c.algorithm].has_embedding and c.embedding.aux_weight > 0:
         problems.append(
             (
                 "control.n_step",

@@ -13,6 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Literal
 
+from marl_gn.config.algorithms import ALGORITHMS
 from marl_gn.config.fields import setting
 from marl_gn.config.model import ModelConfig
 
@@ -245,9 +246,9 @@ class TD3Config:
 class ControlConfig:
     """Multi-agent DDPG with one of three critic views (``marl-gn train``)."""
 
-    algorithm: Literal["ddpg", "maddpg", "gn_maddpg"] = "maddpg"
+    algorithm: str = setting("maddpg", choices=ALGORITHMS)
     """What agent i's critic sees: ``ddpg`` (o_i, a_i), ``maddpg`` (every o and a), ``gn_maddpg``
-    (o_i, a_i, E_i)."""
+    (o_i, a_i, E_i); a name of the algorithm declarations (``marl_gn.config.algorithms``)."""
     action: Literal["tanh", "gumbel_softmax"] = "tanh"
     """How the actor's output becomes an action: ``tanh``, a deterministic action mapped onto the
     action box, explored with ``exploration`` noise; or ``gumbel_softmax`` (openai/maddpg on MPE),

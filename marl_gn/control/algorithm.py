@@ -1,11 +1,13 @@
-"""One multi-agent DDPG algorithm with three critic views: the learner object and its builder.
+"""One multi-agent DDPG algorithm with three critic views: the builder of its learner.
 
 :func:`build_algorithm` turns a recipe (its ``control`` section) and an environment into a
-:class:`MultiAgentDDPG`: for every group an actor, a critic (view ``ddpg``, ``maddpg`` or
-``gn_maddpg``), a TorchRL ``DDPGLoss`` with target actor and critic, a ``SoftUpdate`` and an
-exploration module, plus the shared GN embedding for ``gn_maddpg``. Nothing else differs between
-the three algorithms. ``control.td3`` adds a twin critic head and target smoothing to the losses
-(:mod:`marl_gn.control.td3`) and delays the actor updates (:meth:`MultiAgentDDPG.actor_update_due`).
+:class:`~marl_gn.control.learner.MultiAgentDDPG`: for every group an actor, a critic (the view
+that the algorithm's declaration names, :mod:`marl_gn.config.algorithms`), a TorchRL ``DDPGLoss``
+with target actor and critic, a ``SoftUpdate`` and an exploration module, plus the shared GN
+embedding where the declaration has one. Nothing else differs between the algorithms.
+``control.td3`` adds a twin critic head and target smoothing to the losses
+(:mod:`marl_gn.control.td3`) and delays the actor updates
+(:meth:`~marl_gn.control.learner.MultiAgentDDPG.actor_update_due`).
 
 Example:
     >>> from marl_gn.config import load_recipe
@@ -18,26 +20,25 @@ Example:
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from contextlib import AbstractContextManager, nullcontext
-
-import torch
-from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModule, TensorDictModuleBase, TensorDictSequential
-from torch import Tensor, nn
-from torchrl.objectives import DDPGLoss, SoftUpdate, ValueEstimators
+from torch import nn
+from torchrl.objectives import DDPGLoss, ValueEstimators
 
 from marl_gn import keys
+from marl_gn.compat import FlatSoftUpdate
 from marl_gn.config import RecipeConfig
+from marl_gn.config.algorithms import Algorithm, algorithm_spec
+from marl_gn.control.contract import check_keys
 from marl_gn.control.embedding import build_embedding
-from marl_gn.control.expansion import ValueExpansion, build_dynamics
+from marl_gn.control.expansion import build_dynamics
+from marl_gn.control.learner import MultiAgentDDPG
 from marl_gn.control.losses import OwnActionDDPGLoss
 from marl_gn.control.td3 import OwnActionTD3Loss, TargetSmoothing, TD3DDPGLoss, td3_parts
 from marl_gn.modules import (
-    DynamicsModel,
+    CriticInput,
     EntityEncoder,
-    GNEmbedding,
     LocalObservation,
+    critic_view,
     detach_embedding,
     entity_observation,
     make_actor,
@@ -46,182 +47,15 @@ from marl_gn.modules import (
 )
 from marl_gn.modules import keys as mkeys
 
-
-class FlatSoftUpdate(SoftUpdate):
-    """TorchRL's ``SoftUpdate`` that moves the targets with one ``torch._foreach_lerp_`` over
-    the parameter leaves.
-
-    ``SoftUpdate`` lerps ``target.data`` towards ``source.data`` as TensorDicts, which builds and
-    locks two new TensorDicts per network on every step (about 1 ms of a 20 ms update at N = 3).
-    The same ``lerp`` over the same leaves, the same numbers bit for bit; the checks and the
-    state of ``SoftUpdate`` are unchanged.
-    """
-
-    _orders_checked = False  # the lerp pairs the leaves by position: checked on the first step
-
-    def _step(self, p_source, p_target) -> None:
-        if not isinstance(p_source, TensorDictBase):
-            return super()._step(p_source, p_target)
-        if not self._orders_checked:
-            if list(p_source.keys(True, True)) != list(p_target.keys(True, True)):
-                raise RuntimeError("soft update: online and target parameters differ in order")
-            self._orders_checked = True
-        sources = [x.data for x in p_source.values(True, True)]
-        targets = [x.data for x in p_target.values(True, True)]
-        torch._foreach_lerp_(targets, sources, 1 - self.eps)
-
-
-class MultiAgentDDPG(nn.Module):
-    """Actors, critics, target networks, losses and noise of every group; one ``state_dict``.
-
-    Args:
-        groups (dict[str, int]): Group name to number of agents.
-        actors (dict[str, TensorDictSequential]): Per group, the actor on ``o_i`` (and ``E_i``).
-        losses (dict[str, DDPGLoss]): Per group, the loss holding actor, critic and targets.
-        explorations (dict[str, nn.Module]): Per group, the exploration noise.
-        embedding (GNEmbedding | None): The GN embedding of ``gn_maddpg``.
-        tau (float): Soft-update rate of the targets.
-        dynamics (DynamicsModel | None): The learnt dynamics model of ``control.model``.
-        expansion (ValueExpansion | None): The critics' imagined targets (``control.model``).
-        policy_delay (int, default 1): TD3's delayed policy updates: the actors and the targets
-            move on every ``policy_delay``-th update. Above 1 the updates are counted in the
-            buffer ``update_count`` (in the ``state_dict``, so a resumed run keeps the phase).
-
-    Attributes:
-        policy (TensorDictSequential): Deterministic policy of every group (embedding first).
-        collector_policy (TensorDictSequential): ``policy`` followed by the noise.
-    """
-
-    def __init__(
-        self,
-        groups: dict[str, int],
-        actors: dict[str, TensorDictSequential],
-        losses: dict[str, DDPGLoss],
-        explorations: dict[str, nn.Module],
-        embedding: GNEmbedding | None,
-        tau: float,
-        policy_delay: int = 1,
-        dynamics: DynamicsModel | None = None,
-        expansion: ValueExpansion | None = None,
-    ) -> None:
-        super().__init__()
-        if policy_delay < 1:
-            raise ValueError(f"td3.policy_delay: must be at least 1, got {policy_delay}")
-        self.policy_delay = policy_delay
-        if policy_delay > 1:  # only then: the state_dict of a DDPG learner stays as it was
-            self.register_buffer("update_count", torch.zeros((), dtype=torch.long))
-        self.groups = dict(groups)
-        self.actors = nn.ModuleDict(actors)
-        self.losses = nn.ModuleDict(losses)
-        self.explorations = nn.ModuleDict(explorations)
-        self.embedding = embedding
-        self.dynamics, self.expansion = dynamics, expansion
-        self.updaters = {g: FlatSoftUpdate(loss, tau=tau) for g, loss in losses.items()}
-        self._compiled: dict[str, Callable] | None = None
-        # E_t from node states comes before the actors; from node states and the executed
-        # actions (noise included), after them
-        with_action = embedding is not None and embedding.with_action
-        first = [embedding] if embedding is not None and not with_action else []
-        last = [embedding] if with_action else []
-        self.policy = TensorDictSequential(*first, *actors.values(), *last)
-        if with_action:
-            self.collector_policy = TensorDictSequential(
-                *actors.values(), *explorations.values(), *last
-            )
-        else:
-            self.collector_policy = TensorDictSequential(self.policy, *explorations.values())
-
-    def replay_exclude(self) -> list[tuple[str, ...]]:
-        """Keys of a collected step that the replay buffer does not store: what the update
-        recomputes (the policy's outputs other than the action and the next hidden graph) and
-        what it never reads (episode returns, task metrics)."""
-        out = [k for k in self.collector_policy.out_keys if k[0] != keys.NEXT]
-        derived = [k for k in out if k[-1] != keys.ACTION]
-        for g in self.groups:
-            derived += [(g, keys.EPISODE_REWARD), (keys.NEXT, g, keys.EPISODE_REWARD)]
-        return [*derived, (keys.METRICS,), (keys.NEXT, keys.METRICS)]
-
-    def shared_passes(self) -> AbstractContextManager:
-        """Context of one update in which equal GN-embedding calls share one pass
-        (:meth:`GNEmbedding.shared_passes`); a no-op without an embedding or when compiled."""
-        if self.embedding is None or self._compiled is not None:
-            return nullcontext()
-        return self.embedding.shared_passes()
-
-    def compile_losses(self, **kwargs) -> None:
-        """``torch.compile`` every group's loss (``kwargs`` go to it); :meth:`loss_fns` then
-        returns the compiled ones. The modules, their parameters and ``state_dict`` stay as
-        they are."""
-        self._compiled = {g: torch.compile(loss, **kwargs) for g, loss in self.losses.items()}
-
-    def loss_fns(self) -> dict[str, Callable[[TensorDictBase], TensorDictBase]]:
-        """Every group's loss as the update calls it: compiled after :meth:`compile_losses`."""
-        return dict(self.losses) if self._compiled is None else dict(self._compiled)
-
-    def actor_update_due(self) -> bool:
-        """Whether the next update trains the actors and moves the targets: every update, or
-        with TD3's ``policy_delay`` d the d-th, 2d-th... (counting from 1)."""
-        if self.policy_delay == 1:
-            return True
-        return (int(self.update_count) + 1) % self.policy_delay == 0
-
-    def count_update(self) -> None:
-        """Count one update made (for :meth:`actor_update_due`)."""
-        if self.policy_delay > 1:
-            self.update_count += 1
-
-    def embedding_parameters(self) -> list[nn.Parameter]:
-        """Trainable parameters of the GN embedding (empty without one, or when frozen)."""
-        if self.embedding is None:
-            return []
-        return [p for p in self.embedding.parameters() if p.requires_grad]
-
-    def actor_parameters(self, group: str) -> list[nn.Parameter]:
-        """Trainable actor parameters of ``group`` (the GN embedding excluded)."""
-        return [p for p in self.actors[group].parameters() if p.requires_grad]
-
-    def critic_parameters(self, group: str) -> list[nn.Parameter]:
-        """Trainable critic parameters of ``group`` (the GN embedding excluded; TD3's twin
-        critic included)."""
-        shared = {id(p) for p in self.embedding_parameters()}
-        loss = self.losses[group]
-        if isinstance(loss, TD3DDPGLoss):
-            params = loss.critic_params()
-        else:
-            params = loss.value_network_params.values(True, True)
-        return [p for p in params if p.requires_grad and id(p) not in shared]
-
-    def actor_param(self, group: str, batch: TensorDictBase) -> Tensor:
-        """Pre-tanh actor output of ``group`` on ``batch`` (E detached), ``[*B, N, act]``."""
-        td = batch.select(*self.losses[group].actor_network.in_keys, strict=False).detach()
-        return self.losses[group].actor_network(td).get(keys.group_key(group, mkeys.ACTOR_PARAM))
-
-    def write_next_target_actions(self, batch: TensorDictBase) -> None:
-        """Target actions of every group at ``t + 1``, for critics that see other groups.
-
-        With one group the value estimator's target actor writes them; with several, a MADDPG
-        critic of group ``g`` also needs the target actions of the other groups. With TD3's
-        target smoothing they are smoothed here once per update; each group's loss then draws
-        the noise of its own group's target action anew.
-        """
-        nxt = batch.get(keys.NEXT)
-        with torch.no_grad():
-            for loss in self.losses.values():
-                if isinstance(loss, TD3DDPGLoss):
-                    loss.target_actions(nxt)
-                    continue
-                with loss.target_actor_network_params.to_module(loss.actor_network):
-                    loss.actor_network(nxt)
-
-    def soft_update(self) -> None:
-        """Move every target network by ``tau`` towards its online network."""
-        for updater in self.updaters.values():
-            updater.step()
-
-    def step_exploration(self, steps: int = 1) -> None:
-        """Anneal every exploration module by ``steps``."""
-        for module in self.explorations.values():
-            module.step(steps)
+__all__ = [
+    "FlatSoftUpdate",
+    "MultiAgentDDPG",
+    "build_algorithm",
+    "declared_view",
+    "entity_encoder",
+    "group_dims",
+    "make_group_loss",
+]
 
 
 def group_dims(env) -> dict[str, tuple[int, int, int]]:
@@ -249,7 +83,13 @@ def entity_encoder(cfg, group: str, out_key: str = mkeys.ENTITY_EMBEDDING) -> En
 
 
 def build_algorithm(recipe: RecipeConfig, env) -> MultiAgentDDPG:
-    """Build the learner for ``control.algorithm`` on ``env``'s groups and specs.
+    """Build the learner of ``control.algorithm``'s declaration on ``env``'s groups and specs.
+
+    Reads top to bottom: the declaration and its critic view, the GN embedding where the
+    algorithm has one, every group's actor, critic, loss and noise (in group order: each part
+    draws from the seeded random streams as it is built), the dynamics model, and the check
+    that every key a module reads is one the data holds
+    (:func:`~marl_gn.control.contract.check_keys`).
 
     Args:
         recipe (RecipeConfig): The recipe; its ``control`` section is read.
@@ -257,81 +97,136 @@ def build_algorithm(recipe: RecipeConfig, env) -> MultiAgentDDPG:
 
     Returns:
         MultiAgentDDPG: Untrained networks with targets equal to them.
+
+    Raises:
+        KeyError: An algorithm that is not registered.
+        ValueError: A declaration whose view is not registered or disagrees with it, or a key
+            that a module reads and nothing writes (naming both).
     """
     cfg = recipe.control
+    spec = algorithm_spec(cfg.algorithm)
+    view = declared_view(spec)
     dims = group_dims(env)
     groups = {g: n for g, (n, _, _) in dims.items()}
-    gn = cfg.algorithm == "gn_maddpg"
     embedding = None
-    if gn:
+    if spec.has_embedding:
         embedding = build_embedding(cfg.embedding, groups, {a for _, _, a in dims.values()})
-    sees_e = gn and cfg.policy_sees_embedding
-    # an embedding on actions is computed after them: the policy reads h^{t-1} instead of E_t
-    after = embedding is not None and embedding.with_action
     net = {"num_cells": cfg.network.num_cells, "depth": cfg.network.depth}
     net.update(layer_norm=cfg.network.layer_norm, agent_id=cfg.agent_id)
     actors, losses, noise = {}, {}, {}
-    for g, (n, obs_dim, _) in dims.items():
+    for g in dims:
+        actors[g], actor_net = _actor(cfg, env, g, dims[g], embedding, net)
+        critic, critic_dims = _critic(cfg, view, g, dims, embedding, net)
+        hidden = embedding.hidden_size if embedding is not None else 0
         leaf = env.action_spec[g, keys.ACTION]
-        local, obs_key = None, None
-        if cfg.policy_obs == "local":
-            local = LocalObservation(
-                g, landmarks=cfg.local_obs.landmarks, agents=cfg.local_obs.agents
-            )
-            obs_dim, obs_key = local.size, mkeys.LOCAL_OBSERVATION
-        elif cfg.policy_obs == "entity":
-            encoder = entity_encoder(cfg, g)
-            local = entity_observation(encoder)
-            obs_dim, obs_key = keys.NODE_STATE_DIM + encoder.size, mkeys.ENTITY_OBSERVATION
-        actor = make_actor(
-            g,
-            obs_dim=obs_dim,
-            obs_key=obs_key,
-            action_spec=leaf,
-            n_agents=n,
-            share_params=cfg.share_params,
-            embedding_dim=embedding.hidden_size if sees_e else 0,
-            embedding_key=mkeys.GN_HIDDEN if after else mkeys.EMBEDDING,
-            embedding_norm=embedding.normalize if sees_e and after else None,
-            action=cfg.action,
-            **net,
-        )
-        actors[g] = TensorDictSequential(local, actor) if local is not None else actor
-        actor_net = actors[g]
-        if sees_e and not after:
-            actor_net = TensorDictSequential(embedding, detach_embedding(g), actors[g])
-        critic_dims, encoder = dims, None
-        if cfg.critic_obs == "entity":  # the encoding stands for o_i (and the twin reads it too)
-            encoder = entity_encoder(cfg, g, out_key=mkeys.CRITIC_ENTITY_EMBEDDING)
-            critic_dims = {g: (n, encoder.size, dims[g][2])}
-        critic = make_critic(
-            cfg.algorithm,
-            g,
-            dims=dims,
-            share_params=cfg.share_params,
-            embedding=embedding,
-            encoder=encoder,
-            **net,
-        )
-        td3 = td3_parts(cfg, g, critic_dims, leaf, embedding.hidden_size if gn else 0, net)
+        td3 = td3_parts(cfg, view, g, critic_dims, leaf, hidden, net)
         own = cfg.actor_update == "own"
         losses[g] = make_group_loss(actor_net, critic, g, gamma=cfg.gamma, own=own, **td3)
-        x = cfg.exploration
-        noise[g] = make_exploration(
-            x.kind,
-            env.action_spec,
-            g,
-            sigma_init=x.sigma_init,
-            sigma_end=x.sigma_end,
-            annealing_frames=max(1, x.annealing_frames // cfg.frames_per_batch),
-        )
+        noise[g] = _exploration(cfg, env, g)
     dynamics, expansion = build_dynamics(recipe, groups, max(a for _, _, a in dims.values()))
     algo = MultiAgentDDPG(
-        groups, actors, losses, noise, embedding, cfg.tau, cfg.td3.policy_delay, dynamics, expansion
+        groups,
+        actors,
+        losses,
+        noise,
+        embedding,
+        cfg.tau,
+        cfg.td3.policy_delay,
+        dynamics,
+        expansion,
+        spec=spec,
     )
+    check_keys(algo, env)
     if cfg.compile:
         algo.compile_losses()
     return algo
+
+
+def declared_view(spec: Algorithm) -> CriticInput:
+    """The critic view that ``spec`` names, checked against its capabilities.
+
+    Raises:
+        ValueError: The view is not registered, or reads the GN embedding where the algorithm
+            has none (or the other way round).
+    """
+    view = critic_view(spec.critic_view)
+    if view.reads_embedding != spec.has_embedding:
+        reads = "reads" if view.reads_embedding else "does not read"
+        has = "has one" if spec.has_embedding else "has none"
+        raise ValueError(
+            f"algorithm {spec.name!r}: its critic view {view.name!r} {reads} the GN embedding, "
+            f"and the algorithm {has} (has_embedding={spec.has_embedding})"
+        )
+    return view
+
+
+def _actor(cfg, env, group: str, dims: tuple[int, int, int], embedding, net: dict):
+    """The actor of ``group`` (with the local view or entity encoder of ``policy_obs``), and
+    the actor network its loss trains (with the GN embedding in front when the policy reads
+    ``E_t``)."""
+    n, obs_dim, _ = dims
+    sees_e = embedding is not None and cfg.policy_sees_embedding
+    # an embedding on actions is computed after them: the policy reads h^{t-1} instead of E_t
+    after = embedding is not None and embedding.with_action
+    local, obs_key = None, None
+    if cfg.policy_obs == "local":
+        local = LocalObservation(
+            group, landmarks=cfg.local_obs.landmarks, agents=cfg.local_obs.agents
+        )
+        obs_dim, obs_key = local.size, mkeys.LOCAL_OBSERVATION
+    elif cfg.policy_obs == "entity":
+        encoder = entity_encoder(cfg, group)
+        local = entity_observation(encoder)
+        obs_dim, obs_key = keys.NODE_STATE_DIM + encoder.size, mkeys.ENTITY_OBSERVATION
+    actor = make_actor(
+        group,
+        obs_dim=obs_dim,
+        obs_key=obs_key,
+        action_spec=env.action_spec[group, keys.ACTION],
+        n_agents=n,
+        share_params=cfg.share_params,
+        embedding_dim=embedding.hidden_size if sees_e else 0,
+        embedding_key=mkeys.GN_HIDDEN if after else mkeys.EMBEDDING,
+        embedding_norm=embedding.normalize if sees_e and after else None,
+        action=cfg.action,
+        **net,
+    )
+    actor = TensorDictSequential(local, actor) if local is not None else actor
+    if sees_e and not after:
+        return actor, TensorDictSequential(embedding, detach_embedding(group), actor)
+    return actor, actor
+
+
+def _critic(cfg, view: CriticInput, group: str, dims: dict, embedding, net: dict):
+    """The critic of ``group`` under ``view`` (with its own entity encoder of
+    ``critic_obs: entity``), and the ``dims`` its twin head sees."""
+    critic_dims, encoder = dims, None
+    if cfg.critic_obs == "entity":  # the encoding stands for o_i (and the twin reads it too)
+        encoder = entity_encoder(cfg, group, out_key=mkeys.CRITIC_ENTITY_EMBEDDING)
+        critic_dims = {group: (dims[group][0], encoder.size, dims[group][2])}
+    critic = make_critic(
+        view,
+        group,
+        dims=dims,
+        share_params=cfg.share_params,
+        embedding=embedding,
+        encoder=encoder,
+        **net,
+    )
+    return critic, critic_dims
+
+
+def _exploration(cfg, env, group: str) -> nn.Module:
+    """The exploration noise of ``group`` (``control.exploration``), annealed per batch."""
+    x = cfg.exploration
+    return make_exploration(
+        x.kind,
+        env.action_spec,
+        group,
+        sigma_init=x.sigma_init,
+        sigma_end=x.sigma_end,
+        annealing_frames=max(1, x.annealing_frames // cfg.frames_per_batch),
+    )
 
 
 def make_group_loss(

@@ -14,6 +14,7 @@ from torchrl.envs import Compose, InitTracker, StepCounter, TransformedEnv
 
 from marl_gn import keys
 from marl_gn.config import RecipeConfig, RecipeError
+from marl_gn.config.algorithms import algorithm_spec
 from marl_gn.control.algorithm import MultiAgentDDPG, group_dims
 from marl_gn.envs import make_env
 from marl_gn.errors import ResourceError
@@ -87,7 +88,7 @@ def replay_row_bytes(cfg: RecipeConfig, env: TransformedEnv) -> int:
         if not any(part in skip for part in (k if isinstance(k, tuple) else (k,)))
     )
     agents = sum(len(idx) for idx in env.base_env.group_map.values())
-    if cfg.control.algorithm == "gn_maddpg":  # h^{t-1} and h^t of every agent, float32
+    if algorithm_spec(cfg.control.algorithm).hidden_state:  # h^{t-1}, h^t per agent, float32
         size += 2 * agents * cfg.control.embedding.hidden_size * 4
     if cfg.control.n_step > 1:  # steps_to_next_obs of every agent, int64
         size += agents * 8
@@ -115,7 +116,8 @@ def _critic_inputs(cfg: RecipeConfig, env: TransformedEnv) -> tuple[dict, int]:
     weights (a few thousand) are left out, as the GN module's."""
     c = cfg.control
     dims = group_dims(env)
-    hidden = c.embedding.hidden_size if c.algorithm == "gn_maddpg" else 0
+    spec = algorithm_spec(c.algorithm)
+    hidden = c.embedding.hidden_size if spec.has_embedding else 0
     critic_dims = dims
     if c.critic_obs == "entity":  # the critic's encoding stands for o_i
         critic_dims = {g: (n, c.entity.size, act) for g, (n, _, act) in dims.items()}
@@ -123,7 +125,7 @@ def _critic_inputs(cfg: RecipeConfig, env: TransformedEnv) -> tuple[dict, int]:
     if c.policy_obs == "entity":
         policy_obs = dict.fromkeys(dims, keys.NODE_STATE_DIM + c.entity.size)
     return {
-        g: (n, policy_obs[g], act, critic_input_size(c.algorithm, g, critic_dims, hidden))
+        g: (n, policy_obs[g], act, critic_input_size(spec.critic_view, g, critic_dims, hidden))
         for g, (n, _, act) in dims.items()
     }, hidden
 

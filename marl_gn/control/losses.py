@@ -20,10 +20,12 @@ from tensordict import TensorDictBase
 from torchrl.objectives import DDPGLoss
 
 from marl_gn import keys
+from marl_gn.compat import clear_weakrefs, detached_value_params, priority_weight, reduce_loss
+from marl_gn.config.algorithms import ACTOR_UPDATE_NAMES
 from marl_gn.modules import keys as mkeys
 
-ACTOR_UPDATES = ("own", "joint")
-"""``control.actor_update``: the loss class of each."""
+ACTOR_UPDATES = ACTOR_UPDATE_NAMES
+"""``control.actor_update``: :class:`OwnActionDDPGLoss` (``own``) or ``DDPGLoss`` (``joint``)."""
 
 ACTOR_PARAM_OUT = "actor_param"
 """Key of :class:`OwnActionDDPGLoss`'s output with the actors' pre-activation outputs."""
@@ -52,7 +54,7 @@ class OwnActionDDPGLoss(DDPGLoss):
         self._actor_param = keys.group_key(group, mkeys.ACTOR_PARAM)
 
     def loss_actor(self, tensordict: TensorDictBase):
-        weights = self._maybe_get_priority_weight(tensordict)
+        weights = priority_weight(self, tensordict)
         td_copy = tensordict.select(
             *self.actor_in_keys, *self.value_exclusive_keys, self._action, strict=False
         ).detach()
@@ -62,13 +64,12 @@ class OwnActionDDPGLoss(DDPGLoss):
         param = td_copy.get(self._actor_param)
         td_copy.set(self._policy_action, td_copy.get(self._action))
         td_copy.set(self._action, replayed)
-        with self._cached_detached_value_params.to_module(
-            self.value_network, preserve_module_state=False
-        ):
+        with detached_value_params(self).to_module(self.value_network, preserve_module_state=False):
             td_copy = self.value_network(td_copy)
         loss_actor = -td_copy.get(self.tensor_keys.state_action_value).squeeze(-1)
-        loss_actor = self._reduce_loss(loss_actor, tensordict=tensordict, weights=weights)
-        self._clear_weakrefs(
+        loss_actor = reduce_loss(self, loss_actor, tensordict, weights)
+        clear_weakrefs(
+            self,
             tensordict,
             loss_actor,
             "value_network_params",

@@ -12,6 +12,7 @@ import logging
 from pathlib import Path
 
 from marl_gn.config import RecipeError, load_recipe
+from marl_gn.config.algorithms import algorithm_spec
 from marl_gn.control.algorithm import MultiAgentDDPG, build_algorithm, group_dims
 from marl_gn.control.builders import build_env
 from marl_gn.control.checkpoint import CHECKPOINT_FILE, load_checkpoint
@@ -33,7 +34,7 @@ def _graph_at(cfg, env):
     """
     e = cfg.control.embedding
     n = sum(len(agents) for agents in env.base_env.group_map.values())
-    if cfg.control.algorithm != "gn_maddpg" or e.graph != "knn" or e.k <= n - 1:
+    if not algorithm_spec(cfg.control.algorithm).has_embedding or e.graph != "knn" or e.k <= n - 1:
         return cfg
     if n < 2:
         raise RecipeError(

@@ -42,9 +42,10 @@ from torchrl.objectives import DDPGLoss
 from torchrl.objectives.utils import distance_loss
 
 from marl_gn import keys
+from marl_gn.compat import clear_weakrefs, priority_weight, reduce_loss
 from marl_gn.config.control import ControlConfig
 from marl_gn.control.losses import OwnActionDDPGLoss
-from marl_gn.modules import agent_bounds, make_critic_head
+from marl_gn.modules import CriticInput, agent_bounds, make_critic_head
 from marl_gn.modules import keys as mkeys
 
 
@@ -126,7 +127,7 @@ class TD3DDPGLoss(DDPGLoss):
             self.convert_to_functional(twin, "twin_value_network", create_target_params=True)
             self.twin_key = twin.out_keys[0]
         else:
-            self.__dict__["twin_value_network"] = None
+            self.twin_value_network = None
 
     def critic_params(self) -> list[Tensor]:
         """Every critic parameter leaf (``Q_1`` with its view and embedding, then ``Q_2``)."""
@@ -165,7 +166,7 @@ class TD3DDPGLoss(DDPGLoss):
         return value
 
     def loss_value(self, tensordict: TensorDictBase) -> tuple[Tensor, dict]:
-        weights = self._maybe_get_priority_weight(tensordict)
+        weights = priority_weight(self, tensordict)
         td_copy = tensordict.select(*self.value_network.in_keys, strict=False).detach()
         with self.value_network_params.to_module(self.value_network, preserve_module_state=False):
             self.value_network(td_copy)
@@ -194,8 +195,9 @@ class TD3DDPGLoss(DDPGLoss):
                 "target_value_max": target_value.max(),
                 "pred_value_max": preds[0].max(),
             }
-        loss_value = self._reduce_loss(loss_value, tensordict=tensordict, weights=weights)
-        self._clear_weakrefs(
+        loss_value = reduce_loss(self, loss_value, tensordict, weights)
+        clear_weakrefs(
+            self,
             tensordict,
             "value_network_params",
             "target_value_network_params",
@@ -217,6 +219,7 @@ class OwnActionTD3Loss(TD3DDPGLoss, OwnActionDDPGLoss):
 
 def td3_parts(
     cfg: ControlConfig,
+    view: str | CriticInput,
     group: str,
     dims: Mapping[str, tuple[int, int, int]],
     action_leaf,
@@ -227,10 +230,11 @@ def td3_parts(
 
     Args:
         cfg (ControlConfig): The recipe's ``control`` section.
+        view (str | CriticInput): The critic view (the twin reads the same input).
         group (str): The group.
         dims (Mapping[str, tuple[int, int, int]]): ``(n_agents, obs_dim, act_dim)`` per group.
         action_leaf (Bounded): The group's action spec (its box bounds the smoothed actions).
-        embedding_dim (int): ``H`` of the GN embedding (``gn_maddpg``), else 0.
+        embedding_dim (int): ``H`` of the GN embedding (a view that reads it), else 0.
         net (Mapping[str, int]): ``num_cells`` and ``depth`` of the critics.
 
     Returns:
@@ -240,7 +244,7 @@ def td3_parts(
     t, parts = cfg.td3, {}
     if t.twin_critics:  # a second head on the first critic's input: one view, one E
         parts["twin"] = make_critic_head(
-            cfg.algorithm,
+            view,
             group,
             dims=dims,
             share_params=cfg.share_params,

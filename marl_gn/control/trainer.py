@@ -2,12 +2,13 @@
 
 :func:`train` reads top to bottom:
 
-1. **build** (:func:`build_training`): seed and runtime, the environment, the learner
+1. **build** (:func:`~marl_gn.control.training.build_training`, with the run's state
+   :class:`~marl_gn.control.training.Training`): seed and runtime, the environment, the learner
    (:func:`~marl_gn.control.algorithm.build_algorithm`), the replay buffer, the optimizers, the
    evaluator and the video recorder;
 2. **restore**, on resume: the training state of ``checkpoint.pt``
    (:func:`~marl_gn.control.checkpoint.restore_training`);
-3. **loop**: for every collected batch, store it and update
+3. **loop**: for every collected batch, store it and run a round of updates
    (:func:`~marl_gn.control.update.update_step`), evaluate and log, checkpoint
    (:func:`~marl_gn.control.checkpoint.save_training`); SIGINT/SIGTERM end it after a checkpoint;
 4. **finish**: the final evaluation on ``control.eval.final_episodes`` episodes (logged as
@@ -31,156 +32,34 @@ import logging
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import torch
 from tensordict import TensorDictBase
 from torchrl.collectors import Collector
-from torchrl.data import TensorDictReplayBuffer
-from torchrl.envs import TransformedEnv
 
 from marl_gn import keys
 from marl_gn.config import RecipeConfig, check_control, recipe_to_dict
-from marl_gn.config.checks import TRAINING_SEEDS
-from marl_gn.control.algorithm import MultiAgentDDPG, build_algorithm
-from marl_gn.control.builders import build_env, build_optimizers, build_replay_buffer, check_memory
 from marl_gn.control.checkpoint import (
-    CHECKPOINT_FILE,
-    restore_training,
-    save_training,
     set_rng_state,
 )
 from marl_gn.control.diagnostics import critic_values, exploration_scales
 from marl_gn.control.evaluation import Evaluator
 from marl_gn.control.expansion import model_errors
 from marl_gn.control.progress import progress_bar, show_batch
-from marl_gn.control.recording import EpisodeRecorder
 from marl_gn.control.result import TrainResult
-from marl_gn.control.returns import NStepReturns, build_returns
-from marl_gn.control.schedules import build_schedulers, rebase
+from marl_gn.control.training import Training, batch_seed, build_training
 from marl_gn.control.update import NonFiniteLossError, update_step, warm_up_dynamics
-from marl_gn.modules.embedding import gn_hidden_primer
 from marl_gn.runs.metrics import FINAL_EVALUATION, MetricLogger, run_tags
 from marl_gn.runs.run_dir import VIDEO_DIR
-from marl_gn.runs.seeding import setup_runtime
 from marl_gn.runs.signals import StopOnSignal
 from marl_gn.runs.video import write_video
 
 __all__ = ["NonFiniteLossError", "TrainResult", "Training", "build_training", "train"]
 
+_batch_seed = batch_seed  # the name the determinism tests read
+
 log = logging.getLogger("marl_gn")
-
-
-@dataclass
-class Training:
-    """Everything a training run holds: built once, restored on resume, advanced by the loop.
-
-    Attributes:
-        cfg (RecipeConfig): The recipe.
-        run_dir (Path): The run folder.
-        env (TransformedEnv): The training environments (with their transforms).
-        algo (MultiAgentDDPG): The learner.
-        buffer (TensorDictReplayBuffer): The replay buffer.
-        optimizers (dict[str, Optimizer]): ``actor`` and ``critic``.
-        evaluator (Evaluator): The deterministic evaluation.
-        recorder (EpisodeRecorder | None): Evaluation videos (``control.eval.video``).
-        schedulers (dict[str, LambdaLR]): Learning-rate schedules (``control.lr_schedule``).
-        returns (NStepReturns | None): What the buffer stores (``control.n_step``, ``None``).
-        counters (dict): ``frames``, ``updates``, ``batches``, ``elapsed_s``.
-        wandb_id (str | None): The W&B run a resumed run continues.
-    """
-
-    cfg: RecipeConfig
-    run_dir: Path
-    env: TransformedEnv
-    algo: MultiAgentDDPG
-    buffer: TensorDictReplayBuffer
-    optimizers: dict
-    evaluator: Evaluator
-    recorder: EpisodeRecorder | None = None
-    schedulers: dict = field(default_factory=dict)
-    returns: NStepReturns | None = None
-    counters: dict = field(
-        default_factory=lambda: {"frames": 0, "updates": 0, "batches": 0, "elapsed_s": 0.0}
-    )
-    wandb_id: str | None = None
-
-    @property
-    def checkpoint_path(self) -> Path:
-        """``run_dir/checkpoint.pt``."""
-        return self.run_dir / CHECKPOINT_FILE
-
-    def restore(self) -> dict:
-        """Load ``checkpoint.pt``; returns the random states, to be set once all is built."""
-        self.counters, self.wandb_id, rng = restore_training(
-            self.checkpoint_path,
-            algo=self.algo,
-            optimizers=self.optimizers,
-            buffer=self.buffer,
-            schedulers=self.schedulers,
-        )
-        fresh = build_optimizers(self.cfg, self.algo)  # the recipe's rates, not the saved ones
-        for name, opt in self.optimizers.items():
-            for group, new in zip(opt.param_groups, fresh[name].param_groups, strict=True):
-                group["lr"] = new["lr"]
-        for scheduler in self.schedulers.values():  # the recipe's rates at the saved step
-            rebase(scheduler)
-        log.info("resuming %s at frame %d", self.run_dir, self.counters["frames"])
-        return rng
-
-    def save(self, elapsed_s: float) -> None:
-        """Write ``checkpoint.pt`` (between batches: every random state is at a batch boundary)."""
-        self.counters["elapsed_s"] = elapsed_s
-        save_training(
-            self.checkpoint_path,
-            algo=self.algo,
-            optimizers=self.optimizers,
-            buffer=self.buffer,
-            counters=self.counters,
-            wandb_id=self.wandb_id,
-            save_buffer=self.cfg.control.checkpoint.save_buffer,
-            keep_free_mb=self.cfg.control.checkpoint.keep_free_mb,
-            schedulers=self.schedulers,
-        )
-
-    def reseed(self) -> None:
-        """Seed the next batch's episodes from its index (PettingZoo and torch backends, which
-        seed environment k with seed + k; VMAS seeds torch's RNG)."""
-        if self.cfg.env.backend in ("pettingzoo", "torch"):
-            e, batches = self.cfg.env, self.counters["batches"]
-            self.env.set_seed(_batch_seed(self.cfg.seed, batches, e.num_envs))
-
-
-def build_training(cfg: RecipeConfig, run_dir: str | Path) -> Training:
-    """The build step of :func:`train`: runtime, env, learner, buffer, optimizers, evaluator.
-
-    The order is fixed (each part draws from the seeded random streams as it is built).
-    """
-    c = cfg.control
-    if c.warmup_frames > c.total_frames:
-        log.warning(
-            "control.warmup_frames (%d) > control.total_frames (%d): this run collects and "
-            "evaluates but makes no update",
-            c.warmup_frames,
-            c.total_frames,
-        )
-    setup_runtime(cfg)  # seed, deterministic, threads
-    env = build_env(cfg, init_tracker=c.exploration.kind == "ou")
-    log.info("replay buffer, networks and update: about %.1f MiB", check_memory(cfg, env) / 2**20)
-    algo = build_algorithm(cfg, env)
-    hidden = algo.embedding.hidden_size if algo.embedding is not None else None
-    if hidden is not None:
-        env.append_transform(gn_hidden_primer(algo.groups, hidden, env.num_envs))
-    buffer = build_replay_buffer(cfg)
-    optimizers = build_optimizers(cfg, algo)
-    evaluator = Evaluator(cfg, hidden_size=hidden)
-    recorder = None
-    if c.eval.video:
-        recorder = EpisodeRecorder(cfg, hidden_size=hidden, episodes=c.eval.video_episodes)
-    run = Training(cfg, Path(run_dir), env, algo, buffer, optimizers, evaluator, recorder)
-    run.schedulers, run.returns = build_schedulers(cfg, optimizers), build_returns(cfg, algo.groups)
-    return run
 
 
 def train(
@@ -244,13 +123,6 @@ def train(
     return result
 
 
-def _batch_seed(seed: int, batch_index: int, num_envs: int) -> int:
-    """Seed of environment 0 of a training batch (environment k gets it + k): every (run seed,
-    batch, environment) its own, all at or above :data:`~marl_gn.config.checks.TRAINING_SEEDS`,
-    where no evaluation seed is (checked): training never replays an evaluation start."""
-    return TRAINING_SEEDS + seed * 2**32 + batch_index * num_envs
-
-
 def _crossed(run: Training, batch: TensorDictBase, every: int) -> bool:
     """Whether the last batch crossed a multiple of ``every`` frames."""
     frames = run.counters["frames"]
@@ -298,34 +170,11 @@ def _logger(run: Training, resume: bool) -> MetricLogger:
 def _learn(run: Training, batch: TensorDictBase, started: float) -> dict[str, float]:
     """Store ``batch``, then the round of updates once warm-up is over; the training metrics."""
     c, algo, t0 = run.cfg.control, run.algo, time.perf_counter()
-    frames = run.counters["frames"] = run.counters["frames"] + batch.numel()
-    run.counters["batches"] += 1
-    stored = batch if run.returns is None else run.returns(batch)  # [env, time]
-    run.buffer.extend(stored.reshape(-1).exclude("collector", *algo.replay_exclude()))
-    algo.step_exploration()
-    metrics: dict[str, float] = {}
+    frames = _store(run, batch)
     logged = _logged(run, batch)
+    metrics: dict[str, float] = {}
     if frames >= c.warmup_frames and len(run.buffer) >= c.batch_size:
-        if run.counters["updates"] == 0:  # the dynamics model first (control.model)
-            warm_up_dynamics(run.cfg, algo, run.optimizers, run.buffer)
-        for i in range(c.updates_per_batch):
-            sample = run.buffer.sample()
-            metrics, priority = update_step(
-                algo,
-                run.optimizers,
-                sample,
-                max_grad_norm=c.max_grad_norm,
-                aux_weight=c.embedding.aux_weight,
-                actor_reg=c.actor_reg,
-                cross_group_targets=c.algorithm == "maddpg" and len(algo.groups) > 1,
-                diagnostics=logged and i == c.updates_per_batch - 1,  # the update logged
-            )
-            if c.replay.prioritized:
-                run.buffer.update_priority(sample.get("index"), priority)
-            for name, scheduler in run.schedulers.items():
-                scheduler.step()
-                metrics[f"train/lr_{name}"] = scheduler.get_last_lr()[0]  # the next update's
-            run.counters["updates"] += 1
+        metrics = _update_round(run, logged)
     elapsed = time.perf_counter() - started
     metrics.update(
         {
@@ -339,6 +188,45 @@ def _learn(run: Training, batch: TensorDictBase, started: float) -> dict[str, fl
             **(model_errors(algo, run.buffer, c.model.horizon) if logged else {}),
         }
     )
+    return metrics
+
+
+def _store(run: Training, batch: TensorDictBase) -> int:
+    """Count ``batch``, store what the update reads of it, anneal the noise; the frames so far."""
+    frames = run.counters["frames"] = run.counters["frames"] + batch.numel()
+    run.counters["batches"] += 1
+    stored = batch if run.returns is None else run.returns(batch)  # [env, time]
+    run.buffer.extend(stored.reshape(-1).exclude("collector", *run.algo.replay_exclude()))
+    run.algo.step_exploration()
+    return frames
+
+
+def _update_round(run: Training, logged: bool) -> dict[str, float]:
+    """``control.updates_per_batch`` updates on replayed batches (the dynamics model warmed up
+    before the first); the metrics of the last, with its diagnostics when ``logged``."""
+    c, algo = run.cfg.control, run.algo
+    if run.counters["updates"] == 0:  # the dynamics model first (control.model)
+        warm_up_dynamics(run.cfg, algo, run.optimizers, run.buffer)
+    cross_group = algo.cross_group_targets  # a critic reads other groups' actions
+    metrics: dict[str, float] = {}
+    for i in range(c.updates_per_batch):
+        sample = run.buffer.sample()
+        metrics, priority = update_step(
+            algo,
+            run.optimizers,
+            sample,
+            max_grad_norm=c.max_grad_norm,
+            aux_weight=c.embedding.aux_weight,
+            actor_reg=c.actor_reg,
+            cross_group_targets=cross_group,
+            diagnostics=logged and i == c.updates_per_batch - 1,  # the update logged
+        )
+        if c.replay.prioritized:
+            run.buffer.update_priority(sample.get("index"), priority)
+        for name, scheduler in run.schedulers.items():
+            scheduler.step()
+            metrics[f"train/lr_{name}"] = scheduler.get_last_lr()[0]  # the next update's
+        run.counters["updates"] += 1
     return metrics
 
 

@@ -71,16 +71,42 @@ def update_step(
         NonFiniteLossError: A loss is NaN or Inf (nothing is updated).
     """
     replayed = batch  # the real transitions: the auxiliary and model losses read s_{t+1}
+    batch = _target_batch(algo, batch, cross_group_targets)
+    actors = algo.actor_update_due()
+    outs, metrics, total = _control_losses(algo, batch, actors, actor_reg)
+    total = _model_losses(algo, optimizers, replayed, aux_weight, metrics, total)
+    _check_finite(metrics)
+    norms = _step(optimizers, total, max_grad_norm, actors)
+    if actors:
+        algo.soft_update()
+    algo.count_update()
+    td_error = torch.stack([out["td_error"].mean(-1) for out in outs.values()]).mean(0)
+    metrics = {k: v.item() for k, v in metrics.items()}
+    metrics["train/td_error"] = td_error.mean().item()
+    if diagnostics:
+        metrics.update(update_diagnostics(algo, batch, outs, norms))
+    return metrics, td_error
+
+
+def _target_batch(algo: MultiAgentDDPG, batch: TensorDictBase, cross_group: bool):
+    """``batch`` as the critics' targets read it: with the imagined steps of a dynamics model
+    (``control.model``), and every group's target action at ``t + 1`` written where a critic
+    reads other groups' actions."""
     if algo.expansion is not None:
         batch = algo.expansion(algo, batch)  # the critics' targets from imagined steps
-    if cross_group_targets:
+    if cross_group:
         algo.write_next_target_actions(batch)
+    return batch
+
+
+def _control_losses(algo: MultiAgentDDPG, batch: TensorDictBase, actors: bool, actor_reg: float):
+    """Every group's losses (the critics' alone on a delayed update), reduced with the
+    importance weights of prioritized replay: the losses' outputs, the metrics and their sum."""
     weight = batch.get(PRIORITY_WEIGHT, None)  # importance weights of prioritized replay
 
     def reduce(x: torch.Tensor) -> torch.Tensor:  # [batch, N] -> scalar
         return x.mean() if weight is None else (x * weight.unsqueeze(-1)).mean()
 
-    actors = algo.actor_update_due()
     with algo.shared_passes():  # the GN embedding runs once per distinct input and parameters
         if actors:
             outs = {g: loss(batch) for g, loss in algo.loss_fns().items()}
@@ -96,6 +122,12 @@ def update_step(
             params = [_actor_param(algo, g, out, batch).square().mean() for g, out in outs.items()]
             metrics["train/actor_reg"] = sum(params)
             total = total + actor_reg * metrics["train/actor_reg"]
+    return outs, metrics, total
+
+
+def _model_losses(algo, optimizers, replayed: TensorDictBase, aux_weight: float, metrics, total):
+    """``total`` with the GN's auxiliary state prediction and the dynamics model's one-step loss,
+    both on the real transitions (their metrics added to ``metrics``)."""
     if aux_weight > 0 and algo.embedding is not None:
         pred, _ = algo.embedding.step(replayed)
         now, _, nxt = model_batch(algo, replayed)
@@ -107,10 +139,19 @@ def update_step(
     if "model" in optimizers:  # the dynamics model's one-step loss on the real transitions
         metrics["train/model/loss"] = algo.dynamics.loss(*model_batch(algo, replayed))
         total = total + metrics["train/model/loss"]
+    return total
+
+
+def _check_finite(metrics: dict[str, torch.Tensor]) -> None:
     bad = [k for k, v in metrics.items() if not torch.isfinite(v)]
     if bad:
         shown = ", ".join(f"{k}={metrics[k].item()}" for k in bad)
         raise NonFiniteLossError(f"non-finite loss: {shown}")
+
+
+def _step(optimizers, total: torch.Tensor, max_grad_norm: float, actors: bool) -> dict:
+    """Backward, clip each parameter group, step (the actor optimizer only when ``actors``); the
+    gradient norms before clipping, per optimizer and parameter group."""
     for opt in optimizers.values():
         opt.zero_grad(set_to_none=True)
     total.backward()
@@ -121,15 +162,7 @@ def update_step(
         for group in opt.param_groups:
             norms[name].append(clip_grad_norm_(group["params"], max_grad_norm, foreach=True))
         opt.step()
-    if actors:
-        algo.soft_update()
-    algo.count_update()
-    td_error = torch.stack([out["td_error"].mean(-1) for out in outs.values()]).mean(0)
-    metrics = {k: v.item() for k, v in metrics.items()}
-    metrics["train/td_error"] = td_error.mean().item()
-    if diagnostics:
-        metrics.update(update_diagnostics(algo, batch, outs, norms))
-    return metrics, td_error
+    return norms
 
 
 def _value_loss(loss, batch: TensorDictBase) -> dict[str, torch.Tensor]:

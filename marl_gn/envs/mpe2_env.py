@@ -25,6 +25,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
+from marl_gn.compat import mpe2_world_step
 from marl_gn.envs.base import MPEEnvBase
 from marl_gn.envs.tasks import check_task_kwargs, get_task, group_indices
 
@@ -177,7 +178,7 @@ class MPE2Env(MPEEnvBase):
             raw.current_actions = (
                 list(full[b]) if full is not None else [row for act in acts for row in act[b]]
             )
-            raw._execute_world_step()
+            mpe2_world_step(raw)
             raw.steps += 1
             rewards = raw.rewards
             self._rew[b] = [rewards[n] for n in names]

@@ -15,8 +15,9 @@
 * :class:`EntityEncoder`: each agent's scene (itself, landmarks, other agents) as a set of
   entities, encoded by a permutation-invariant block (attention or a GN step) to a fixed size.
 * :func:`make_critic`: per-agent Q networks with the three views ``ddpg``, ``maddpg``,
-  ``gn_maddpg`` (:class:`CriticView`); :func:`make_critic_head`: one more Q head on the same
-  input (TD3's twin critic).
+  ``gn_maddpg`` (:class:`CriticView`), each a :class:`CriticInput` declaration in
+  :data:`CRITIC_VIEWS` (:func:`register_critic_view` adds one); :func:`make_critic_head`: one
+  more Q head on the same input (TD3's twin critic).
 * :class:`DynamicsModel`: a next-state model on every agent's node state and action (a
   :class:`Predictor`: GN module, Interaction Network or MLP), the world model of value expansion.
 
@@ -35,10 +36,16 @@ from marl_gn.modules.actor import (
 )
 from marl_gn.modules.critic import (
     CRITIC_VIEWS,
+    CriticInput,
     CriticView,
+    EmbeddingInput,
+    JointInput,
+    OwnInput,
     critic_input_size,
+    critic_view,
     make_critic,
     make_critic_head,
+    register_critic_view,
 )
 from marl_gn.modules.dynamics import DynamicsModel, Predictor, model_kwargs
 from marl_gn.modules.embedding import GNEmbedding, detach_embedding, gn_hidden_primer
@@ -62,14 +69,18 @@ __all__ = [
     "EXPLORATION_KINDS",
     "Concat",
     "ConcatNormalized",
+    "CriticInput",
     "CriticView",
     "DynamicsModel",
+    "EmbeddingInput",
     "EmbeddingNorm",
     "EntityEncoder",
     "EntitySetEncoder",
     "GNEmbedding",
+    "JointInput",
     "LocalObservation",
     "MultiAgentStackedMLP",
+    "OwnInput",
     "Predictor",
     "TanhBounds",
     "WithAgentId",
@@ -77,6 +88,7 @@ __all__ = [
     "agent_mlp",
     "build_gn_model",
     "critic_input_size",
+    "critic_view",
     "detach_embedding",
     "entity_features",
     "entity_observation",
@@ -89,4 +101,5 @@ __all__ = [
     "make_critic_head",
     "make_exploration",
     "model_kwargs",
+    "register_critic_view",
 ]

@@ -17,6 +17,10 @@ With an entity encoder (``control.critic_obs: entity``, :class:`~marl_gn.modules
 the critic holds its own encoder and every :math:`o` above is the encoding of that agent's scene,
 ``(g, "critic_entity_embedding")``, recomputed from the replayed node states and landmarks.
 
+A view is declared once, as a :class:`CriticInput` registered in :data:`CRITIC_VIEWS`: the keys
+it reads, its input size, how the input is laid out, and two capabilities the builders ask
+(``reads_embedding``, ``reads_other_groups``). :func:`register_critic_view` adds one.
+
 The view only builds ``(g, "critic_input")``; the same per-agent MLP head maps it to
 ``(g, "state_action_value")`` in every case. MADDPG's own ``[o_i, a_i]`` in front of the joint
 input makes a critic with shared parameters agent-specific. For ``gn_maddpg`` the critic holds the
@@ -49,18 +53,160 @@ from marl_gn.modules.actor import agent_mlp
 from marl_gn.modules.embedding import GNEmbedding
 from marl_gn.modules.entity import EntityEncoder
 
-CRITIC_VIEWS = ("ddpg", "maddpg", "gn_maddpg")
+
+class CriticInput:
+    """One critic view, declared: the keys agent ``i``'s critic reads and how they form its input.
+
+    A view is a small stateless object registered by name (:func:`register_critic_view`); a
+    :class:`CriticView` module holds one. Subclass it to add a view: override the three methods
+    and set the two capabilities that the builders and the trainer ask.
+
+    Attributes:
+        name (str): The view's name (``control.algorithm``'s ``critic_view``).
+        reads_embedding (bool): The input holds the GN embedding ``(group, "embedding")``; the
+            critic then holds the :class:`~marl_gn.modules.GNEmbedding` that writes it.
+        reads_other_groups (bool): The input holds other groups' observations and actions, so a
+            target at ``t + 1`` needs every group's target action.
+    """
+
+    name: str = ""
+    reads_embedding: bool = False
+    reads_other_groups: bool = False
+
+    def in_keys(self, group: str, groups, obs_leaf: str) -> list:
+        """Every key the critic of ``group`` reads (the own ``[o_i, a_i]`` first)."""
+        return [keys.group_key(group, obs_leaf), keys.group_key(group, keys.ACTION)]
+
+    def size(self, group: str, dims: Mapping[str, tuple[int, int, int]], embedding_dim: int) -> int:
+        """Size ``D`` of one agent's input, from ``(n_agents, obs_dim, act_dim)`` per group."""
+        _, obs, act = dims[group]
+        return obs + act
+
+    def build(self, view: CriticView, tensordict: TensorDictBase, own: torch.Tensor | None):
+        """The input ``[*B, N, D]`` of ``view``'s group; ``own`` is the policy's ``a_i``
+        (``(group, "policy_action")``) where the actor loss wrote one, else ``None``."""
+        obs = tensordict.get(keys.group_key(view.group, view.obs_leaf))
+        action = tensordict.get(keys.group_key(view.group, keys.ACTION))
+        return torch.cat([obs, action if own is None else own], dim=-1)
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}(name={self.name!r})"
+
+
+class OwnInput(CriticInput):
+    """``ddpg``: :math:`[o_i, a_i]` (independent learners)."""
+
+    name = "ddpg"
+
+
+class JointInput(CriticInput):
+    """``maddpg``: :math:`[o_i, a_i, o_1, a_1, \\dots, o_M, a_M]` over every group (openai/maddpg's
+    centralized critic; the own block in front makes a shared critic agent-specific)."""
+
+    name = "maddpg"
+    reads_other_groups = True
+
+    def in_keys(self, group: str, groups, obs_leaf: str) -> list:
+        joint = [keys.group_key(h, leaf) for h in groups for leaf in (obs_leaf, keys.ACTION)]
+        return list(dict.fromkeys(super().in_keys(group, groups, obs_leaf) + joint))
+
+    def size(self, group: str, dims, embedding_dim: int) -> int:
+        return super().size(group, dims, embedding_dim) + sum(
+            n * (o + a) for n, o, a in dims.values()
+        )
+
+    def build(self, view: CriticView, tensordict: TensorDictBase, own: torch.Tensor | None):
+        obs = tensordict.get(keys.group_key(view.group, view.obs_leaf))
+        action = tensordict.get(keys.group_key(view.group, keys.ACTION))
+        blocks = [
+            (tensordict.get((h, view.obs_leaf)), tensordict.get((h, keys.ACTION)))
+            for h in view.groups
+        ]
+        if own is None and not any(x.requires_grad for b in blocks for x in b):
+            return _written_once(obs, action, blocks)
+        parts = [obs, action if own is None else own]
+        n = obs.shape[-2]
+        joint = []
+        for h, (ho, ha) in zip(view.groups, blocks, strict=True):
+            block = torch.cat([ho, ha], -1)
+            if h == view.group and own is not None:  # agent i's row: own a_i, replayed a_-i
+                mine = torch.cat([obs, own], dim=-1)
+                eye = torch.eye(n, dtype=torch.bool, device=obs.device).unsqueeze(-1)
+                joint.append(torch.where(eye, mine.unsqueeze(-3), block.unsqueeze(-3)).flatten(-2))
+            else:
+                flat = block.flatten(-2)
+                joint.append(flat.unsqueeze(-2).expand(*obs.shape[:-1], flat.shape[-1]))
+        parts.append(torch.cat(joint, dim=-1))
+        return torch.cat(parts, dim=-1)
+
+
+class EmbeddingInput(CriticInput):
+    """``gn_maddpg``: :math:`[o_i, a_i, E_i]`, :math:`E` of fixed size ``H`` (the paper)."""
+
+    name = "gn_maddpg"
+    reads_embedding = True
+
+    def in_keys(self, group: str, groups, obs_leaf: str) -> list:
+        return [*super().in_keys(group, groups, obs_leaf), keys.group_key(group, mkeys.EMBEDDING)]
+
+    def size(self, group: str, dims, embedding_dim: int) -> int:
+        return super().size(group, dims, embedding_dim) + embedding_dim
+
+    def build(self, view: CriticView, tensordict: TensorDictBase, own: torch.Tensor | None):
+        embedding = tensordict.get(keys.group_key(view.group, mkeys.EMBEDDING))
+        return torch.cat([super().build(view, tensordict, own), embedding], dim=-1)
+
+
+CRITIC_VIEWS: dict[str, CriticInput] = {}
+"""Every critic view by name (:func:`register_critic_view`): ``ddpg``, ``maddpg``, ``gn_maddpg``."""
+
+
+def register_critic_view(view: CriticInput) -> CriticInput:
+    """Add ``view`` to :data:`CRITIC_VIEWS` under ``view.name``.
+
+    Raises:
+        ValueError: An empty or registered name.
+    """
+    if not view.name or view.name in CRITIC_VIEWS:
+        raise ValueError(f"critic view: the name {view.name!r} is empty or registered already")
+    CRITIC_VIEWS[view.name] = view
+    return view
+
+
+def critic_view(view: str | CriticInput) -> CriticInput:
+    """The view named ``view`` (a :class:`CriticInput` is returned as it is).
+
+    Raises:
+        ValueError: Naming the unknown view and the registered ones.
+    """
+    if isinstance(view, CriticInput):
+        return view
+    if view not in CRITIC_VIEWS:
+        raise ValueError(
+            f"algorithm: unknown critic view {view!r}; choose one of {tuple(CRITIC_VIEWS)}"
+        )
+    return CRITIC_VIEWS[view]
+
+
+for _view in (OwnInput(), JointInput(), EmbeddingInput()):
+    register_critic_view(_view)
 
 
 class CriticView(TensorDictModuleBase):
     """Builds what agent ``i``'s critic sees, ``(group, "critic_input")``, for one view.
 
     Args:
-        view (str): ``"ddpg"``, ``"maddpg"`` or ``"gn_maddpg"`` (see the module docstring).
+        view (str | CriticInput): A registered view's name (``"ddpg"``, ``"maddpg"``,
+            ``"gn_maddpg"``, see the module docstring) or the view itself.
         group (str): The group whose critics these are.
         groups (Sequence[str]): Every group, in order (the joint input of ``maddpg``).
         obs_leaf (str, default "observation"): The per-agent leaf read as ``o`` (of every group);
             ``"critic_entity_embedding"`` for the critic's entity encoding.
+
+    Attributes:
+        optional_in_keys (list): ``(group, "policy_action")``, read when there: the own-action
+            actor loss (:class:`~marl_gn.control.losses.OwnActionDDPGLoss`) writes agent i's
+            policy action there, beside the replayed ones.
 
     Shapes:
         - reads ``(h, "observation")`` ``[*B, N_h, obs_h]``, ``(h, "action")`` ``[*B, N_h, act_h]``
@@ -68,57 +214,24 @@ class CriticView(TensorDictModuleBase):
         - writes ``(group, "critic_input")``: ``[*B, N, D]``
     """
 
-    def __init__(self, view: str, group: str, groups, obs_leaf: str = keys.OBSERVATION) -> None:
+    def __init__(
+        self, view: str | CriticInput, group: str, groups, obs_leaf: str = keys.OBSERVATION
+    ) -> None:
         super().__init__()
-        if view not in CRITIC_VIEWS:
-            raise ValueError(
-                f"algorithm: unknown critic view {view!r}; choose one of {CRITIC_VIEWS}"
-            )
-        self.view, self.group, self.groups = view, group, list(groups)
+        self.layout = critic_view(view)
+        self.view, self.group, self.groups = self.layout.name, group, list(groups)
         self.obs_leaf = obs_leaf
-        own = [keys.group_key(group, obs_leaf), keys.group_key(group, keys.ACTION)]
-        if view == "maddpg":
-            joint = [
-                keys.group_key(h, leaf) for h in self.groups for leaf in (obs_leaf, keys.ACTION)
-            ]
-            self.in_keys = list(dict.fromkeys(own + joint))
-        elif view == "gn_maddpg":
-            self.in_keys = [*own, keys.group_key(group, mkeys.EMBEDDING)]
-        else:
-            self.in_keys = own
+        self.in_keys = self.layout.in_keys(group, self.groups, obs_leaf)
+        self.optional_in_keys = [keys.group_key(group, mkeys.POLICY_ACTION)]
         self.out_keys = [keys.group_key(group, mkeys.CRITIC_INPUT)]
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
-        obs = tensordict.get(keys.group_key(self.group, self.obs_leaf))
-        own = tensordict.get(keys.group_key(self.group, mkeys.POLICY_ACTION), None)
-        action = tensordict.get(keys.group_key(self.group, keys.ACTION))
-        parts = [obs, action if own is None else own]
-        if self.view == "gn_maddpg":
-            parts.append(tensordict.get(keys.group_key(self.group, mkeys.EMBEDDING)))
-        elif self.view == "maddpg":
-            blocks = [
-                (tensordict.get((h, self.obs_leaf)), tensordict.get((h, keys.ACTION)))
-                for h in self.groups
-            ]
-            if own is None and not any(x.requires_grad for b in blocks for x in b):
-                tensordict.set(self.out_keys[0], _written_once(obs, action, blocks))
-                return tensordict
-            n = obs.shape[-2]
-            joint = []
-            for h, (ho, ha) in zip(self.groups, blocks, strict=True):
-                block = torch.cat([ho, ha], -1)
-                if h == self.group and own is not None:  # agent i's row: own a_i, replayed a_-i
-                    mine = torch.cat([obs, own], dim=-1)
-                    eye = torch.eye(n, dtype=torch.bool, device=obs.device).unsqueeze(-1)
-                    joint.append(
-                        torch.where(eye, mine.unsqueeze(-3), block.unsqueeze(-3)).flatten(-2)
-                    )
-                else:
-                    flat = block.flatten(-2)
-                    joint.append(flat.unsqueeze(-2).expand(*obs.shape[:-1], flat.shape[-1]))
-            parts.append(torch.cat(joint, dim=-1))
-        tensordict.set(self.out_keys[0], torch.cat(parts, dim=-1))
+        own = tensordict.get(self.optional_in_keys[0], None)
+        tensordict.set(self.out_keys[0], self.layout.build(self, tensordict, own))
         return tensordict
+
+    def extra_repr(self) -> str:
+        return f"view={self.view!r}, group={self.group!r}"
 
 
 def _written_once(obs: torch.Tensor, action: torch.Tensor, blocks) -> torch.Tensor:
@@ -141,30 +254,27 @@ def _written_once(obs: torch.Tensor, action: torch.Tensor, blocks) -> torch.Tens
 
 
 def critic_input_size(
-    view: str, group: str, dims: Mapping[str, tuple[int, int, int]], embedding_dim: int = 0
+    view: str | CriticInput,
+    group: str,
+    dims: Mapping[str, tuple[int, int, int]],
+    embedding_dim: int = 0,
 ) -> int:
     """Size ``D`` of ``(group, "critic_input")`` per agent.
 
     Args:
-        view (str): The critic view.
+        view (str | CriticInput): The critic view.
         group (str): The group.
         dims (Mapping[str, tuple[int, int, int]]): ``(n_agents, obs_dim, act_dim)`` per group.
-        embedding_dim (int, default 0): ``H`` of the GN embedding (``gn_maddpg``).
+        embedding_dim (int, default 0): ``H`` of the GN embedding (views that read it).
 
     Returns:
         int: The input size per agent.
     """
-    _, obs, act = dims[group]
-    size = obs + act
-    if view == "maddpg":
-        size += sum(n * (o + a) for n, o, a in dims.values())
-    elif view == "gn_maddpg":
-        size += embedding_dim
-    return size
+    return critic_view(view).size(group, dims, embedding_dim)
 
 
 def make_critic(
-    view: str,
+    view: str | CriticInput,
     group: str,
     *,
     dims: Mapping[str, tuple[int, int, int]],
@@ -179,12 +289,13 @@ def make_critic(
     """Q network of every agent of ``group`` under one view.
 
     Args:
-        view (str): ``"ddpg"``, ``"maddpg"`` or ``"gn_maddpg"``.
+        view (str | CriticInput): A registered view (``"ddpg"``, ``"maddpg"``, ``"gn_maddpg"``).
         group (str): The group.
         dims (Mapping[str, tuple[int, int, int]]): ``(n_agents, obs_dim, act_dim)`` per group, in
             group order.
         share_params (bool): One Q network for every agent of the group.
-        embedding (GNEmbedding | None): The GN embedding, required for ``gn_maddpg``.
+        embedding (GNEmbedding | None): The GN embedding, required by a view that reads it
+            (``gn_maddpg``).
         encoder (EntityEncoder | None): The critic's own entity encoder of ``group``, whose
             output replaces ``o`` (``control.critic_obs: entity``); one group only.
         num_cells (int, default 64): Hidden width.
@@ -197,7 +308,7 @@ def make_critic(
         TensorDictSequential: Writes ``(group, "state_action_value")`` ``[*B, N, 1]``.
 
     Raises:
-        ValueError: ``gn_maddpg`` without an embedding, an unknown view, or an encoder beside
+        ValueError: A view that reads E without an embedding, an unknown view, or an encoder beside
             other groups.
     """
     steps: list[TensorDictModuleBase] = []
@@ -214,9 +325,9 @@ def make_critic(
         dims = {group: (n, encoder.size, act)}
     view_module = CriticView(view, group, dims, obs_leaf)
     embedding_dim = 0
-    if view == "gn_maddpg":
+    if view_module.layout.reads_embedding:
         if embedding is None:
-            raise ValueError("algorithm: the gn_maddpg critic needs a GNEmbedding")
+            raise ValueError(f"algorithm: the {view_module.view} critic needs a GNEmbedding")
         steps.append(embedding)
         embedding_dim = embedding.hidden_size
     head = make_critic_head(
@@ -234,7 +345,7 @@ def make_critic(
 
 
 def make_critic_head(
-    view: str,
+    view: str | CriticInput,
     group: str,
     *,
     dims: Mapping[str, tuple[int, int, int]],
@@ -253,7 +364,7 @@ def make_critic_head(
     ``gn_maddpg`` the GN embedding, computed once for both).
 
     Args:
-        view (str): The critic view (it sets the input size).
+        view (str | CriticInput): The critic view (it sets the input size).
         group (str): The group.
         dims (Mapping[str, tuple[int, int, int]]): ``(n_agents, obs_dim, act_dim)`` per group.
         share_params (bool): One Q network for every agent of the group.

@@ -69,6 +69,7 @@ from torchrl.data import Composite, Unbounded
 from torchrl.envs import TensorDictPrimer
 
 from marl_gn import keys
+from marl_gn.compat import tensor_version
 from marl_gn.graph import GNModule
 from marl_gn.modules import keys as mkeys
 from marl_gn.modules.embedding_norm import EmbeddingNorm
@@ -250,7 +251,8 @@ class GNEmbedding(TensorDictModuleBase):
 
     def _shared_step(self, tensordict: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor]:
         sources, params = self._sources(tensordict), self._current_params()
-        versions, param_versions = [t._version for t in sources], [p._version for p in params]
+        versions = [tensor_version(t) for t in sources]
+        param_versions = [tensor_version(p) for p in params]
         grad = torch.is_grad_enabled() and any(p.requires_grad for p in params)
         for past in self._passes:
             if not (

@@ -11,6 +11,8 @@ import torch
 from torch import Tensor, nn
 from torchrl.modules import MLP, MultiAgentMLP
 
+from marl_gn.compat import is_dropout, multiagent_mlp_check, multiagent_mlp_net
+
 
 class MultiAgentStackedMLP(MultiAgentMLP):
     """TorchRL's ``MultiAgentMLP`` whose per-agent networks run as batched matrix products.
@@ -36,21 +38,21 @@ class MultiAgentStackedMLP(MultiAgentMLP):
         # the empty network's own tensors are gone; `params` holds every layer's, by layer name
         with_params = self._with_params = {key[0] for key in self.params.keys(True, True)}
         self._stacked = (
-            isinstance(self._empty_net, nn.Sequential)
+            isinstance(multiagent_mlp_net(self), nn.Sequential)
             and not (self.share_params or self.centralized or self.agent_dim != -2)
             and all(
                 _stackable(layer, name in with_params)
-                for name, layer in self._empty_net.named_children()
+                for name, layer in multiagent_mlp_net(self).named_children()
             )
         )
 
     def forward(self, *inputs: Tensor) -> Tensor:
         if not self._stacked:
             return super().forward(*inputs)
-        x = self._pre_forward_check(torch.cat(inputs, -1) if len(inputs) > 1 else inputs[0])
+        x = multiagent_mlp_check(self, torch.cat(inputs, -1) if len(inputs) > 1 else inputs[0])
         lead = x.shape[:-2]
         h = x.reshape(-1, *x.shape[-2:]).transpose(0, 1)  # [N, B, in]
-        for name, layer in self._empty_net.named_children():
+        for name, layer in multiagent_mlp_net(self).named_children():
             if type(layer) is nn.Linear:  # as _stackable
                 weight, bias = self.params[name, "weight"], self.params.get((name, "bias"), None)
                 h = torch.matmul(h, weight.transpose(-1, -2))
@@ -72,7 +74,7 @@ def _stackable(layer: nn.Module, has_params: bool) -> bool:
         return True
     if type(layer) is nn.LayerNorm and len(layer.normalized_shape) == 1:
         return True
-    return not has_params and not isinstance(layer, nn.modules.dropout._DropoutNd)
+    return not has_params and not is_dropout(layer)
 
 
 class WithAgentId(nn.Module):

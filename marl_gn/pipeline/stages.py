@@ -29,6 +29,7 @@ import yaml
 
 from marl_gn import control  # control.train is looked up at each call (tests replace it)
 from marl_gn.config import LoggerConfig, RecipeConfig, RecipeError, load_recipe, merge_overrides
+from marl_gn.config.algorithms import algorithm_spec
 from marl_gn.config.control import PretrainConfig
 from marl_gn.control.checkpoint import CHECKPOINT_FILE, load_checkpoint
 from marl_gn.control.embedding import TARGET_INPUTS, LoadedModel, check_loaded_model
@@ -204,7 +205,7 @@ def check_training(
         _check_frames_left(cfg, run_dir)
     stages = stage_recipes(cfg, run_dir)
     e = cfg.control.embedding
-    if cfg.control.algorithm != "gn_maddpg" or e.mode == "joint":
+    if not algorithm_spec(cfg.control.algorithm).has_embedding or e.mode == "joint":
         return []
     if stages.pretrain is not None:
         if resume and is_done(run_dir / PRETRAIN_DIR):

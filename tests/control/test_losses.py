@@ -38,6 +38,22 @@ def test_q_i_trains_actor_i_only_with_own_actions(built, view, update, reaches_o
     assert bool((grads[[0, 2]] > 0).all()) == reaches_others
 
 
+def test_the_own_action_actor_loss_is_ddpg_losss_where_q_i_reads_a_i_alone(built):
+    """With the ddpg view Q_i reads a_i alone, so openai/maddpg's actor loss (a copy of
+    DDPGLoss.loss_actor that replays a_-i) and TorchRL's give the same numbers, to the bit."""
+    from torchrl.objectives import DDPGLoss
+
+    from marl_gn.control.losses import OwnActionDDPGLoss
+
+    _, own, batch = built("ddpg", "control.actor_update=own")
+    _, joint, _ = built("ddpg", "control.actor_update=joint")
+    a, b = own.losses[keys.AGENTS], joint.losses[keys.AGENTS]
+    assert isinstance(a, OwnActionDDPGLoss) and type(b) is DDPGLoss
+    got, expected = a.loss_actor(batch.clone())[0], b.loss_actor(batch.clone())[0]
+    assert got.shape == expected.shape == (*batch.shape, 3)
+    assert torch.equal(got, expected)
+
+
 def test_own_actions_leave_the_value_loss_as_it_is(built):
     _, own, batch = built("maddpg", "control.actor_update=own")
     _, joint, _ = built("maddpg", "control.actor_update=joint")
