@@ -21,6 +21,9 @@ class TrainResult:
         final (dict[str, float]): The final evaluation (``final/...``, on
             ``control.eval.final_episodes`` episodes); empty when off or interrupted.
         final_episodes (int): Its number of episodes.
+        elapsed_s (float): Wall-clock seconds in all (resumed runs included).
+        time_split (dict[str, float]): The seconds of each part of the run
+            (:data:`~marl_gn.control.training.TIME_SPLIT`), resumed runs included.
     """
 
     run_dir: Path
@@ -30,6 +33,8 @@ class TrainResult:
     final_eval: dict[str, float] = field(default_factory=dict)
     final: dict[str, float] = field(default_factory=dict)
     final_episodes: int = 0
+    elapsed_s: float = 0.0
+    time_split: dict[str, float] = field(default_factory=dict)
 
     def report(self) -> list[str]:
         """What ``marl-gn train`` prints at the end: counters, evaluations, the files."""
@@ -45,4 +50,23 @@ class TrainResult:
             if (score := self.final.get("final/normalized_score")) is not None:
                 last += f", normalized score {score:.2f}"
             lines.append(last)
+        if self.time_split:
+            lines.append(self.time_line())
         return [*lines, f"metrics: {self.run_dir / METRICS_FILE}"]
+
+    def time_line(self) -> str:
+        """Where the time went, e.g. ``time 412 s: collection 141 s (34%), updates ...``.
+
+        Example:
+            >>> r = TrainResult(Path("r"), elapsed_s=100.0, time_split={"collect_s": 30.0,
+            ...     "update_s": 50.0, "eval_s": 9.0, "checkpoint_s": 1.0})
+            >>> r.time_line()  # doctest: +ELLIPSIS
+            'time 100 s: collection 30 s (30%), updates 50 s (50%), ..., other 10 s (10%)'
+        """
+        names = {"collect_s": "collection", "update_s": "updates", "eval_s": "evaluation"}
+        names["checkpoint_s"] = "checkpoints"
+        total = max(self.elapsed_s, 1e-9)
+        parts = [(names.get(k, k), v) for k, v in self.time_split.items()]
+        parts.append(("other", max(self.elapsed_s - sum(self.time_split.values()), 0.0)))
+        shown = ", ".join(f"{name} {v:.0f} s ({100 * v / total:.0f}%)" for name, v in parts)
+        return f"time {self.elapsed_s:.0f} s: {shown}"

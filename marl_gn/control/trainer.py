@@ -48,7 +48,7 @@ from marl_gn.control.evaluation import Evaluator
 from marl_gn.control.expansion import model_errors
 from marl_gn.control.progress import progress_bar, show_batch
 from marl_gn.control.result import TrainResult
-from marl_gn.control.training import Training, batch_seed, build_training
+from marl_gn.control.training import TIME_SPLIT, Training, batch_seed, build_training
 from marl_gn.control.update import NonFiniteLossError, update_step, warm_up_dynamics
 from marl_gn.runs.metrics import FINAL_EVALUATION, MetricLogger, run_tags
 from marl_gn.runs.run_dir import VIDEO_DIR
@@ -99,8 +99,11 @@ def train(
     bar = progress_bar(progress, cfg.control.total_frames, run.counters["frames"])
     started = time.perf_counter() - run.counters["elapsed_s"]
     with logger, StopOnSignal() as stop:
+        waited = time.perf_counter()  # the collector's time: from one batch's end to the next
         for batch in collector if remaining > 0 else ():  # loop
-            metrics = _learn(run, batch, started)
+            run.counters["collect_s"] += time.perf_counter() - waited
+            with run.timed("update_s"):
+                metrics = _learn(run, batch, started)
             done = run.counters["frames"] >= cfg.control.total_frames
             _evaluate_and_log(run, batch, metrics, result, logger, final=done)
             if on_batch is not None:
@@ -108,15 +111,17 @@ def train(
             run.reseed()
             run.wandb_id = logger.wandb_run_id
             if _crossed(run, batch, cfg.control.checkpoint.every_frames) or done or stop.requested:
-                with stop.protect():  # a second Ctrl-C waits for the file to be whole
+                with stop.protect(), run.timed("checkpoint_s"):  # a 2nd Ctrl-C waits for the file
                     run.save(time.perf_counter() - started)
             show_batch(bar, batch.numel(), metrics)
             if done or stop.requested:
                 break
+            waited = time.perf_counter()
         stop.release()  # after the last checkpoint a signal interrupts at once (a resume: the rest)
         result.interrupted = stop.requested
         if run.counters["frames"] >= cfg.control.total_frames and not stop.requested:  # finish
-            _final_evaluation(run, logger, result)
+            with run.timed("eval_s"):
+                _final_evaluation(run, logger, result)
         _finish(run, logger, result, time.perf_counter() - started)
     bar.close()
     collector.shutdown()
@@ -137,6 +142,10 @@ def _episode_return(batch: TensorDictBase, groups) -> float:
 
 
 def _collector(run: Training, remaining: int) -> Collector:
+    """TorchRL's collector of the run's batches, without the per-step work the loop never reads:
+    it writes each batch into buffers it allocated once and hands the same TensorDict back every
+    time (the loop stores and reads a batch before asking for the next), and tracks no
+    trajectory ids (the replay buffer drops ``"collector"``)."""
     c = run.cfg.control
     return Collector(
         run.env,
@@ -145,6 +154,9 @@ def _collector(run: Training, remaining: int) -> Collector:
         total_frames=max(remaining, c.frames_per_batch),
         reset_at_each_iter=True,
         auto_register_policy_transforms=False,
+        use_buffers=True,
+        return_same_td=True,
+        track_traj_ids=False,
     )
 
 
@@ -250,13 +262,16 @@ def _evaluate_and_log(
     c, frames = run.cfg.control, run.counters["frames"]
     evaluate = _crossed(run, batch, c.eval.every_frames) or final
     if evaluate:
-        result.final_eval = run.evaluator.evaluate(run.algo.policy, critics=critic_values(run.algo))
+        with run.timed("eval_s"):
+            policy, critics = run.algo.policy, critic_values(run.algo)
+            result.final_eval = run.evaluator.evaluate(policy, critics=critics)
         metrics.update(result.final_eval)
     if _logged(run, batch):
-        logger.log(metrics, step=frames)
+        logger.log({**metrics, **run.time_split()}, step=frames)
     if evaluate and run.recorder is not None:
-        video = run.run_dir / VIDEO_DIR / f"eval_{frames}.gif"
-        episodes = run.recorder.record(run.algo.policy)
+        with run.timed("eval_s"):
+            video = run.run_dir / VIDEO_DIR / f"eval_{frames}.gif"
+            episodes = run.recorder.record(run.algo.policy)
         logger.log_video("eval/video", write_video(episodes, video), frames)
 
 
@@ -276,6 +291,8 @@ def _final_evaluation(run: Training, logger: MetricLogger, result: TrainResult) 
 
 def _finish(run: Training, logger: MetricLogger, result: TrainResult, elapsed_s: float) -> None:
     result.frames, result.updates = run.counters["frames"], run.counters["updates"]
+    result.elapsed_s = elapsed_s
+    result.time_split = {part: run.counters[part] for part in TIME_SPLIT}
     logger.set_summary(
         {
             **result.final_eval,
@@ -283,5 +300,6 @@ def _finish(run: Training, logger: MetricLogger, result: TrainResult, elapsed_s:
             "train/frames": run.counters["frames"],
             "train/updates": run.counters["updates"],
             "time/elapsed_s": elapsed_s,
+            **run.time_split(),
         }
     )

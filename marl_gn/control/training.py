@@ -10,6 +10,9 @@ run's counters and writes and reads its checkpoint.
 from __future__ import annotations
 
 import logging
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -28,7 +31,13 @@ from marl_gn.control.schedules import build_schedulers, rebase
 from marl_gn.modules.embedding import gn_hidden_primer
 from marl_gn.runs.seeding import setup_runtime
 
-__all__ = ["Training", "batch_seed", "build_training"]
+__all__ = ["TIME_SPLIT", "Training", "batch_seed", "build_training"]
+
+TIME_SPLIT = ("collect_s", "update_s", "eval_s", "checkpoint_s")
+"""The parts of a run whose seconds are counted: collection (the collector's batches: the
+environment steps and the exploration policy), updates (storing a batch and its round of
+updates), evaluation (periodic, videos and the final one) and checkpoints. The rest of the
+elapsed time is set-up and logging."""
 
 log = logging.getLogger("marl_gn")
 
@@ -48,7 +57,9 @@ class Training:
         recorder (EpisodeRecorder | None): Evaluation videos (``control.eval.video``).
         schedulers (dict[str, LambdaLR]): Learning-rate schedules (``control.lr_schedule``).
         returns (NStepReturns | None): What the buffer stores (``control.n_step``, ``None``).
-        counters (dict): ``frames``, ``updates``, ``batches``, ``elapsed_s``.
+        counters (dict): ``frames``, ``updates``, ``batches``, ``elapsed_s`` and the cumulative
+            seconds of each part of the run (:data:`TIME_SPLIT`: collection, updates,
+            evaluation, checkpoints).
         wandb_id (str | None): The W&B run a resumed run continues.
     """
 
@@ -63,9 +74,28 @@ class Training:
     schedulers: dict = field(default_factory=dict)
     returns: NStepReturns | None = None
     counters: dict = field(
-        default_factory=lambda: {"frames": 0, "updates": 0, "batches": 0, "elapsed_s": 0.0}
+        default_factory=lambda: {
+            "frames": 0,
+            "updates": 0,
+            "batches": 0,
+            "elapsed_s": 0.0,
+            **dict.fromkeys(TIME_SPLIT, 0.0),
+        }
     )
     wandb_id: str | None = None
+
+    @contextmanager
+    def timed(self, part: str) -> Iterator[None]:
+        """Add the seconds the block takes to ``counters[part]`` (a :data:`TIME_SPLIT` name)."""
+        start = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.counters[part] += time.perf_counter() - start
+
+    def time_split(self) -> dict[str, float]:
+        """The cumulative seconds of each part, as logged: ``time/split/<part>``."""
+        return {f"time/split/{part}": self.counters[part] for part in TIME_SPLIT}
 
     @property
     def checkpoint_path(self) -> Path:
@@ -87,6 +117,8 @@ class Training:
                 group["lr"] = new["lr"]
         for scheduler in self.schedulers.values():  # the recipe's rates at the saved step
             rebase(scheduler)
+        for part in TIME_SPLIT:  # a checkpoint written before the split was counted has none
+            self.counters.setdefault(part, 0.0)
         log.info("resuming %s at frame %d", self.run_dir, self.counters["frames"])
         return rng
 

@@ -99,6 +99,45 @@ def test_killed_and_resumed_run_gives_the_same_metrics(tiny, tmp_path, algorithm
     assert resumed.final == whole.final
 
 
+def test_the_run_counts_where_its_time_goes(tiny, tmp_path, monkeypatch):
+    """Each part's known delay lands in its own counter (time/split/...), the counters only
+    grow, they add up to at most the elapsed time, a resume goes on from the saved ones, and
+    marl-gn train's report prints the split."""
+    import time
+
+    from marl_gn.control.evaluation import Evaluator
+    from marl_gn.control.training import Training
+
+    delay = 0.05
+    for owner, name in ((trainer, "update_step"), (Evaluator, "evaluate"), (Training, "save")):
+        real = getattr(owner, name)
+
+        def slow(*args, _real=real, **kwargs):
+            time.sleep(delay)
+            return _real(*args, **kwargs)
+
+        monkeypatch.setattr(owner, name, slow)
+    cfg = tiny("control.eval.final_episodes=0")
+    result = train(cfg, tmp_path)
+    split = result.time_split
+    assert split["update_s"] >= delay * result.updates
+    assert split["eval_s"] >= delay * 3 and split["checkpoint_s"] >= delay * 3  # 100, 200, 300
+    assert split["collect_s"] > 0 and sum(split.values()) <= result.elapsed_s
+    metrics = read_metrics(tmp_path)
+    for part in split:
+        values = [v for _, v in metrics[f"time/split/{part}"]]
+        assert values == sorted(values), part
+    assert result.time_line().startswith(f"time {result.elapsed_s:.0f} s: collection ")
+    assert result.time_line() in result.report()
+    saved = load_checkpoint(tmp_path / CHECKPOINT_FILE)["counters"]
+    assert saved["checkpoint_s"] >= 2 * delay  # the last save counts itself after writing
+    longer = train(
+        tiny("control.eval.final_episodes=0", "control.total_frames=400"), tmp_path, resume=True
+    )
+    assert all(longer.time_split[p] >= saved[p] for p in split)
+    assert longer.time_split["update_s"] >= split["update_s"]
+
+
 def test_sigint_writes_a_checkpoint_and_stops_cleanly(tiny, tmp_path):
     cfg = tiny("control.eval.final_episodes=4")
 

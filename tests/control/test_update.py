@@ -196,3 +196,43 @@ def test_the_flat_soft_update_is_torchrl_soft_update_bit_for_bit(built, algorith
         assert not all(
             torch.equal(got[k], updater._sources[key][k]) for k in target.keys(True, True)
         )
+
+
+QUICKSTART = [  # the quickstart's critics: TD3's twin heads and delayed policy, E read by the policy
+    "control.policy_obs=local",
+    "control.policy_sees_embedding=true",
+    "control.td3.twin_critics=true",
+    "control.td3.target_noise=0.1",
+    "control.td3.target_noise_clip=0.25",
+    "control.td3.policy_delay=2",
+    "control.actor_reg=0.001",
+]
+
+
+def test_a_gn_maddpg_update_runs_the_gn_module_once_at_t_and_once_at_t_plus_1(built, monkeypatch):
+    """Twin critics, the value and actor losses, the target actor and the target critics share
+    the GN module's passes: one on the replayed states, one on the next states, on the delayed
+    updates (critics alone) and on those that train the actors too."""
+    from marl_gn.modules import GNEmbedding
+
+    cfg, algo, batch = built("gn_maddpg", *QUICKSTART)
+    optimizers = build_optimizers(cfg, algo)
+    inputs = []
+    real = GNEmbedding.step
+
+    def counted(self, tensordict):
+        inputs.append(tensordict.get((keys.AGENTS, keys.NODE_STATE)))
+        return real(self, tensordict)
+
+    monkeypatch.setattr(GNEmbedding, "step", counted)
+    for actors in (False, True):  # policy_delay 2: the first update trains the critics alone
+        assert algo.actor_update_due() == actors
+        inputs.clear()
+        update_step(algo, optimizers, batch.clone(), max_grad_norm=10.0, actor_reg=0.001)
+        now, nxt = (
+            batch.get((keys.AGENTS, keys.NODE_STATE)),
+            batch.get((keys.NEXT, keys.AGENTS, keys.NODE_STATE)),
+        )
+        assert len(inputs) == 2, actors
+        assert {torch.equal(x, now) for x in inputs} == {True, False}
+        assert any(torch.equal(x, nxt) for x in inputs)
