@@ -52,7 +52,7 @@ def parts(algorithm: str, n: int, args) -> dict[str, float]:
     )
     collector.shutdown()
     batches = [buffer.sample() for _ in range(4)]
-    group, loss = next(iter(algo.losses.items()))
+    loss = next(iter(algo.losses.values()))
     step = update_fn(algo, optimizers, buffer, cfg)
     for _ in range(4):  # warm-up, both phases of a delayed policy
         step()
