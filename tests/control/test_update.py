@@ -198,7 +198,7 @@ def test_the_flat_soft_update_is_torchrl_soft_update_bit_for_bit(built, algorith
         )
 
 
-QUICKSTART = [  # the quickstart's critics: TD3's twin heads and delayed policy, E read by the policy
+QUICKSTART = [  # the quickstart's critics: TD3's twin heads, delayed policy, E read by the policy
     "control.policy_obs=local",
     "control.policy_sees_embedding=true",
     "control.td3.twin_critics=true",
