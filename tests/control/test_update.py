@@ -236,3 +236,39 @@ def test_a_gn_maddpg_update_runs_the_gn_module_once_at_t_and_once_at_t_plus_1(bu
         assert len(inputs) == 2, actors
         assert {torch.equal(x, now) for x in inputs} == {True, False}
         assert any(torch.equal(x, nxt) for x in inputs)
+
+
+@pytest.mark.parametrize("algorithm", ALGORITHMS)
+def test_an_update_runs_each_network_once_per_input_it_needs(built, monkeypatch, algorithm):
+    """TD3's update, for every algorithm: the critic head Q1 at t (value loss), at t + 1
+    (target) and at t again (actor loss, on the updates that train the actors); the twin at t and
+    t + 1; the actor at t + 1 (target) and at t (actor loss, whose pass also gives the actor
+    regularization). Nothing else is recomputed."""
+    from marl_gn.modules import keys as mkeys
+
+    cfg, algo, batch = built(algorithm, *QUICKSTART)
+    optimizers = build_optimizers(cfg, algo)
+    loss = algo.losses[keys.AGENTS]
+    twin = loss.twin_value_network
+    counts = {}
+
+    def count(name):
+        def hook(module, args, output):
+            counts[name] = counts.get(name, 0) + 1
+
+        return hook
+
+    heads = [m for m in loss.value_network.modules() if hasattr(m, "out_keys")]
+    (q1,) = [m for m in heads if m.out_keys == [(keys.AGENTS, mkeys.STATE_ACTION_VALUE)]]
+    hooks = [q1.register_forward_hook(count("q1")), twin.register_forward_hook(count("twin"))]
+    hooks.append(loss.actor_network.register_forward_hook(count("actor")))
+    expected = {
+        False: {"q1": 2, "twin": 2, "actor": 1},  # delayed: critics at t and t + 1
+        True: {"q1": 3, "twin": 2, "actor": 2},
+    }
+    for actors in (False, True):
+        counts.clear()
+        update_step(algo, optimizers, batch.clone(), max_grad_norm=10.0, actor_reg=0.001)
+        assert counts == expected[actors], actors
+    for h in hooks:
+        h.remove()
