@@ -49,6 +49,7 @@ def bad_recipes(tmp_path):
         "unknown.yaml": "env:\n  num_agnts: 3\n",
         "wrong_type.yaml": "seed: three\n",
         "invalid.yaml": "env:\n  backend: gym\n",
+        "twice.yaml": "seed: 1\ncontrol:\n  actor_lr: 0.01\nenv: {}\ncontrol:\n  critic_lr: 0.1\n",
     }
     for name, text in files.items():
         (tmp_path / name).write_text(text)
@@ -61,9 +62,11 @@ def bad_recipes(tmp_path):
         ("unknown.yaml", [], "env.num_agnts: unknown key (allowed: task, num_agents,"),
         ("wrong_type.yaml", [], "seed: expected int, got 'three' (str)"),
         ("invalid.yaml", [], "env.backend: invalid value 'gym' (allowed: pettingzoo, vmas, torch)"),
+        ("twice.yaml", [], "duplicate key 'control' (lines 2 and 5); write each key once"),
         (None, ["env.num_agnts=3"], "override 'env.num_agnts=3': env.num_agnts: unknown key"),
         (None, ["seed=x"], "override 'seed=x': seed: expected int, got 'x' (str)"),
         (None, ["env.max_steps=0"], "override 'env.max_steps=0': env.max_steps: invalid value 0"),
+        (None, ["control.total_frames=100.5"], "got 100.5 (float); write 100 or 101"),
         (None, ["logger.backends=[csv]"], "invalid value 'csv' (allowed: wandb, tensorboard)"),
         (None, ["seed"], "override 'seed': expected key=value"),
     ],

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import re
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any, Literal
@@ -22,32 +21,9 @@ from marl_gn.config.checks import Command, check_recipe
 from marl_gn.config.errors import RecipeError
 from marl_gn.config.schema import RecipeConfig
 from marl_gn.config.validate import from_dict
+from marl_gn.config.yaml_files import DuplicateKeyError, parse_yaml, yaml_problem
 
 EXTENDS = "extends"
-
-
-class RecipeLoader(yaml.SafeLoader):
-    """YAML's safe loader, reading ``1e-3`` as a float as YAML 1.2 does (PyYAML keeps YAML 1.1,
-    where a float needs a dot: ``1.0e-3``)."""
-
-
-RecipeLoader.add_implicit_resolver(
-    "tag:yaml.org,2002:float",
-    re.compile(
-        r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
-        |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
-        |\.[0-9_]+(?:[eE][-+]?[0-9]+)?
-        |[-+]?\.(?:inf|Inf|INF)
-        |\.(?:nan|NaN|NAN))$""",
-        re.X,
-    ),
-    list("-+0123456789."),
-)
-
-
-def parse_yaml(text: str) -> Any:
-    """Parse YAML text with :class:`RecipeLoader`."""
-    return yaml.load(text, Loader=RecipeLoader)  # a SafeLoader subclass: no arbitrary objects
 
 
 _PACKAGE_RECIPES = Path(__file__).resolve().parents[2] / "recipes"
@@ -137,11 +113,10 @@ def _read_yaml(path: Path) -> dict[str, Any]:
         ) from None
     except OSError as err:
         raise RecipeError(f"cannot read: {err.strerror}", source=str(path)) from None
+    except DuplicateKeyError as err:  # PyYAML would keep the last silently
+        raise RecipeError(f"{err}; write each key once", source=str(path)) from None
     except yaml.YAMLError as err:
-        mark = getattr(err, "problem_mark", None)
-        where = f" at line {mark.line + 1}" if mark else ""
-        problem = getattr(err, "problem", None) or "invalid YAML"
-        raise RecipeError(f"{problem}{where}", source=str(path)) from None
+        raise RecipeError(yaml_problem(err), source=str(path)) from None
     if data is None:
         return {}
     if not isinstance(data, dict):
@@ -201,6 +176,10 @@ def _apply_override(data: dict, override: str, origin: dict[str, str]) -> None:
         raise RecipeError("expected key=value", source=source)
     try:
         value = parse_yaml(text) if text.strip() else ""
+    except DuplicateKeyError as err:
+        raise RecipeError(
+            f"duplicate key {err.key!r}; write each key once", source=source, key=key
+        ) from None
     except yaml.YAMLError:
         value = text
     *parents, last = key.split(".")

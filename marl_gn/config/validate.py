@@ -1,9 +1,9 @@
 """Turning plain data (from YAML) into typed recipe dataclasses, strictly.
 
 Every value is checked against the field's type hint and constraints; unknown keys are errors.
-Supported hints: ``bool``, ``int``, ``float`` (an int is accepted), ``str``, ``Any``,
-``Literal[...]``, ``X | None``, ``list[X]``, ``tuple[X, ...]``, ``dict[str, X]`` and nested
-dataclasses.
+Supported hints: ``bool``, ``int`` (a whole float is accepted: ``1e5`` is 100000; ``100.5`` and
+``True`` are not), ``float`` (an int is accepted), ``str``, ``Any``, ``Literal[...]``,
+``X | None``, ``list[X]``, ``tuple[X, ...]``, ``dict[str, X]`` and nested dataclasses.
 """
 
 from __future__ import annotations
@@ -106,12 +106,35 @@ def _convert(tp: Any, value: Any, key: str, source_of: SourceOf) -> Any:
             if not math.isfinite(value):
                 raise _Mismatch(f"expected a finite number, got {value!r}", key)
             return float(value)
+    elif tp is int and isinstance(value, float):
+        return _whole(value, key)
     elif tp in (int, str, bool):
         if isinstance(value, tp) and not (tp is int and isinstance(value, bool)):
             return value
     else:  # pragma: no cover - a schema bug, not a user error
         raise TypeError(f"unsupported type hint {tp!r} for {key}")
     raise _Mismatch(f"expected {describe_type(tp)}, got {_show(value)}", key)
+
+
+EXACT_INTS = 2**53
+"""Floats up to this size hold every integer exactly; a larger one may not be the one written."""
+
+
+def _whole(value: float, key: str) -> int:
+    """A float that is a whole number as an int (YAML reads ``1e5`` and ``100000.0`` as
+    floats); any other float is refused with the nearest ints to write."""
+    if not math.isfinite(value):
+        raise _Mismatch(f"expected int, got {_show(value)}", key)
+    if not value.is_integer():
+        low = math.floor(value)
+        raise _Mismatch(f"expected int, got {_show(value)}; write {low} or {low + 1}", key)
+    if abs(value) > EXACT_INTS:
+        raise _Mismatch(
+            f"expected int, got {_show(value)}; a float above 2**53 may not be the number "
+            "written: write its digits",
+            key,
+        )
+    return int(value)
 
 
 def _check_constraints(f: dataclasses.Field, value: Any, key: str) -> None:
@@ -168,12 +191,18 @@ def from_dict(cls: type[T], data: Mapping[str, Any], source_of: SourceOf | None 
         >>> @dataclass
         ... class Opt:
         ...     lr: float = 1e-3
-        >>> from_dict(Opt, {"lr": 1})
-        Opt(lr=1.0)
+        ...     steps: int = 10
+        >>> from_dict(Opt, {"lr": 1, "steps": 1e5})
+        Opt(lr=1.0, steps=100000)
         >>> from_dict(Opt, {"lr": "big"}, lambda key: "r.yaml")
         Traceback (most recent call last):
         ...
         marl_gn.config.errors.RecipeError: r.yaml: lr: expected float, got 'big' (str)
+        >>> from_dict(Opt, {"steps": 100.5}, lambda key: "r.yaml")
+        Traceback (most recent call last):
+        ...
+        marl_gn.config.errors.RecipeError: r.yaml: steps: expected int, got 100.5 (float); write \
+100 or 101
     """
     source_of = source_of or (lambda key: None)
     try:

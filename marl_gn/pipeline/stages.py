@@ -31,6 +31,7 @@ from marl_gn import control  # control.train is looked up at each call (tests re
 from marl_gn.config import LoggerConfig, RecipeConfig, RecipeError, load_recipe, merge_overrides
 from marl_gn.config.algorithms import algorithm_spec
 from marl_gn.config.control import PretrainConfig
+from marl_gn.config.yaml_files import read_yaml
 from marl_gn.control.checkpoint import CHECKPOINT_FILE, load_checkpoint
 from marl_gn.control.embedding import TARGET_INPUTS, LoadedModel, check_loaded_model
 from marl_gn.control.trainer import TrainResult
@@ -256,7 +257,7 @@ def _final_evaluation_done(cfg: RecipeConfig, run_dir: Path, frames: int) -> boo
 def is_done(stage_dir: str | Path) -> bool:
     """Whether the stage in ``stage_dir`` finished (its ``stage.yaml`` says ``done``)."""
     path = Path(stage_dir) / STAGE_FILE
-    return path.is_file() and (yaml.safe_load(path.read_text()) or {}).get("status") == "done"
+    return path.is_file() and (read_yaml(path) or {}).get("status") == "done"
 
 
 def _mark_done(stage_dir: Path, **extra: Any) -> None:
@@ -338,7 +339,7 @@ def train_recipe(
 def _log_pretraining(run_dir: Path) -> None:
     """The prediction stage's final metrics as ``train/pretrain/*`` at step 0 of the run."""
     (run_dir / METRICS_FILE).unlink(missing_ok=True)  # a control stage that never checkpointed
-    done = yaml.safe_load((run_dir / PRETRAIN_DIR / STAGE_FILE).read_text())
+    done = read_yaml(run_dir / PRETRAIN_DIR / STAGE_FILE)
     metrics = {
         "train/pretrain/" + k.removeprefix("predict/"): float(v)
         for k, v in done.get("metrics", {}).items()

@@ -16,6 +16,7 @@ from typing import Any
 
 import yaml
 
+from marl_gn.config.yaml_files import read_yaml
 from marl_gn.interrupts import deferred_interrupts, interrupt_on_signals
 from marl_gn.runs.run_dir import LOG_FILE, remove_unstarted_run, setup_logging
 from marl_gn.sweep.job import EXIT_INTERRUPTED, run_job
@@ -100,7 +101,7 @@ def sweep_job(cfg: Any) -> str:
 
     hc = HydraConfig.get()
     run_dir, sweep_dir = Path(hc.runtime.output_dir), Path(hc.sweep.dir)
-    plan_data = yaml.safe_load((sweep_dir / SWEEP_FILE).read_text())
+    plan_data = read_yaml(sweep_dir / SWEEP_FILE)
     plan = SweepPlan.from_dict(plan_data)
     seed = int(cfg.seed)
     point = [o for o in hc.overrides.task if o.partition("=")[0] != "seed"]

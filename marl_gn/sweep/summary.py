@@ -20,9 +20,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from marl_gn.analysis.stats import Interval, bootstrap_ci
+from marl_gn.config.yaml_files import read_yaml
 from marl_gn.runs.metrics import FINAL_EVALUATION, read_metrics
 from marl_gn.runs.run_dir import METRICS_FILE
 from marl_gn.sweep.plan import JOB_FILE, SWEEP_FILE, SweepPlan, point_dirname
@@ -42,7 +41,7 @@ def job_status(run_dir: str | Path) -> str:
     path = Path(run_dir) / JOB_FILE
     if not path.is_file():
         return "missing"
-    return str((yaml.safe_load(path.read_text()) or {}).get("status", "missing"))
+    return str((read_yaml(path) or {}).get("status", "missing"))
 
 
 def final_metrics(run_dir: str | Path, command: str) -> dict[str, float]:
@@ -76,7 +75,7 @@ def load_plan(sweep_dir: str | Path) -> SweepPlan:
     path = Path(sweep_dir) / SWEEP_FILE
     if not path.is_file():
         raise FileNotFoundError(f"{sweep_dir} holds no {SWEEP_FILE}; is it a sweep folder?")
-    return SweepPlan.from_dict(yaml.safe_load(path.read_text()))
+    return SweepPlan.from_dict(read_yaml(path))
 
 
 @dataclass(frozen=True)

@@ -71,6 +71,28 @@ def test_a_seed_torch_cannot_take_is_refused_by_show_and_train(marl_gn, tmp_path
     assert marl_gn("show", "quickstart", f"seed={2**31 - 1}").returncode == 0
 
 
+def test_a_recipe_with_a_key_given_twice_is_refused_before_any_folder(tmp_path, capsys):
+    """PyYAML keeps the last of a key given twice: the first ``control`` block was dropped."""
+    root = tmp_path / "runs"
+    recipe = tmp_path / "twice.yaml"
+    recipe.write_text("extends: quickstart\ncontrol:\n  actor_lr: 0.01\ncontrol:\n  tau: 0.1\n")
+    expected = f"{recipe.resolve()}: duplicate key 'control' (lines 2 and 4); write each key once"
+    for command in ("show", "train"):
+        code = main([command, str(recipe), *TINY, f"run.root={root}"])
+        one_line_error(code, capsys.readouterr().err, expected)
+    assert nothing_in(root)
+
+
+def test_a_whole_float_is_an_int_and_a_fraction_is_refused_before_any_folder(tmp_path, capsys):
+    assert main(["show", "quickstart", "control.total_frames=1e5"]) == 0
+    assert "  total_frames: 100000\n" in capsys.readouterr().out
+    root = tmp_path / "runs"
+    args = overridden(TINY, ["control.total_frames=200.5"])
+    code = main(["train", "quickstart", *args, f"run.root={root}", "--no-progress"])
+    one_line_error(code, capsys.readouterr().err, "got 200.5 (float); write 200 or 201")
+    assert nothing_in(root)
+
+
 @pytest.mark.parametrize(
     ("written", "overrides", "fragments"),
     [

@@ -142,6 +142,26 @@ def test_a_bad_value_fails_before_any_job_runs(tmp_path, capsys):
     assert "holds no sweep.yaml" in capsys.readouterr().err
 
 
+def test_a_key_given_twice_in_the_recipe_or_the_sweep_file_is_refused(tmp_path, capsys):
+    recipe = tmp_path / "twice.yaml"
+    recipe.write_text("extends: quickstart\nseed: 1\nseed: 2\n")
+    sweep_dir = tmp_path / "sweep"
+    assert main(["sweep", str(recipe), "control.actor_lr=0.1,0.2", "--dir", str(sweep_dir)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [
+        f"marl-gn: error: {recipe}: duplicate key 'seed' (lines 2 and 3); write each key once"
+    ]
+    assert not sweep_dir.exists()
+    sweep_dir.mkdir()
+    (sweep_dir / "sweep.yaml").write_text("recipe: quickstart\nseeds: [0]\nseeds: [1]\n")
+    assert main(["sweep", "--summarize", str(sweep_dir)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [
+        f"marl-gn: error: {sweep_dir / 'sweep.yaml'}: duplicate key 'seeds' (lines 2 "
+        "and 3); write each key once"
+    ]
+
+
 def test_submitit_local_runs_each_job_as_its_own_process_with_the_same_results(
     marl_gn, tiny_overrides, tmp_path
 ):

@@ -225,3 +225,63 @@ def test_a_recipe_file_too_large_is_refused_before_it_is_parsed(tmp_path, monkey
 def test_names_that_leave_their_folder_and_non_finite_numbers_are_refused(override, message):
     with pytest.raises(RecipeError, match=message):
         load_recipe({}, [override])
+
+
+def test_a_recipe_with_a_section_given_twice_is_refused_naming_the_key_file_and_lines(tmp_path):
+    path = write(tmp_path / "x.yaml", "seed: 1\ncontrol:\n  total_frames: 200\ncontrol:\n  a: 1\n")
+    with pytest.raises(RecipeError) as info:
+        load_recipe(path)  # PyYAML alone keeps the second block and drops total_frames
+    expected = f"{path.resolve()}: duplicate key 'control' (lines 2 and 4); write each key once"
+    assert str(info.value) == expected
+
+
+def test_a_key_given_twice_three_levels_deep_is_refused(tmp_path):
+    text = "control:\n  eval:\n    episodes: 2\n    every_frames: 100\n    episodes: 3\n"
+    with pytest.raises(RecipeError, match=r"'control.eval.episodes' \(lines 3 and 5\)"):
+        load_recipe(write(tmp_path / "deep.yaml", text))
+
+
+def test_a_key_given_twice_in_a_file_it_extends_names_that_file(tmp_path):
+    write(tmp_path / "parent.yaml", "env:\n  num_agents: 3\n  num_agents: 4\n")
+    child = write(tmp_path / "child.yaml", "extends: parent\nseed: 2\n")
+    with pytest.raises(RecipeError) as info:
+        load_recipe(child)
+    assert str(info.value).startswith(f"{(tmp_path / 'parent.yaml').resolve()}: duplicate key")
+    assert "'env.num_agents' (lines 2 and 3)" in str(info.value)
+
+
+def test_a_saved_recipe_yaml_with_a_key_given_twice_is_refused(tmp_path):
+    path = save_recipe(load_recipe({}), tmp_path / "recipe.yaml")  # what --resume reads
+    path.write_text(path.read_text() + "seed: 5\n")
+    with pytest.raises(RecipeError, match=r"recipe.yaml: duplicate key 'seed' \(lines 2 and \d+"):
+        load_recipe(path, command="train")
+
+
+def test_a_key_given_twice_in_an_override_value_is_refused():
+    with pytest.raises(RecipeError) as info:
+        load_recipe({}, ["env.task_kwargs={a: 1, a: 2}"])
+    assert str(info.value) == (
+        "override 'env.task_kwargs={a: 1, a: 2}': env.task_kwargs: duplicate key 'a'; "
+        "write each key once"
+    )
+
+
+@pytest.mark.parametrize(
+    ("text", "value"), [("1e5", 100_000), ("2e3", 2000), ("1.5e3", 1500), ("100000.0", 100_000)]
+)
+def test_a_whole_number_written_as_a_float_loads_as_an_int(tmp_path, text, value):
+    from_file = load_recipe(write(tmp_path / "r.yaml", f"control:\n  total_frames: {text}\n"))
+    from_override = load_recipe({}, [f"control.total_frames={text}"])
+    for frames in (from_file.control.total_frames, from_override.control.total_frames):
+        assert frames == value and type(frames) is int
+
+
+def test_a_float_that_is_not_whole_is_refused_with_the_ints_to_write(tmp_path):
+    with pytest.raises(RecipeError) as info:
+        load_recipe(write(tmp_path / "r.yaml", "control:\n  total_frames: 100.5\n"))
+    assert str(info.value) == (
+        f"{(tmp_path / 'r.yaml').resolve()}: control.total_frames: expected int, got 100.5 "
+        "(float); write 100 or 101"
+    )
+    with pytest.raises(RecipeError, match=r"invalid value -100 \(allowed: >= 1\)"):
+        load_recipe({}, ["env.num_agents=-1e2"])  # converted, then held to the field's bounds
