@@ -31,7 +31,7 @@ from __future__ import annotations
 import logging
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import torch
@@ -99,11 +99,8 @@ def train(
     bar = progress_bar(progress, cfg.control.total_frames, run.counters["frames"])
     started = time.perf_counter() - run.counters["elapsed_s"]
     with logger, StopOnSignal() as stop:
-        waited = time.perf_counter()  # the collector's time: from one batch's end to the next
-        for batch in collector if remaining > 0 else ():  # loop
-            run.counters["collect_s"] += time.perf_counter() - waited
-            with run.timed("update_s"):
-                metrics = _learn(run, batch, started)
+        for batch in _batches(run, collector) if remaining > 0 else ():  # loop
+            metrics = _learn(run, batch, started)
             done = run.counters["frames"] >= cfg.control.total_frames
             _evaluate_and_log(run, batch, metrics, result, logger, final=done)
             if on_batch is not None:
@@ -116,12 +113,10 @@ def train(
             show_batch(bar, batch.numel(), metrics)
             if done or stop.requested:
                 break
-            waited = time.perf_counter()
         stop.release()  # after the last checkpoint a signal interrupts at once (a resume: the rest)
         result.interrupted = stop.requested
         if run.counters["frames"] >= cfg.control.total_frames and not stop.requested:  # finish
-            with run.timed("eval_s"):
-                _final_evaluation(run, logger, result)
+            _final_evaluation(run, logger, result)
         _finish(run, logger, result, time.perf_counter() - started)
     bar.close()
     collector.shutdown()
@@ -179,8 +174,24 @@ def _logger(run: Training, resume: bool) -> MetricLogger:
     )
 
 
+def _batches(run: Training, collector: Collector) -> Iterator[TensorDictBase]:
+    """The collector's batches, the time spent waiting for each counted as collection."""
+    batches = iter(collector)
+    while True:
+        with run.timed("collect_s"):
+            batch = next(batches, None)
+        if batch is None:
+            return
+        yield batch
+
+
 def _learn(run: Training, batch: TensorDictBase, started: float) -> dict[str, float]:
     """Store ``batch``, then the round of updates once warm-up is over; the training metrics."""
+    with run.timed("update_s"):
+        return _store_and_update(run, batch, started)
+
+
+def _store_and_update(run: Training, batch: TensorDictBase, started: float) -> dict[str, float]:
     c, algo, t0 = run.cfg.control, run.algo, time.perf_counter()
     frames = _store(run, batch)
     logged = _logged(run, batch)
@@ -282,8 +293,9 @@ def _final_evaluation(run: Training, logger: MetricLogger, result: TrainResult) 
         return
     hidden = run.algo.embedding.hidden_size if run.algo.embedding is not None else None
     log.info("final evaluation: %d episodes", episodes)
-    evaluator = Evaluator(run.cfg, hidden_size=hidden, episodes=episodes)
-    out = evaluator.evaluate(run.algo.policy, critics=critic_values(run.algo))
+    with run.timed("eval_s"):
+        evaluator = Evaluator(run.cfg, hidden_size=hidden, episodes=episodes)
+        out = evaluator.evaluate(run.algo.policy, critics=critic_values(run.algo))
     result.final = {FINAL_EVALUATION + k.removeprefix("eval/"): v for k, v in out.items()}
     result.final_episodes = episodes
     logger.log(result.final, step=run.counters["frames"])
