@@ -8,6 +8,11 @@ local observation) or ``entity`` (the encoding of the agent's scene), with the G
 for ``gn_maddpg``. A policy on MPE's o_i, which
 grows with N, is refused with a message that says why.
 
+The episodes run in chunks of at most 1000 side by side (:class:`~marl_gn.control.Evaluator`),
+with a progress bar on stderr when there is more than one (``--no-progress`` hides it), so any
+``--episodes`` fits in memory; an evaluation whose chunk cannot fit (``--num-agents 100000``) is
+refused before the checkpoint is read, with the estimate and the memory available.
+
 ``--video [PATH]`` also records ``--video-episodes`` episodes (default 1) of the deterministic
 policy on one environment from the first evaluation starts, headless, and writes them one after
 the other to PATH (``.gif``, or ``.mp4`` with the ``imageio-ffmpeg`` package) at ``--fps`` frames
@@ -49,10 +54,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--fps", type=float, default=None, help="video frames per second (default: 10)"
     )
+    parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
 
 
 def run(args: argparse.Namespace) -> int:
     from marl_gn.control import CHECKPOINT_FILE, Evaluator, load_checkpoint
+    from marl_gn.control.memory import check_evaluation_memory
     from marl_gn.control.policy import load_policy, run_recipe
 
     run_dir = Path(args.run_dir)
@@ -63,16 +70,24 @@ def run(args: argparse.Namespace) -> int:
             raise RecipeError(f"must be at least 1, got {value}", source=name)
     video = video_path(args, run_dir)
     cfg = run_recipe(run_dir)  # a pretrained embedding: the run's own RUN_DIR/pretrain checkpoint
+    names = {"episodes": "--episodes", "num_agents": "--num-agents"}
+    check_evaluation_memory(
+        cfg, num_agents=args.num_agents, episodes=args.episodes, networks=True, settings=names
+    )
     state = load_checkpoint(run_dir / CHECKPOINT_FILE)
     algo = load_policy(cfg, state, args.num_agents)
     hidden = algo.embedding.hidden_size if algo.embedding is not None else None
     evaluator = Evaluator(
-        cfg, hidden_size=hidden, num_agents=args.num_agents, episodes=args.episodes
+        cfg,
+        hidden_size=hidden,
+        num_agents=args.num_agents,
+        episodes=args.episodes,
+        progress=not args.no_progress,
     )
     results = evaluator.evaluate(algo.policy)
     n = args.num_agents or cfg.env.num_agents
     print(f"run: {run_dir}  frames: {state['counters']['frames']}  agents: {n}")
-    print(f"episodes: {evaluator.env.batch_size[0]}  seed: {evaluator.seed}")
+    print(f"episodes: {evaluator.episodes}  seed: {evaluator.seed}")
     for name, value in results.items():
         print(f"{name}: {value:.4f}")
     if video is not None:

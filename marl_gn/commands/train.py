@@ -113,11 +113,14 @@ def _resumed_recipe(args: argparse.Namespace):
 
 
 def _check_training(cfg, run_dir: Path | None = None, *, resume: bool = False) -> None:
-    """What the pipeline would refuse before its first stage, refused before anything is written
-    (:func:`marl_gn.pipeline.check_training`)."""
+    """What the pipeline would refuse before its first stage, and a run that cannot fit in
+    memory, refused before anything is written or built (:func:`marl_gn.pipeline.check_training`,
+    :func:`marl_gn.control.memory.check_memory`)."""
+    from marl_gn.control.memory import check_memory
     from marl_gn.pipeline import check_training
 
     check_training(cfg, run_dir, resume=resume)
+    check_memory(cfg)
 
 
 def _no_checkpoint_to_resume(cfg, run_dir: Path) -> None:

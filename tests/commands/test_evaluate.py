@@ -98,3 +98,32 @@ def test_a_shared_entity_policy_evaluates_at_another_n(tiny_overrides, tmp_path,
     assert main(["evaluate", str(run_dir), "--episodes", "2", "--num-agents", "5"]) == 0
     out = capsys.readouterr().out
     assert "agents: 5" in out and "eval/normalized_score:" in out
+
+
+def test_an_evaluation_that_cannot_fit_is_refused_before_the_checkpoint_is_read(
+    tiny_overrides, tmp_path, capsys, monkeypatch
+):
+    """``--num-agents 100000``: one line with the estimate, the memory available and what to
+    lower, exit 2, before the checkpoint is read or an environment built; the run is as it was."""
+    import marl_gn.control
+    from marl_gn.control import builders, memory
+
+    def never(*args, **kwargs):
+        raise AssertionError("read or built")
+
+    run_dir = tmp_path / "run"
+    run_dir.mkdir()
+    save_recipe(load_recipe("quickstart", tiny_overrides), run_dir / "recipe.yaml")
+    (run_dir / "checkpoint.pt").write_bytes(b"never read")
+    before = {p.name: p.read_bytes() for p in run_dir.iterdir()}
+    monkeypatch.setattr(marl_gn.control, "load_checkpoint", never)
+    monkeypatch.setattr(builders, "make_env", never)
+    monkeypatch.setattr(memory, "available_memory", lambda device: 4 * 2**30)
+
+    assert main(["evaluate", str(run_dir), "--num-agents", "100000", "--episodes", "10"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1, err
+    assert err[0].startswith("marl-gn: error: --num-agents: evaluation needs about ")
+    assert "10 episodes at a time of 100000 agents observing 600000 numbers each" in err[0]
+    assert err[0].endswith("and cpu has 4.0 GiB available; lower --num-agents or --episodes")
+    assert {p.name: p.read_bytes() for p in run_dir.iterdir()} == before

@@ -161,6 +161,59 @@ def test_settings_that_do_not_fit_stop_before_the_run_folder_exists(tmp_path, ca
     assert not run_dir.exists()
 
 
+def test_a_run_that_cannot_fit_in_memory_is_refused_before_anything_is_built(
+    tmp_path, capsys, monkeypatch
+):
+    """``env.num_agents=100000``: one line with the estimate, the memory available and the
+    settings to lower, exit 2, no environment built and no run folder."""
+    from marl_gn.cli import main
+    from marl_gn.control import builders
+
+    def never(*args, **kwargs):
+        raise AssertionError("an environment was built")
+
+    monkeypatch.setattr(builders, "make_env", never)
+    root = tmp_path / "runs"
+    assert main(["train", "quickstart", "env.num_agents=100000", f"run.root={root}"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1, err
+    assert err[0].startswith("marl-gn: error: control.replay.size: training needs about ")
+    assert "100000 agents" in err[0] and "GiB available; lower control.replay.size" in err[0]
+    assert "env.num_agents" in err[0].split("; lower ")[1]
+    assert not root.exists()
+
+
+def test_a_resumed_run_that_cannot_fit_leaves_its_folder_as_it_was(
+    tiny_overrides, tmp_path, capsys, monkeypatch
+):
+    """The memory check of ``--resume``; then the run's evaluation in chunks, with progress."""
+    from marl_gn.cli import main
+    from marl_gn.control import evaluation, memory
+
+    run_dir = tmp_path / "run"
+    args = ["train", "quickstart", *tiny_overrides, f"run.dir={run_dir}", "--no-progress"]
+    assert main(args) == 0, capsys.readouterr().err
+    before = {p: p.read_bytes() for p in run_dir.rglob("*") if p.is_file() and p.name != ".lock"}
+    monkeypatch.setattr(memory, "available_memory", lambda device: 2**20)  # 1 MiB
+    resume = ["train", "--resume", str(run_dir), "control.total_frames=400", "--no-progress"]
+    capsys.readouterr()
+    assert main(resume) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "training needs about" in err[0], err
+    assert "and cpu has 1.0 MiB available; lower" in err[0]
+    after = {p: p.read_bytes() for p in run_dir.rglob("*") if p.is_file() and p.name != ".lock"}
+    assert after == before  # nothing lost, nothing half written
+
+    monkeypatch.setattr(memory, "available_memory", lambda device: None)
+    monkeypatch.setattr(evaluation, "EVAL_CHUNK", 2)
+    assert main(["evaluate", str(run_dir), "--episodes", "5"]) == 0
+    out, err = capsys.readouterr()
+    assert "episodes: 5" in out and "eval/normalized_score:" in out
+    assert "reference random" in err and "evaluate" in err  # 3 chunks: a progress bar
+    assert main(["evaluate", str(run_dir), "--episodes", "5", "--no-progress"]) == 0
+    assert capsys.readouterr().err == ""
+
+
 @pytest.mark.parametrize("has_checkpoint", [True, False])
 def test_a_non_finite_loss_says_which_checkpoint_is_left(
     tiny_overrides, tmp_path, monkeypatch, capsys, has_checkpoint

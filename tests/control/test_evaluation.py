@@ -4,7 +4,7 @@ import pytest
 import torch
 
 from marl_gn.control.evaluation import Evaluator
-from marl_gn.envs import GreedySpreadPolicy
+from marl_gn.envs import SCRIPTED_REFERENCES, GreedySpreadPolicy
 
 
 def test_greedy_expert_scores_one_on_the_same_fixed_episodes(tiny):
@@ -127,3 +127,102 @@ def test_evaluating_on_vmas_does_not_change_the_training_episodes_that_follow(ti
         return nxt["agents", "node_state"]
 
     assert torch.equal(training_starts(False), training_starts(True))
+
+
+def _recorded_builds(monkeypatch):
+    """The ``num_envs`` of every environment the evaluator builds."""
+    from marl_gn.control import evaluation
+
+    sizes, real = [], evaluation.build_env
+
+    def build(cfg, **kwargs):
+        sizes.append(kwargs["num_envs"])
+        return real(cfg, **kwargs)
+
+    monkeypatch.setattr(evaluation, "build_env", build)
+    return sizes
+
+
+def test_k_episodes_in_chunks_give_the_results_of_one_batch(tiny, monkeypatch):
+    """The same episodes in chunks: the scripted policies' returns and scores equal one batch's
+    up to float rounding (weighted chunk means), and no environment has more than a chunk's
+    episodes; the random reference draws per chunk (seeded with its first episode)."""
+    sizes = _recorded_builds(monkeypatch)
+    cfg = tiny("control.eval.episodes=6")
+    whole = Evaluator(cfg, chunk_size=6)
+    assert sizes == [6]
+    chunked = Evaluator(cfg, chunk_size=4)
+    assert sizes[1:] == [4, 2]  # never more than 4 environments, each size built once
+    for name in ("greedy", *SCRIPTED_REFERENCES):
+        assert chunked.reference[name] == pytest.approx(whole.reference[name], rel=1e-6)
+    assert Evaluator(cfg, chunk_size=1).reference["greedy"] == pytest.approx(
+        whole.reference["greedy"], rel=1e-6
+    )
+    for policy in (GreedySpreadPolicy, SCRIPTED_REFERENCES["nearest_landmark"]):
+        scripted = policy.for_env(whole.env.base_env)
+        one, parts = whole.evaluate(scripted), chunked.evaluate(scripted)
+        assert list(parts) == list(one)
+        returns = [k for k in one if k.startswith("eval/return") or k.startswith("eval/min")]
+        assert returns and all(parts[k] == pytest.approx(one[k], rel=1e-6) for k in returns)
+    assert sizes[1:] == [4, 2, 1]  # evaluating builds nothing more
+
+
+def test_one_chunk_is_the_evaluation_it_always_was(tiny):
+    """Up to one chunk the random reference is the global generator's, seeded with eval.seed,
+    on one batch of K episodes: what earlier runs' normalized scores were computed against."""
+    from marl_gn.envs import RandomPolicy
+
+    cfg = tiny("control.eval.episodes=5")
+    ev = Evaluator(cfg)
+    with torch.random.fork_rng():
+        torch.manual_seed(cfg.control.eval.seed)
+        ev.env.set_seed(cfg.control.eval.seed)
+        with torch.no_grad():
+            td = ev.env.rollout(cfg.env.max_steps, RandomPolicy(ev.env.base_env.action_spec))
+    by_hand = float(td[..., -1].get(("next", "agents", "episode_reward")).mean())
+    assert ev.reference["random"] == by_hand
+
+
+def test_a_learned_policy_in_chunks_agrees_to_float32_rounding(built):
+    """A matrix product may round differently at another batch size, so a network's actions
+    and Q agree to float32 rounding, not bit for bit, on the same episodes (the scores against
+    the random reference, which draws per chunk, are left out)."""
+    from marl_gn.control.diagnostics import critic_values
+
+    cfg, algo, _ = built("gn_maddpg", "control.eval.episodes=5")
+    hidden = algo.embedding.hidden_size
+    whole = Evaluator(cfg, hidden_size=hidden).evaluate(algo.policy, critics=critic_values(algo))
+    chunked = Evaluator(cfg, hidden_size=hidden, chunk_size=2)
+    out = chunked.evaluate(algo.policy, critics=critic_values(algo))
+    assert list(out) == list(whole)  # the same keys, in the same order
+    same = [k for k in whole if "normalized_score" not in k and "/reference/" not in k]
+    assert len(same) > 5 and any(k.endswith("/q") for k in same)
+    assert {k: out[k] for k in same} == pytest.approx(
+        {k: whole[k] for k in same}, rel=1e-5, abs=1e-6
+    )
+
+
+def test_an_evaluation_of_a_trillion_episodes_holds_one_chunk_at_a_time(tiny, monkeypatch):
+    class Enough(Exception):
+        pass
+
+    sizes, starts, real = _recorded_builds(monkeypatch), [], Evaluator._rollout
+
+    def rollout(self, policy, start, env):
+        if len(starts) == 3:
+            raise Enough
+        starts.append(start)
+        return real(self, policy, start, env)
+
+    monkeypatch.setattr(Evaluator, "_rollout", rollout)
+    with pytest.raises(Enough):  # the memory check passes: one chunk, whatever K
+        Evaluator(tiny(), episodes=10**12, chunk_size=4)
+    assert sizes == [4] and starts == [0, 4, 8]
+
+
+def test_long_evaluations_show_their_progress(tiny, capsys):
+    Evaluator(tiny("control.eval.episodes=4"), chunk_size=2, progress=True)
+    err = capsys.readouterr().err
+    assert "reference random" in err and "reference greedy" in err and "episode" in err
+    Evaluator(tiny("control.eval.episodes=4"), progress=True)  # one chunk: nothing to show
+    assert capsys.readouterr().err == ""
