@@ -74,6 +74,8 @@ class PredictConfig:
     log_every: int = setting(100, ge=1)
     """Log the training loss every this many iterations."""
     checkpoint_every: int = setting(5000, ge=1)
-    """Write ``predictor.pt`` every this many iterations (and at the end)."""
+    """Write ``predictor.pt`` and the run's whole state, ``predict_checkpoint.pt`` (what
+    ``marl-gn predict --resume`` continues from), every this many iterations; also at the last
+    iteration and when SIGINT or SIGTERM stops the run."""
     progress: bool = True
     """Show a progress bar."""

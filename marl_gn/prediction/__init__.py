@@ -3,7 +3,9 @@
 Data are generated locally (:mod:`~marl_gn.prediction.data`), models are the graph library's
 (:mod:`~marl_gn.prediction.models`), rollouts follow three protocols
 (:mod:`~marl_gn.prediction.rollout`), and :func:`~marl_gn.prediction.train.train_predictor` runs a
-recipe's ``predict`` section end to end (``marl-gn predict``). See ``docs/prediction.md``.
+recipe's ``predict`` section end to end (``marl-gn predict``), writing the checkpoint that
+``marl-gn predict --resume`` continues from (:mod:`~marl_gn.prediction.checkpoint`). See
+``docs/prediction.md``.
 """
 
 from marl_gn.graph.checkpoint import load_predictor, save_predictor

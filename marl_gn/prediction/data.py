@@ -9,7 +9,7 @@ windows of ``W`` consecutive steps from them with one gather, never a Python loo
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from pathlib import Path
 
 import torch
@@ -51,6 +51,10 @@ class Trajectories:
     @property
     def num_agents(self) -> int:
         return self.state.shape[2]
+
+    def to_dict(self) -> dict[str, Tensor]:
+        """The four tensors by name (a checkpoint's entry); ``Trajectories(**d)`` rebuilds them."""
+        return {f.name: getattr(self, f.name) for f in fields(self)}
 
     def states_through_time(self) -> Tensor:
         """``s_0 .. s_T`` of each episode, ``[E, T + 1, N, 4]``."""

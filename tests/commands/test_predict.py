@@ -6,7 +6,7 @@ from pathlib import Path
 import pytest
 
 from marl_gn.cli import main
-from marl_gn.config import load_recipe
+from marl_gn.config import load_recipe, save_recipe
 from marl_gn.graph.checkpoint import load_predictor
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -108,3 +108,126 @@ def test_an_action_and_a_state_predictor_load_as_the_control_embedding(tmp_path,
     trained = torch.load(run_dir / "checkpoint.pt", weights_only=True)["algo"]
     for name, value in state_model.state_dict().items():
         assert torch.equal(trained[f"embedding.model.{name}"], value), name
+
+
+def _checkpoint_iteration(run_dir):
+    from marl_gn.prediction.checkpoint import CHECKPOINT_FILE, load_prediction_checkpoint
+
+    assert not list(run_dir.glob(f".{CHECKPOINT_FILE}.*.tmp"))  # no torn write beside it
+    return load_prediction_checkpoint(run_dir / CHECKPOINT_FILE)["counters"]["iteration"]
+
+
+def test_ctrl_c_checkpoints_exits_130_and_resume_finishes_the_run(tmp_path, capsys):
+    """Ctrl+C to a real process in its loop; the resume in this process."""
+    import signal
+    import subprocess
+    import time
+
+    from commandline import COMMAND, overridden
+    from marl_gn.runs import read_metrics
+
+    run_dir = tmp_path / "run"
+    long = overridden(TINY, ["predict.iterations=1000000", "predict.checkpoint_every=1000000"])
+    proc = subprocess.Popen(
+        [*COMMAND, "predict", "predict_state_gn", *long, f"run.dir={run_dir}"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    metrics, deadline = run_dir / "metrics.csv", time.time() + 120
+    while time.time() < deadline and not (
+        metrics.exists() and "predict/train_loss" in metrics.read_text()
+    ):
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert (
+        err.strip().splitlines()[-1]
+        == f"marl-gn: interrupted; continue with: marl-gn predict --resume {run_dir}"
+    )
+    done = _checkpoint_iteration(run_dir)
+    assert 1 <= done < 1000000
+    assert main(["predict", "--resume", str(run_dir), f"predict.iterations={done + 3}"]) == 0
+    assert f"run folder: {run_dir}" in capsys.readouterr().out
+    steps = [s for s, _ in read_metrics(run_dir)["predict/train_loss"]]
+    assert steps == list(range(1, done + 4))  # logged every iteration: no gap, no duplicate
+    recipe = (run_dir / "recipe.yaml").read_text()
+    assert f"# resumed at iteration {done}: predict.iterations: 1000000 -> {done + 3}" in recipe
+    assert _checkpoint_iteration(run_dir) == done + 3
+
+
+@pytest.fixture
+def finished(tmp_path):
+    run_dir = tmp_path / "run"
+    assert main(["predict", "predict_state_in", *TINY, f"run.dir={run_dir}"]) == 0
+    return run_dir
+
+
+def _one_line_error(err: str, *fragments: str) -> str:
+    errors = [line for line in err.splitlines() if line.startswith("marl-gn: error: --resume: ")]
+    assert len(errors) == 1 and "Traceback" not in err, err
+    for fragment in fragments:
+        assert fragment in errors[0], errors[0]
+    return errors[0]
+
+
+def test_resume_refuses_a_finished_run_a_changed_model_and_a_folder_without_checkpoint(
+    finished, tmp_path, capsys
+):
+    from marl_gn.prediction.checkpoint import CHECKPOINT_FILE
+
+    resume = ["predict", "--resume", str(finished)]
+    assert main(resume) == 2
+    _one_line_error(capsys.readouterr().err, f"{finished} is finished", "predict.iterations=6")
+    assert main([*resume, "predict.model.hidden_size=16", "predict.iterations=6"]) == 2
+    _one_line_error(capsys.readouterr().err, "cannot change predict.model.hidden_size (8 -> 16)")
+    assert main([*resume, "predict.iterations=2"]) == 2
+    _one_line_error(capsys.readouterr().err, "2 is below the 3 iterations")
+    assert main(["predict", "--resume", str(tmp_path / "nothing")]) == 2
+    _one_line_error(capsys.readouterr().err, "no checkpoint to resume", "no recipe.yaml")
+    train_run = tmp_path / "train"
+    train_run.mkdir()
+    save_recipe(load_recipe("quickstart"), train_run / "recipe.yaml")
+    assert main(["predict", "--resume", str(train_run)]) == 2
+    _one_line_error(capsys.readouterr().err, "is a `marl-gn train` run", "marl-gn train --resume")
+    (finished / CHECKPOINT_FILE).unlink()
+    assert main(resume) == 2
+    _one_line_error(capsys.readouterr().err, f"no checkpoint to resume in {finished}")
+
+
+def test_a_finished_run_resumes_to_train_longer(finished, capsys):
+    from marl_gn.runs import read_metrics
+
+    assert main(["predict", "--resume", str(finished), "predict.iterations=5"]) == 0
+    logged = read_metrics(finished)
+    assert [s for s, _ in logged["predict/train_loss"]] == [1, 2, 3, 4, 5]
+    assert [s for s, _ in logged["time/total_s"]] == [3, 5]  # each end, once
+
+
+def test_the_command_names_the_checkpoint_file_of_the_library():
+    from marl_gn.commands.predict import CHECKPOINT
+    from marl_gn.prediction.checkpoint import CHECKPOINT_FILE
+
+    assert CHECKPOINT == CHECKPOINT_FILE
+
+
+def test_a_prediction_run_that_cannot_fit_in_memory_is_refused_before_its_folder(
+    tmp_path, capsys, monkeypatch
+):
+    """``marl-gn predict`` with 100,000 agents: one line with the estimate, exit 2, no
+    environment built and no run folder."""
+    from marl_gn.cli import main
+    from marl_gn.prediction import train as prediction_train
+
+    def never(*args, **kwargs):
+        raise AssertionError("prediction started")
+
+    monkeypatch.setattr(prediction_train, "train_predictor", never)
+    root = tmp_path / "runs"
+    args = ["predict", "predict_state_gn", "env.num_agents=100000", f"run.root={root}"]
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("marl-gn: error: "), err
+    assert "needs about" in err[0] and "available; lower" in err[0]
+    assert not root.exists()

@@ -240,11 +240,17 @@ def test_sigterm_once_the_folder_is_made_removes_it(first):
     assert commands["made"].sent in ([TERM, INT], [TERM])  # (unless it was gone by then)
 
 
-def test_predict_interrupted_leaves_no_folder_or_its_metrics(first):
+def test_predict_interrupted_leaves_no_folder_its_metrics_or_a_resumable_run(first):
+    from marl_gn.prediction.checkpoint import CHECKPOINT_FILE, load_prediction_checkpoint
+
     tmp, commands = first
     run_dir = tmp / "predict"
     line = interrupted(commands["predict made"].finish())
-    if run_dir.exists():  # it got as far as its first metrics row
+    if (run_dir / CHECKPOINT_FILE).exists():  # it got as far as its loop
+        assert line.endswith(f"continue with: marl-gn predict --resume {run_dir}"), line
+        assert not list(run_dir.glob(f".{CHECKPOINT_FILE}.*.tmp"))
+        assert load_prediction_checkpoint(run_dir / CHECKPOINT_FILE)["counters"]["iteration"] > 0
+    elif run_dir.exists():  # it got as far as its first metrics row
         assert line.startswith(f"marl-gn: interrupted; {run_dir} keeps the metrics so far"), line
         assert read_metrics(run_dir)
     else:

@@ -136,3 +136,94 @@ def test_one_step_rollout_loss_is_the_error_of_the_predicted_change(spread_data)
     torch.testing.assert_close(one_step, window_loss(predictor, x, y))
     recursive = rollout_loss(predictor, scale, batch, "recursive")
     assert recursive > one_step  # errors compound when predictions are fed back
+
+
+RESUMED = [  # 40 iterations: new data at 8, 15, 22..., losses logged every 3, checkpoints every 10
+    "env.max_steps=6",
+    "predict.horizon=5",
+    "predict.window=3",
+    "predict.iterations=40",
+    "predict.batch_size=16",
+    "predict.episodes_per_refresh=2",
+    "predict.eval_episodes=2",
+    "predict.refresh_every=7",
+    "predict.log_every=3",
+    "predict.eval_every=15",
+    "predict.checkpoint_every=10",
+    "predict.progress=false",
+    "logger.console=false",
+]
+
+
+class _Crash(Exception):
+    pass
+
+
+def _learning_curves(run_dir):
+    """Every metric but the timings, as logged."""
+    return {k: v for k, v in read_metrics(run_dir).items() if not k.startswith("time/")}
+
+
+def _same_predictor(a, b):
+    (first, meta), (second, other) = (load_predictor(d / PREDICTOR_FILE) for d in (a, b))
+    assert meta == other
+    for name, value in first.state_dict().items():
+        assert torch.equal(second.state_dict()[name], value), name
+
+
+@pytest.mark.parametrize(
+    ("recipe", "overrides"),
+    [
+        ("predict_state_gn", ["env.backend=pettingzoo"]),  # mpe2's NumPy generators
+        ("predict_action_gn", ["env.backend=torch", "predict.model.name=in"]),  # the greedy expert
+    ],
+)
+def test_killed_and_resumed_run_gives_the_same_metrics(tmp_path, recipe, overrides):
+    from marl_gn.prediction.checkpoint import CHECKPOINT_FILE, load_prediction_checkpoint
+
+    cfg = load_recipe(recipe, [*RESUMED, *overrides])
+    whole = train_predictor(cfg, tmp_path / "whole")
+
+    def crash(it):
+        if it == 25:  # after the checkpoint at 20, a refresh at 22 and a logged loss at 24
+            raise _Crash
+
+    with pytest.raises(_Crash):
+        train_predictor(cfg, tmp_path / "resumed", on_iteration=crash)
+    saved = load_prediction_checkpoint(tmp_path / "resumed" / CHECKPOINT_FILE)["counters"]
+    assert (saved["iteration"], saved["refreshes"], saved["logged_at"]) == (20, 3, 18)
+    assert 24 in [s for s, _ in read_metrics(tmp_path / "resumed")["predict/train_loss"]]
+    resumed = train_predictor(cfg, tmp_path / "resumed", resume=True)
+    assert resumed.metrics == whole.metrics
+    assert _learning_curves(tmp_path / "resumed") == _learning_curves(tmp_path / "whole")
+    _same_predictor(tmp_path / "resumed", tmp_path / "whole")
+    if cfg.predict.target == "state":
+        for name in ("errors.csv", "errors.md"):
+            assert (tmp_path / "resumed" / name).read_text() == (
+                tmp_path / "whole" / name
+            ).read_text()
+    with pytest.raises(RecipeError, match="is finished"):
+        train_predictor(cfg, tmp_path / "resumed", resume=True)
+
+
+def test_a_signal_in_the_loop_checkpoints_that_iteration_and_the_resume_finishes_the_run(tmp_path):
+    import os
+    import signal
+
+    from marl_gn.prediction.checkpoint import CHECKPOINT_FILE, load_prediction_checkpoint
+
+    cfg = load_recipe("predict_state_gn", [*RESUMED, "env.backend=torch"])
+    whole = train_predictor(cfg, tmp_path / "whole")
+
+    def ctrl_c(it):
+        if it == 13:
+            os.kill(os.getpid(), signal.SIGINT)
+
+    with pytest.raises(KeyboardInterrupt):
+        train_predictor(cfg, tmp_path / "resumed", on_iteration=ctrl_c)
+    saved = load_prediction_checkpoint(tmp_path / "resumed" / CHECKPOINT_FILE)["counters"]
+    assert saved["iteration"] == 13
+    assert max(s for s, _ in read_metrics(tmp_path / "resumed")["predict/train_loss"]) == 12
+    resumed = train_predictor(cfg, tmp_path / "resumed", resume=True)
+    assert resumed.metrics == whole.metrics
+    assert _learning_curves(tmp_path / "resumed") == _learning_curves(tmp_path / "whole")
