@@ -75,6 +75,7 @@ def test_prioritized_buffer_round_trips_with_its_priorities(tmp_path):
 def test_training_state_round_trips_into_freshly_built_objects(tmp_path, tiny):
     """save_training / restore_training: weights, optimizer moments, buffer and counters."""
     from marl_gn.control.trainer import build_training
+    from marl_gn.control.training import TIME_SPLIT
 
     cfg = tiny("control.algorithm=gn_maddpg")
     run = build_training(cfg, tmp_path)
@@ -93,7 +94,8 @@ def test_training_state_round_trips_into_freshly_built_objects(tmp_path, tiny):
         )
     )
     rng = fresh.restore()
-    assert fresh.counters == {"frames": 1234, "updates": 7, "batches": 5, "elapsed_s": 9.5}
+    split = dict.fromkeys(TIME_SPLIT, 0.0)  # the seconds of each part of the run
+    assert fresh.counters == {"frames": 1234, "updates": 7, "batches": 5, "elapsed_s": 9.5, **split}
     assert fresh.wandb_id == "abc123" and set(rng) == {"torch", "numpy", "python"}
     for name, value in run.algo.state_dict().items():
         assert torch.equal(value, fresh.algo.state_dict()[name]), name

@@ -155,7 +155,7 @@ def test_smoothing_noise_is_clipped_and_the_actions_stay_in_the_box():
 
 def test_the_target_reads_the_smoothed_target_actions(built):
     cfg, algo, batch = built(
-        "ddpg", "control.td3.target_noise=0.2", "control.td3.target_noise_clip=0.1"
+        "ddpg", "control.td3.target_noise=0.15", "control.td3.target_noise_clip=0.1"
     )
     loss = algo.losses[G]
     td, reward, bootstrap = _hand_batch(batch)
@@ -165,7 +165,7 @@ def test_the_target_reads_the_smoothed_target_actions(built):
     clean = nxt.clone()
     torch.manual_seed(7)
     action = nxt.get(ACTION)
-    noise = (torch.randn_like(action) * 0.2).clamp(-0.1, 0.1)
+    noise = (torch.randn_like(action) * 0.15).clamp(-0.1, 0.1)  # not TD3's default 0.2
     nxt.set(ACTION, (action + noise).clamp(spec.low[0], spec.high[0]))
     _run(loss.target_value_network_params, loss.value_network, nxt)
     _run(loss.target_value_network_params, loss.value_network, clean)

@@ -39,11 +39,12 @@ def test_setup_runtime_applies_threads_and_seed():
     from marl_gn.runs import setup_runtime
 
     before = torch.get_num_threads()
+    other = 2 if before != 2 else 3  # not the harness's count: the setting must act
     try:
-        setup_runtime(load_recipe({"seed": 5, "threads": 1}))
-        assert torch.get_num_threads() == 1
+        setup_runtime(load_recipe({"seed": 5, "threads": other}))
+        assert torch.get_num_threads() == other
         a = torch.rand(())
-        setup_runtime(load_recipe({"seed": 5, "threads": 1}))
+        setup_runtime(load_recipe({"seed": 5, "threads": other}))
         assert torch.equal(a, torch.rand(()))
     finally:
         torch.set_num_threads(before)
