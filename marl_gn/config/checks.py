@@ -335,6 +335,20 @@ rates, and the overrides of stages not run yet. Everything else would change the
 or the data that the checkpoint holds."""
 
 
+PREDICT_RESUMABLE = (
+    "predict.iterations",
+    "predict.eval_every",
+    "predict.log_every",
+    "predict.checkpoint_every",
+    "predict.progress",
+    "logger.",
+    "threads",
+)
+"""Settings a resumed prediction run may change: how long it trains, how often it evaluates,
+logs and checkpoints, and what it shows. Everything else would change the model, the task or the
+data that the checkpoint holds."""
+
+
 def recipe_changes(before: RecipeConfig, after: RecipeConfig) -> list[tuple[str, Any, Any]]:
     """``(dotted key, before, after)`` of every setting that differs, in schema order.
 
@@ -357,17 +371,26 @@ def recipe_changes(before: RecipeConfig, after: RecipeConfig) -> list[tuple[str,
     return [(k, a.get(k), b.get(k)) for k in dict.fromkeys([*a, *b]) if a.get(k) != b.get(k)]
 
 
-def check_resume(before: RecipeConfig, after: RecipeConfig) -> list[tuple[str, Any, Any]]:
+def check_resume(
+    before: RecipeConfig, after: RecipeConfig, resumable: tuple[str, ...] = RESUMABLE
+) -> list[tuple[str, Any, Any]]:
     """The changes of a resumed run's recipe, refusing those it cannot honour.
 
+    Args:
+        before (RecipeConfig): The run's saved recipe.
+        after (RecipeConfig): The recipe it resumes with.
+        resumable (tuple[str, ...], default RESUMABLE): The settings that may change (a name,
+            or a prefix ending in ``.``): :data:`RESUMABLE` for ``marl-gn train``,
+            :data:`PREDICT_RESUMABLE` for ``marl-gn predict``.
+
     Returns:
-        The allowed changes (:data:`RESUMABLE`), to apply and record.
+        The allowed changes, to apply and record.
 
     Raises:
         RecipeError: Listing every change that would alter the model, the task or the data.
     """
     changes = recipe_changes(before, after)
-    refused = [c for c in changes if not any(_resumable(c[0], p) for p in RESUMABLE)]
+    refused = [c for c in changes if not any(_resumable(c[0], p) for p in resumable)]
     if refused:
         listed = ", ".join(f"{k} ({a!r} -> {b!r})" for k, a, b in refused)
         raise RecipeError(

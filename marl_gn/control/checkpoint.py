@@ -21,18 +21,17 @@ Example:
 
 from __future__ import annotations
 
-import random
 import shutil
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import torch
 from tensordict import TensorDict
 from torchrl.data import PrioritizedSampler, TensorDictReplayBuffer
 
 from marl_gn.errors import FileFormatError, ResourceError, first_line, os_error
 from marl_gn.io import atomic_save, load_torch_file, tensor_bytes
+from marl_gn.runs.seeding import global_random_states, set_global_random_states
 
 FORMAT = "marl_gn.train/1"
 CHECKPOINT_FILE = "checkpoint.pt"
@@ -60,30 +59,14 @@ def load_checkpoint(path: str | Path, *, mmap: bool = False) -> dict[str, Any]:
 
 
 def rng_state() -> dict[str, Any]:
-    """The torch, NumPy and Python random states, as plain tensors and numbers."""
-    kind, keys_, pos, has_gauss, cached = np.random.get_state()
-    version, internal, gauss = random.getstate()
-    return {
-        "torch": torch.get_rng_state(),
-        "numpy": {
-            "kind": kind,
-            "keys": torch.from_numpy(keys_.astype(np.int64)),
-            "pos": int(pos),
-            "has_gauss": int(has_gauss),
-            "cached": float(cached),
-        },
-        "python": {"version": version, "internal": list(internal), "gauss": gauss},
-    }
+    """The torch, NumPy and Python random states, as plain tensors and numbers
+    (:func:`marl_gn.runs.seeding.global_random_states`)."""
+    return global_random_states()
 
 
 def set_rng_state(state: dict[str, Any]) -> None:
     """Restore what :func:`rng_state` returned."""
-    torch.set_rng_state(state["torch"])
-    n = state["numpy"]
-    keys_ = n["keys"].numpy().astype(np.uint32)
-    np.random.set_state((n["kind"], keys_, n["pos"], n["has_gauss"], n["cached"]))
-    p = state["python"]
-    random.setstate((p["version"], tuple(p["internal"]), p["gauss"]))
+    set_global_random_states(state)
 
 
 def buffer_state(buffer: TensorDictReplayBuffer) -> dict[str, Any]:

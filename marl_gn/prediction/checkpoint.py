@@ -25,34 +25,23 @@ Example:
 
 from __future__ import annotations
 
-import random
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-import torch
-
-from marl_gn.config import RecipeConfig, RecipeError, recipe_changes
+from marl_gn.config import RecipeConfig, RecipeError
+from marl_gn.config.checks import PREDICT_RESUMABLE, check_resume
 from marl_gn.errors import first_line, os_error
 from marl_gn.io import atomic_save, load_torch_file
 from marl_gn.runs.metrics import read_metrics
 from marl_gn.runs.run_dir import METRICS_FILE
+from marl_gn.runs.seeding import (
+    random_states,
+    unpack_random_states,
+)
 
 FORMAT = "marl_gn.predict/1"
 CHECKPOINT_FILE = "predict_checkpoint.pt"
 """The file a prediction run resumes from, in its run folder (``predictor.pt`` is the model)."""
-RESUMABLE = (
-    "predict.iterations",
-    "predict.eval_every",
-    "predict.log_every",
-    "predict.checkpoint_every",
-    "predict.progress",
-    "logger.",
-    "threads",
-)
-"""Settings a resumed prediction run may change: how long it trains, how often it evaluates,
-logs and checkpoints, and what it shows. Everything else would change the model, the task or the
-data that the checkpoint holds."""
 
 
 def save_prediction_checkpoint(path: str | Path, state: dict[str, Any]) -> Path:
@@ -102,7 +91,8 @@ def check_prediction_resume(
     """The changes of a resumed prediction run's recipe, refusing those it cannot honour.
 
     Returns:
-        The allowed changes (:data:`RESUMABLE`), to apply and record.
+        The allowed changes (:data:`~marl_gn.config.checks.PREDICT_RESUMABLE`), to apply and
+        record.
 
     Raises:
         RecipeError: Listing every change that would alter the model, the task or the data.
@@ -121,20 +111,7 @@ def check_prediction_resume(
 (0.001 -> 0.1): the checkpoint holds a model, task and data made with the saved values; start a \
 new run for these
     """
-    changes = recipe_changes(before, after)
-    refused = [c for c in changes if not any(_resumable(c[0], key) for key in RESUMABLE)]
-    if refused:
-        listed = ", ".join(f"{k} ({a!r} -> {b!r})" for k, a, b in refused)
-        raise RecipeError(
-            f"a resumed run cannot change {listed}: the checkpoint holds a model, task and data "
-            "made with the saved values; start a new run for these",
-            source="--resume",
-        )
-    return changes
-
-
-def _resumable(key: str, allowed: str) -> bool:
-    return key.startswith(allowed) if allowed.endswith(".") else key == allowed
+    return check_resume(before, after, PREDICT_RESUMABLE)
 
 
 FINISHED_METRIC = "time/total_s"
@@ -174,46 +151,6 @@ def check_iterations_left(cfg: RecipeConfig, run_dir: str | Path, iteration: int
             f"predict.iterations={2 * iteration} (or any number above {iteration})",
             source="--resume",
         )
-
-
-def random_states(torch_state: torch.Tensor, numpy_state: tuple, python_state: tuple) -> dict:
-    """Torch, NumPy (legacy ``RandomState``) and Python random states as plain tensors and
-    numbers, which ``weights_only`` loads: the process's (:func:`global_random_states`) or
-    those VMAS swaps in (:func:`env_random_state`)."""
-    kind, keys, pos, has_gauss, cached = numpy_state
-    version, internal, gauss = python_state
-    return {
-        "torch": torch_state.clone(),
-        "numpy": {
-            "kind": kind,
-            "keys": torch.from_numpy(np.asarray(keys).astype(np.int64)),
-            "pos": int(pos),
-            "has_gauss": int(has_gauss),
-            "cached": float(cached),
-        },
-        "python": {"version": version, "internal": list(internal), "gauss": gauss},
-    }
-
-
-def unpack_random_states(state: dict) -> tuple[torch.Tensor, tuple, tuple]:
-    """The ``(torch, numpy, python)`` states of what :func:`random_states` returned."""
-    n, p = state["numpy"], state["python"]
-    keys = n["keys"].numpy().astype(np.uint32)
-    numpy_state = (n["kind"], keys, n["pos"], n["has_gauss"], n["cached"])
-    return state["torch"], numpy_state, (p["version"], tuple(p["internal"]), p["gauss"])
-
-
-def global_random_states() -> dict:
-    """The process's torch (CPU), NumPy and Python random states (:func:`random_states`)."""
-    return random_states(torch.get_rng_state(), np.random.get_state(), random.getstate())
-
-
-def set_global_random_states(state: dict) -> None:
-    """Restore what :func:`global_random_states` returned."""
-    torch_state, numpy_state, python_state = unpack_random_states(state)
-    torch.set_rng_state(torch_state)
-    np.random.set_state(numpy_state)
-    random.setstate(python_state)
 
 
 def env_random_state(env) -> dict[str, Any]:

@@ -40,11 +40,9 @@ from marl_gn.prediction.checkpoint import (
     check_iterations_left,
     describe_load_error,
     env_random_state,
-    global_random_states,
     load_prediction_checkpoint,
     save_prediction_checkpoint,
     set_env_random_state,
-    set_global_random_states,
 )
 from marl_gn.prediction.data import Trajectories, collect_trajectories, make_data_policy
 from marl_gn.prediction.evaluate import (
@@ -58,7 +56,7 @@ from marl_gn.prediction.report import write_outputs
 from marl_gn.prediction.rollout import HORIZONS, rollout
 from marl_gn.runs.metrics import MetricLogger, run_tags
 from marl_gn.runs.run_dir import PREDICTOR_FILE
-from marl_gn.runs.seeding import setup_runtime
+from marl_gn.runs.seeding import global_random_states, set_global_random_states, setup_runtime
 from marl_gn.runs.signals import StopOnSignal
 
 log = logging.getLogger("marl_gn")

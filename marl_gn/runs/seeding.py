@@ -122,3 +122,44 @@ def preserved_random_state() -> Iterator[None]:
     finally:
         random.setstate(py)
         np.random.set_state(np_state)
+
+
+def random_states(torch_state: torch.Tensor, numpy_state: tuple, python_state: tuple) -> dict:
+    """Torch, NumPy (legacy ``RandomState``) and Python random states as plain tensors and
+    numbers, which ``weights_only`` loads: the process's (:func:`global_random_states`) or
+    those a simulator swaps in (VMAS's, read by ``marl_gn.prediction.checkpoint``)."""
+    kind, keys, pos, has_gauss, cached = numpy_state
+    version, internal, gauss = python_state
+    return {
+        "torch": torch_state.clone(),
+        "numpy": {
+            "kind": kind,
+            "keys": torch.from_numpy(np.asarray(keys).astype(np.int64)),
+            "pos": int(pos),
+            "has_gauss": int(has_gauss),
+            "cached": float(cached),
+        },
+        "python": {"version": version, "internal": list(internal), "gauss": gauss},
+    }
+
+
+def unpack_random_states(state: dict) -> tuple[torch.Tensor, tuple, tuple]:
+    """The ``(torch, numpy, python)`` states of what :func:`random_states` returned."""
+    n, p = state["numpy"], state["python"]
+    keys = n["keys"].numpy().astype(np.uint32)
+    numpy_state = (n["kind"], keys, n["pos"], n["has_gauss"], n["cached"])
+    return state["torch"], numpy_state, (p["version"], tuple(p["internal"]), p["gauss"])
+
+
+def global_random_states() -> dict:
+    """The process's torch (CPU), NumPy and Python random states (:func:`random_states`): what a
+    checkpoint holds to continue every random stream exactly."""
+    return random_states(torch.get_rng_state(), np.random.get_state(), random.getstate())
+
+
+def set_global_random_states(state: dict) -> None:
+    """Restore what :func:`global_random_states` returned."""
+    torch_state, numpy_state, python_state = unpack_random_states(state)
+    torch.set_rng_state(torch_state)
+    np.random.set_state(numpy_state)
+    random.setstate(python_state)

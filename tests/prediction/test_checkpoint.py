@@ -10,13 +10,12 @@ from marl_gn.errors import FileFormatError
 from marl_gn.prediction.checkpoint import (
     CHECKPOINT_FILE,
     env_random_state,
-    global_random_states,
     load_prediction_checkpoint,
     save_prediction_checkpoint,
     set_env_random_state,
-    set_global_random_states,
 )
 from marl_gn.prediction.data import collect_trajectories, make_data_policy
+from marl_gn.runs.seeding import global_random_states, set_global_random_states
 
 BACKENDS = ["pettingzoo", "torch", "vmas"]
 
