@@ -32,16 +32,43 @@ class IntermixedParser(argparse.ArgumentParser):
             self._parsing = False
 
 
-def add_recipe_arguments(parser: argparse.ArgumentParser) -> None:
+def add_recipe_arguments(parser: argparse.ArgumentParser, *, resume: bool = False) -> None:
     """``RECIPE [KEY=VALUE ...]``: a recipe file or name, then dotted overrides (before or after
-    the options)."""
+    the options); with ``resume``, the recipe is optional beside ``--resume RUN_DIR``."""
     parser.__class__ = IntermixedParser  # a subclass that changes parsing only
     parser.add_argument(
-        "recipe", help="recipe file, or a name from recipes/ (see `marl-gn recipes`)"
+        "recipe",
+        nargs="?" if resume else None,
+        help="recipe file, or a name from recipes/ (see `marl-gn recipes`)",
     )
     parser.add_argument(
         "overrides", nargs="*", metavar="KEY=VALUE", help="dotted overrides, e.g. env.num_agents=10"
     )
+    if resume:
+        parser.add_argument(
+            "--resume", metavar="RUN_DIR", help="continue the run in RUN_DIR from its checkpoint"
+        )
+
+
+def remove_stale_temporaries(checkpoint: Path) -> None:
+    """Remove what a write of ``checkpoint`` killed half way left beside it, saying so."""
+    from marl_gn.io import remove_stale_temporaries as remove
+
+    for stale in remove(checkpoint):
+        logging.getLogger("marl_gn").info("removed %s, left by a killed write", stale)
+
+
+def record_resume_changes(cfg, run_dir: Path, changes, at: str) -> None:
+    """Write a resumed run's recipe, keeping its comment lines and adding one per change, e.g.
+    ``# resumed at frame 200: control.total_frames: 300 -> 400`` (``at="frame 200"``)."""
+    from marl_gn.config import save_recipe
+    from marl_gn.runs.run_dir import RECIPE_FILE
+
+    path = run_dir / RECIPE_FILE
+    notes = [line for line in path.read_text().splitlines() if line.startswith("#")]  # kept
+    notes += [f"# resumed at {at}: {k}: {a!r} -> {b!r}" for k, a, b in changes]
+    save_recipe(cfg, path)
+    path.write_text("\n".join(notes) + "\n" + path.read_text())
 
 
 def create_run_dir_or_error(cfg, *, resume: bool = False) -> Path:

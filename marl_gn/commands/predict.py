@@ -14,13 +14,19 @@ removed.
 from __future__ import annotations
 
 import argparse
-import logging
 from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import replace
 from pathlib import Path
 
-from marl_gn.commands.common import IntermixedParser, create_run_dir_or_error, new_run, run_in
+from marl_gn.commands.common import (
+    add_recipe_arguments,
+    create_run_dir_or_error,
+    new_run,
+    record_resume_changes,
+    remove_stale_temporaries,
+    run_in,
+)
 from marl_gn.config import RecipeError, load_recipe, recipe_command
 
 NAME = "predict"
@@ -30,16 +36,7 @@ CHECKPOINT = "predict_checkpoint.pt"  # marl_gn.prediction.checkpoint.CHECKPOINT
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.__class__ = IntermixedParser  # overrides may stand after the options too
-    parser.add_argument(
-        "recipe", nargs="?", help="recipe file, or a name from recipes/ (see `marl-gn recipes`)"
-    )
-    parser.add_argument(
-        "overrides", nargs="*", metavar="KEY=VALUE", help="dotted overrides, e.g. env.num_agents=10"
-    )
-    parser.add_argument(
-        "--resume", metavar="RUN_DIR", help="continue the run in RUN_DIR from its checkpoint"
-    )
+    add_recipe_arguments(parser, resume=True)  # overrides may stand after the options too
 
 
 def run(args: argparse.Namespace) -> int:
@@ -96,10 +93,7 @@ def _how_to_resume(run_dir: Path) -> Iterator[None]:
 
 
 def _remove_stale_temporaries(run_dir: Path) -> None:
-    from marl_gn.io import remove_stale_temporaries
-
-    for stale in remove_stale_temporaries(run_dir / CHECKPOINT):  # a killed write's
-        logging.getLogger("marl_gn").info("removed %s, left by a killed write", stale)
+    remove_stale_temporaries(run_dir / CHECKPOINT)
 
 
 def _resumed_recipe(args: argparse.Namespace):
@@ -162,12 +156,4 @@ def _iteration(run_dir: Path) -> int:
 def _record_changes(cfg, run_dir: Path, changes) -> None:
     """Write the resumed run's recipe, with a comment line per change and the iteration it
     took."""
-    from marl_gn.config import save_recipe
-    from marl_gn.runs.run_dir import RECIPE_FILE
-
-    iteration = _iteration(run_dir)
-    path = run_dir / RECIPE_FILE
-    notes = [line for line in path.read_text().splitlines() if line.startswith("#")]  # kept
-    notes += [f"# resumed at iteration {iteration}: {k}: {a!r} -> {b!r}" for k, a, b in changes]
-    save_recipe(cfg, path)
-    path.write_text("\n".join(notes) + "\n" + path.read_text())
+    record_resume_changes(cfg, run_dir, changes, at=f"iteration {_iteration(run_dir)}")

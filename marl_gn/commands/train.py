@@ -9,7 +9,6 @@ and exits with code 130; ``--resume RUN_DIR`` continues the run and its metrics 
 from __future__ import annotations
 
 import argparse
-import logging
 import sys
 import warnings
 from collections.abc import Iterator
@@ -17,7 +16,14 @@ from contextlib import contextmanager
 from dataclasses import replace
 from pathlib import Path
 
-from marl_gn.commands.common import IntermixedParser, create_run_dir_or_error, new_run, run_in
+from marl_gn.commands.common import (
+    add_recipe_arguments,
+    create_run_dir_or_error,
+    new_run,
+    record_resume_changes,
+    remove_stale_temporaries,
+    run_in,
+)
 from marl_gn.config import RecipeError, check_resume, load_recipe
 
 NAME = "train"
@@ -30,16 +36,7 @@ CHECKPOINT = "checkpoint.pt"  # marl_gn.control.CHECKPOINT_FILE, read without th
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.__class__ = IntermixedParser  # overrides may stand after the options too
-    parser.add_argument(
-        "recipe", nargs="?", help="recipe file, or a name from recipes/ (see `marl-gn recipes`)"
-    )
-    parser.add_argument(
-        "overrides", nargs="*", metavar="KEY=VALUE", help="dotted overrides, e.g. env.num_agents=10"
-    )
-    parser.add_argument(
-        "--resume", metavar="RUN_DIR", help="continue the run in RUN_DIR from its checkpoint"
-    )
+    add_recipe_arguments(parser, resume=True)  # overrides may stand after the options too
     parser.add_argument("--no-progress", action="store_true", help="hide the progress bar")
 
 
@@ -82,11 +79,7 @@ def _how_to_resume(cfg, run_dir: Path) -> Iterator[None]:
 
 
 def _remove_stale_temporaries(run_dir: Path) -> None:
-    from marl_gn.control import CHECKPOINT_FILE
-    from marl_gn.io import remove_stale_temporaries
-
-    for stale in remove_stale_temporaries(run_dir / CHECKPOINT_FILE):  # a killed write's
-        logging.getLogger("marl_gn").info("removed %s, left by a killed write", stale)
+    remove_stale_temporaries(run_dir / CHECKPOINT)
 
 
 def _resumed_recipe(args: argparse.Namespace):
@@ -142,18 +135,12 @@ def _no_checkpoint_to_resume(cfg, run_dir: Path) -> None:
 
 def _record_changes(cfg, run_dir: Path, changes) -> None:
     """Write the resumed run's recipe, with a comment line per change and the frame it took."""
-    from marl_gn.config import save_recipe
     from marl_gn.control import CHECKPOINT_FILE, load_checkpoint
-    from marl_gn.runs.run_dir import RECIPE_FILE
 
     frame = 0
     if (run_dir / CHECKPOINT_FILE).is_file():  # mmap: the counters without reading the buffer
         frame = int(load_checkpoint(run_dir / CHECKPOINT_FILE, mmap=True)["counters"]["frames"])
-    path = run_dir / RECIPE_FILE
-    notes = [line for line in path.read_text().splitlines() if line.startswith("#")]  # kept
-    notes += [f"# resumed at frame {frame}: {k}: {a!r} -> {b!r}" for k, a, b in changes]
-    save_recipe(cfg, path)
-    path.write_text("\n".join(notes) + "\n" + path.read_text())
+    record_resume_changes(cfg, run_dir, changes, at=f"frame {frame}")
 
 
 def _train(cfg, run_dir: Path, args: argparse.Namespace) -> int:
