@@ -145,7 +145,8 @@ def env_sizes(cfg: RecipeConfig, num_agents: int | None = None) -> EnvSizes:
         return EnvSizes({names[0]: (1, 3, speaker), names[1]: (1, 11, act)}, 3)
     if e.task == "simple_push":
         return EnvSizes({names[0]: (1, 8, act), names[1]: (1, 19, act)}, 2)
-    raise NotImplementedError(f"env_sizes: no observation sizes for task {e.task!r}")
+    # every task of marl_gn.envs.TASKS has its formula above (tests/control/test_memory.py)
+    raise ValueError(f"env_sizes: task {e.task!r} has no size formula; add one beside the others")
 
 
 def _sizes(env) -> EnvSizes:
