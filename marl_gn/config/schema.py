@@ -32,7 +32,7 @@ def _check_device(value: str) -> str | None:
 MAX_SEED = 2**31 - 1
 """The largest ``seed``: torch's generator reads only the low 32 bits of a seed (0 and 2**32 draw
 the same networks), VMAS refuses seeds of 2**32 and above, and the training episodes' seeds
-(``2**40 + seed * 2**32 + ...``, :func:`marl_gn.control.trainer._batch_seed`) stay below 2**64."""
+(``2**40 + seed * 2**32 + ...``, :func:`marl_gn.control.training.batch_seed`) stay below 2**64."""
 
 MAX_NAME = 100
 """The longest recipe name: it names a folder (file systems allow 255 bytes per name)."""

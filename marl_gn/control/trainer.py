@@ -48,7 +48,7 @@ from marl_gn.control.evaluation import Evaluator
 from marl_gn.control.expansion import model_errors
 from marl_gn.control.progress import progress_bar, show_batch
 from marl_gn.control.result import TrainResult
-from marl_gn.control.training import TIME_SPLIT, Training, batch_seed, build_training
+from marl_gn.control.training import TIME_SPLIT, Training, build_training
 from marl_gn.control.update import NonFiniteLossError, update_step, warm_up_dynamics
 from marl_gn.runs.metrics import FINAL_EVALUATION, MetricLogger, run_tags
 from marl_gn.runs.run_dir import VIDEO_DIR
@@ -56,8 +56,6 @@ from marl_gn.runs.signals import StopOnSignal
 from marl_gn.runs.video import write_video
 
 __all__ = ["NonFiniteLossError", "TrainResult", "Training", "build_training", "train"]
-
-_batch_seed = batch_seed  # the name the determinism tests read
 
 log = logging.getLogger("marl_gn")
 

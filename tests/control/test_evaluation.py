@@ -44,7 +44,7 @@ def test_training_batches_never_start_from_an_evaluation_episode(tiny):
     (run seed 1, 8 environments, batches 0-2 against 20 evaluation episodes)."""
     from marl_gn.config.checks import TRAINING_SEEDS
     from marl_gn.control.builders import build_env
-    from marl_gn.control.trainer import _batch_seed
+    from marl_gn.control.training import batch_seed as _batch_seed
 
     eval_seeds = set(range(1_000_000, 1_000_000 + 1000))
     train_seeds = {
