@@ -90,6 +90,12 @@ FROZEN = [
 ]
 KNN4 = ["control.embedding.graph=knn", "control.embedding.k=4"]
 DENSITY = "env.task_kwargs.constant_density=true"
+CREDIT = "env.task_kwargs.credit=difference"  # each agent's difference reward (issue 34)
+ALGORITHMS = {
+    "gn_maddpg": [],
+    "maddpg": ["control.algorithm=maddpg"],
+    "ddpg": ["control.algorithm=ddpg"],
+}
 HALF_N10 = ["control.total_frames=75000", "control.checkpoint.every_frames=75000"]
 
 
@@ -226,6 +232,20 @@ STUDIES: dict[str, Study] = {
         doc="N = 30 with the tuned settings, 30k frames (MADDPG's critic reads every agent: "
         "what fits here): the local GN-MADDPG on a 4-nearest-neighbour graph and MADDPG, on "
         "mpe2's world and on the constant-density world (side growing with sqrt(N))",
+    ),
+    "n6_credit": Study(
+        "spread_tuned",
+        [*N6, CREDIT],
+        dict(ALGORITHMS),
+        doc="GN-MADDPG, MADDPG and DDPG with the tuned settings at N = 6 (n6_algorithms' "
+        "schedule), each agent learning from its difference reward (env.task_kwargs.credit="
+        "difference; scored on the shared reward), 3 seeds",
+    ),
+    "n10_credit": Study(
+        "spread_tuned",
+        [*N10, CREDIT],
+        dict(ALGORITHMS),
+        doc="n6_credit's cells at N = 10 (n10_algorithms' schedule, 150k frames)",
     ),
     "n6_probe": Study(
         "spread_tuned",

@@ -66,7 +66,8 @@ class EnvConfig:
     """Episode length in steps (MPE default 25)."""
     task_kwargs: dict[str, Any] = field(default_factory=dict)
     """Extra keyword arguments of the task, passed to the simulator as they are (the torch
-    backend's simple_spread also takes ``world_scale`` and ``constant_density``, docs/envs.md)."""
+    backend's simple_spread also takes ``world_scale``, ``constant_density`` and ``credit``,
+    docs/envs.md)."""
 
 
 @dataclass

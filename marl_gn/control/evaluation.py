@@ -37,6 +37,7 @@ Example:
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 from collections.abc import Callable, Iterator, Mapping
 
@@ -57,6 +58,7 @@ from marl_gn.envs import (
     episode_metrics,
     normalized_score,
 )
+from marl_gn.envs.tasks import TRAINING_ONLY_KWARGS
 from marl_gn.runs.seeding import preserved_random_state
 
 Policy = Callable[[TensorDictBase], TensorDictBase]
@@ -103,6 +105,7 @@ class Evaluator:
         chunk_size: int | None = None,
         progress: bool = False,
     ) -> None:
+        cfg = scored_recipe(cfg)
         chunk_size = EVAL_CHUNK if chunk_size is None else chunk_size
         if chunk_size < 1:
             raise ValueError(f"chunk_size must be at least 1, got {chunk_size}")
@@ -258,6 +261,31 @@ class Evaluator:
                 out[f"eval/reference/{name}"] = float(score)
         out.update({k: v for k, v in means.items() if k in critic})
         return out
+
+
+def scored_recipe(cfg: RecipeConfig) -> RecipeConfig:
+    """``cfg`` with every task argument that shapes the training reward
+    (:data:`~marl_gn.envs.tasks.TRAINING_ONLY_KWARGS`, e.g. simple_spread's
+    ``credit="difference"``) set back to the task's own reward: what evaluations score.
+
+    Args:
+        cfg (RecipeConfig): A recipe.
+
+    Returns:
+        RecipeConfig: ``cfg`` itself when it sets none of them, else a copy.
+
+    Example:
+        >>> from marl_gn.config import RecipeConfig
+        >>> cfg = RecipeConfig()
+        >>> cfg.env.task_kwargs = {"credit": "difference", "local_ratio": 0.5}
+        >>> scored_recipe(cfg).env.task_kwargs
+        {'credit': 'shared', 'local_ratio': 0.5}
+    """
+    kw = cfg.env.task_kwargs
+    if not kw.keys() & TRAINING_ONLY_KWARGS.keys():
+        return cfg
+    task_kwargs = {k: TRAINING_ONLY_KWARGS.get(k, v) for k, v in kw.items()}
+    return dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, task_kwargs=task_kwargs))
 
 
 def _every_chunk(policy: type, env) -> Callable[[int, TransformedEnv], Policy]:

@@ -25,7 +25,15 @@ from marl_gn import keys
 
 BACKENDS = ("pettingzoo", "vmas", "torch")
 # task_kwargs that are the torch backend's own options, not mpe2's, with the task that takes them.
-TORCH_ONLY_KWARGS = {"world_scale": "simple_spread", "constant_density": "simple_spread"}
+TORCH_ONLY_KWARGS = {
+    "world_scale": "simple_spread",
+    "constant_density": "simple_spread",
+    "credit": "simple_spread",
+}
+TRAINING_ONLY_KWARGS = {"credit": "shared"}
+"""task_kwargs that shape the reward agents learn from, not the task they are scored on, with the
+value of the task's own reward: the evaluator (:class:`marl_gn.control.Evaluator`) sets each to
+that value, so that scores and the scripted references stay on the task's reward."""
 
 
 @dataclass(frozen=True)

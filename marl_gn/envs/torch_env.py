@@ -58,7 +58,9 @@ class TorchMPEEnv(MPEEnvBase):
             ``terminate_on_success`` for simple_tag), and simple_spread's own ``world_scale``
             (float, default 1.0: mpe2's world; starts drawn in ``[-s, s]^2``) or
             ``constant_density`` (bool, default False; True: ``s = sqrt(N / 3)``, the density
-            of mpe2's ``N = 3`` world at every ``N``; ``world.spec.world_scale`` holds ``s``).
+            of mpe2's ``N = 3`` world at every ``N``; ``world.spec.world_scale`` holds ``s``)
+            and ``credit`` (``"shared"``, default: mpe2's reward; ``"difference"``: each agent's
+            difference reward, :func:`~marl_gn.envs.torch_scenarios.reward`).
 
     Attributes:
         world (TorchWorld): The simulator state.

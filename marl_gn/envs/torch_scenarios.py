@@ -162,6 +162,13 @@ def _bound(x: Tensor) -> Tensor:
 def reward(world: TorchWorld) -> Tensor:
     """Every agent's reward after a step, ``[B, A]`` float32 (agents in simulator order).
 
+    simple_spread's global part is mpe2's shared ``G = -sum_l min_j d(j, l)`` or, with
+    ``credit="difference"``, agent ``i``'s difference reward ``D_i = G - G_{-i}`` (Wolpert and
+    Tumer's, ``G_{-i}`` with agent ``i`` removed from the world): the sum, over the landmarks
+    that ``i`` is the nearest agent to, of the second-nearest agent's distance minus ``i``'s;
+    0 for an agent nearest to none. ``D_i`` changes with agent ``i``'s position exactly as ``G``
+    does (``G_{-i}`` does not depend on it), and does not grow with ``N``.
+
     Args:
         world (TorchWorld): The worlds, after :meth:`~TorchWorld.step`.
 
@@ -173,6 +180,8 @@ def reward(world: TorchWorld) -> Tensor:
     if task == "simple_spread":
         g = world.geometry()
         glob = -g.nearest_agent.sum(-1, keepdim=True)  # [B, 1]
+        if s.credit == "difference":
+            glob = _difference(g.la_dist)
         hits = g.touch_counts
         return glob * (1 - s.local_ratio) + (-hits.to(pos.dtype)) * s.local_ratio
     if task == "simple_speaker_listener":
@@ -191,6 +200,15 @@ def reward(world: TorchWorld) -> Tensor:
         good_rew = (-nearest_good + d_goal[:, adv].sum(-1, keepdim=True)).expand(-1, good.stop - 1)
         return torch.cat([adv_rew, good_rew], 1)
     return torch.cat([nearest_good - d_goal[:, adv], -d_goal[:, good]], 1)  # simple_push
+
+
+def _difference(la_dist: Tensor) -> Tensor:
+    """``[B, A]``: each agent's difference reward of simple_spread's coverage term from the
+    agent-landmark distances ``[B, A, L]`` (:func:`reward`)."""
+    two = la_dist.topk(2, dim=1, largest=False)  # [B, 2, L], nearest and second-nearest agent
+    margin = two.values[:, 1] - two.values[:, 0]  # [B, L]
+    out = torch.zeros(la_dist.shape[:2], dtype=la_dist.dtype, device=la_dist.device)
+    return out.scatter_add_(1, two.indices[:, 0], margin)
 
 
 def terminal(world: TorchWorld) -> Tensor:

@@ -47,6 +47,10 @@ class WorldSpec:
         dim_c (int): Communication channels.
         num_goals (int): The goal landmark is drawn uniform in ``[0, num_goals)``; 0: no goal.
         local_ratio (float | None): simple_spread's weight of the local reward; ``None``: none.
+        credit (str): simple_spread's global part of each agent's reward: ``"shared"`` (mpe2's:
+            minus the sum over landmarks of the nearest agent's distance, the same for every
+            agent) or ``"difference"`` (agent ``i``'s difference reward, that sum with agent
+            ``i`` removed minus it with ``i``: :func:`~marl_gn.envs.torch_scenarios.reward`).
         terminate_on_success (bool): End an episode when the task's success test holds.
     """
 
@@ -66,6 +70,7 @@ class WorldSpec:
     dim_c: int = 2
     num_goals: int = 0
     local_ratio: float | None = None
+    credit: str = "shared"
     terminate_on_success: bool = False
 
     @property
@@ -93,13 +98,14 @@ class WorldSpec:
 
 
 # The arguments the torch backend takes, per task, with their defaults: mpe2's that it implements
-# and its own (TORCH_ONLY_KWARGS: simple_spread's world size).
+# and its own (TORCH_ONLY_KWARGS: simple_spread's world size and credit).
 TASK_KWARGS = {
     "simple_spread": {
         "local_ratio": 0.5,
         "terminate_on_success": False,
         "world_scale": 1.0,
         "constant_density": False,
+        "credit": "shared",
     },
     "simple_speaker_listener": {},
     "simple_tag": {"num_good": 1, "num_obstacles": 2, "terminate_on_success": False},
@@ -108,6 +114,8 @@ TASK_KWARGS = {
 }
 _RESERVED = ("continuous_actions", "max_cycles", "render_mode")
 INF = float("inf")
+CREDITS = ("shared", "difference")
+"""simple_spread's ``credit`` values: how the global part of each agent's reward is formed."""
 DENSITY_REFERENCE_N = 3  # constant_density keeps the density of mpe2's simple_spread at this N
 
 
@@ -214,9 +222,21 @@ def world_spec(task: str, size: int | None, **task_kwargs) -> WorldSpec:
         n, lr = 3 if size is None else size, kw["local_ratio"]
         if isinstance(lr, bool) or not isinstance(lr, int | float) or not 0.0 <= lr <= 1.0:
             raise ValueError(f"task_kwargs: local_ratio must be in [0, 1], got {lr!r}")
+        if kw["credit"] not in CREDITS:
+            raise ValueError(f"task_kwargs: credit must be one of {CREDITS}, got {kw['credit']!r}")
+        if kw["credit"] == "difference" and n < 2:
+            raise ValueError("task_kwargs: credit='difference' needs at least 2 agents")
         roles = [("agents", n, Role(0.15))]
         scale = spread_world_scale(n, task_kwargs)
-        return _spec(task, roles, (n, 0.05, False), local_ratio=float(lr), world_scale=scale, **end)
+        return _spec(
+            task,
+            roles,
+            (n, 0.05, False),
+            local_ratio=float(lr),
+            world_scale=scale,
+            credit=kw["credit"],
+            **end,
+        )
     if task == "simple_speaker_listener":
         roles = [
             ("speaker", 1, Role(0.075, movable=False, silent=False, collide=False)),
