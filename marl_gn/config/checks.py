@@ -198,14 +198,15 @@ def check_control(cfg: RecipeConfig) -> None:
                 f"{e.task}'s agents need their observation o_i",
             )
         )
-    if c.policy_obs == "local" and c.local_obs.landmarks + c.local_obs.agents == 0:
+    local = "local" in (c.policy_obs, c.critic_obs)
+    if local and c.local_obs.landmarks + c.local_obs.agents == 0:
         problems.append(("control.local_obs", "keeps no landmark and no teammate"))
     for key, value in (("control.policy_obs", c.policy_obs), ("control.critic_obs", c.critic_obs)):
-        if value == "entity" and e.task not in LOCAL_OBS_TASKS:
+        if value in ("entity", "local") and e.task not in LOCAL_OBS_TASKS:
             problems.append(
                 (
                     key,
-                    f"'entity' is defined for {', '.join(LOCAL_OBS_TASKS)} (landmarks and "
+                    f"{value!r} is defined for {', '.join(LOCAL_OBS_TASKS)} (landmarks and "
                     f"teammates); {e.task}'s agents need their observation o_i",
                 )
             )

@@ -275,11 +275,12 @@ class ControlConfig:
     ``entity`` a policy with ``share_params: true`` runs at any N (simple_spread only)."""
     local_obs: LocalObsConfig = field(default_factory=LocalObsConfig)
     """Sizes of the local observation (``policy_obs: local``)."""
-    critic_obs: Literal["observation", "entity"] = "observation"
-    """What agent i's critic reads in place of o_i: ``observation``, MPE's o_i; ``entity``, the
-    critic's own encoding of agent i's scene (``entity``). The views then read ``ddpg``
-    (ent_i, a_i), ``gn_maddpg`` (ent_i, a_i, E_i) and ``maddpg`` (ent_i, a_i, ent_1, a_1, ...,
-    ent_N, a_N), whose size still grows with N. simple_spread only."""
+    critic_obs: Literal["observation", "local", "entity"] = "observation"
+    """What agent i's critic reads in place of o_i: ``observation``, MPE's o_i; ``local``, agent
+    i's local view (``local_obs``, the policy's ``local`` input: a fixed size, nearest first);
+    ``entity``, the critic's own encoding of agent i's scene (``entity``). The views then read
+    ``ddpg`` (x_i, a_i) and ``gn_maddpg`` (x_i, a_i, E_i), whose sizes do not grow with N, and
+    ``maddpg`` (x_i, a_i, x_1, a_1, ..., x_N, a_N), whose size still does. simple_spread only."""
     entity: EntityConfig = field(default_factory=EntityConfig)
     """The entity encoders (``policy_obs: entity``, ``critic_obs: entity``)."""
     share_params: bool = False

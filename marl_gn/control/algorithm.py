@@ -203,6 +203,11 @@ def _critic(cfg, view: CriticInput, group: str, dims: dict, embedding, net: dict
     critic_dims, encoder = dims, None
     if cfg.critic_obs == "entity":  # the encoding stands for o_i (and the twin reads it too)
         encoder = entity_encoder(cfg, group, out_key=mkeys.CRITIC_ENTITY_EMBEDDING)
+    if cfg.critic_obs == "local":  # the local view stands for o_i, as for the policy
+        encoder = LocalObservation(
+            group, landmarks=cfg.local_obs.landmarks, agents=cfg.local_obs.agents
+        )
+    if encoder is not None:
         critic_dims = {group: (dims[group][0], encoder.size, dims[group][2])}
     critic = make_critic(
         view,

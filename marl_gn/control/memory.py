@@ -48,6 +48,7 @@ from marl_gn.envs.torch_spec import MOVE_DIM
 from marl_gn.errors import ResourceError
 from marl_gn.modules.critic import critic_input_size
 from marl_gn.modules.graphs import EDGE_FEATURES
+from marl_gn.modules.local_obs import local_observation_size
 
 __all__ = [
     "EVAL_CHUNK",
@@ -191,6 +192,9 @@ def _critic_inputs(cfg: RecipeConfig, s: EnvSizes) -> tuple[dict, int]:
     dims, critic_dims = s.groups, s.groups
     if c.critic_obs == "entity":  # the critic's encoding stands for o_i
         critic_dims = {g: (n, c.entity.size, act) for g, (n, _, act) in dims.items()}
+    if c.critic_obs == "local":  # the local view stands for o_i
+        size = local_observation_size(c.local_obs.landmarks, c.local_obs.agents)
+        critic_dims = {g: (n, size, act) for g, (n, _, act) in dims.items()}
     policy_obs = {g: obs for g, (_, obs, _) in dims.items()}
     if c.policy_obs == "entity":
         policy_obs = dict.fromkeys(dims, keys.NODE_STATE_DIM + c.entity.size)

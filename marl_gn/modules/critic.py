@@ -52,6 +52,7 @@ from marl_gn.modules import keys as mkeys
 from marl_gn.modules.actor import agent_mlp
 from marl_gn.modules.embedding import GNEmbedding
 from marl_gn.modules.entity import EntityEncoder
+from marl_gn.modules.local_obs import LocalObservation
 
 
 class CriticInput:
@@ -280,7 +281,7 @@ def make_critic(
     dims: Mapping[str, tuple[int, int, int]],
     share_params: bool,
     embedding: GNEmbedding | None = None,
-    encoder: EntityEncoder | None = None,
+    encoder: EntityEncoder | LocalObservation | None = None,
     num_cells: int = 64,
     depth: int = 2,
     layer_norm: bool = False,
@@ -296,8 +297,10 @@ def make_critic(
         share_params (bool): One Q network for every agent of the group.
         embedding (GNEmbedding | None): The GN embedding, required by a view that reads it
             (``gn_maddpg``).
-        encoder (EntityEncoder | None): The critic's own entity encoder of ``group``, whose
-            output replaces ``o`` (``control.critic_obs: entity``); one group only.
+        encoder (EntityEncoder | LocalObservation | None): The critic's own encoder of
+            ``group`` (a module writing ``(group, leaf)`` of ``encoder.size`` numbers per agent),
+            whose output replaces ``o``: the entity encoding (``control.critic_obs: entity``) or
+            the local view (``critic_obs: local``); one group only.
         num_cells (int, default 64): Hidden width.
         depth (int, default 2): Hidden layers.
         layer_norm (bool, default False): ``LayerNorm`` in the MLP head (:func:`agent_mlp`).

@@ -37,6 +37,11 @@ CONTROL = [
     (["control.n_step=2", "control.gamma=0"], "control.n_step"),
     (["env.task=simple_tag", "control.policy_obs=entity"], "control.policy_obs"),
     (["env.task=simple_tag", "control.critic_obs=entity"], "control.critic_obs"),
+    (["env.task=simple_tag", "control.critic_obs=local"], "control.critic_obs"),
+    (
+        ["control.critic_obs=local", "control.local_obs.landmarks=0", "control.local_obs.agents=0"],
+        "control.local_obs",
+    ),
     (
         ["control.critic_obs=entity", "control.entity.landmarks=0", "control.entity.agents=0"],
         "control.entity",

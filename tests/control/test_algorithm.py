@@ -1,4 +1,4 @@
-"""The learner's wiring of the entity inputs: one encoder in the actor, another in the critic."""
+"""The learner's wiring of the entity and local inputs: encoders in the actor and in the critic."""
 
 import pytest
 import torch
@@ -7,7 +7,7 @@ from marl_gn import keys
 from marl_gn.control import train
 from marl_gn.control.builders import build_optimizers
 from marl_gn.control.trainer import update_step
-from marl_gn.modules import EntityEncoder
+from marl_gn.modules import EntityEncoder, LocalObservation
 from marl_gn.modules import keys as mkeys
 
 G = keys.AGENTS
@@ -54,6 +54,22 @@ def test_actor_and_critic_train_their_own_encoders(built, algorithm):
     # the encodings are recomputed in the update, never stored
     excluded = algo.replay_exclude()
     assert (G, mkeys.ENTITY_EMBEDDING) in excluded and (G, mkeys.ENTITY_OBSERVATION) in excluded
+
+
+@pytest.mark.parametrize("algorithm", ["ddpg", "gn_maddpg"])
+def test_a_local_critic_reads_the_local_view_whose_size_does_not_grow_with_n(built, algorithm):
+    sizes = {}
+    for n in (3, 5):
+        cfg, algo, batch = built(algorithm, f"env.num_agents={n}", "control.critic_obs=local")
+        critic = algo.losses[G].value_network
+        assert (G, keys.OBSERVATION) not in critic.in_keys  # from node states and landmarks
+        out = critic(batch[:16].clone())
+        local = LocalObservation(G, landmarks=3, agents=2)(batch[:16].clone())
+        want = local.get((G, mkeys.LOCAL_OBSERVATION))
+        assert torch.equal(out.get((G, mkeys.LOCAL_OBSERVATION)), want)
+        sizes[n] = out.get((G, mkeys.CRITIC_INPUT)).shape[-1]
+        update_step(algo, build_optimizers(cfg, algo), batch.clone(), max_grad_norm=10.0)
+    assert sizes[3] == sizes[5]  # (x_i, a_i[, E_i]): the same size at any N
 
 
 def test_observation_inputs_build_no_encoder(built):

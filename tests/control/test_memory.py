@@ -27,6 +27,7 @@ from marl_gn.modules import EntityEncoder
 from marl_gn.modules import keys as mkeys
 
 ENTITY = ["control.policy_obs=entity", "control.critic_obs=entity", "control.entity.size=8"]
+LOCAL = ["control.policy_obs=local", "control.critic_obs=local"]
 BACKENDS = ["torch", "pettingzoo"] + (["vmas"] if importlib.util.find_spec("vmas") else [])
 SIZES = [
     ("simple_spread", 1),
@@ -127,7 +128,14 @@ def test_a_stored_transition_is_counted_to_the_byte(task, n, overrides):
 
 @pytest.mark.parametrize(
     ("algorithm", "inputs"),
-    [("ddpg", []), ("maddpg", []), ("gn_maddpg", []), ("maddpg", ENTITY), ("gn_maddpg", ENTITY)],
+    [
+        ("ddpg", []),
+        ("maddpg", []),
+        ("gn_maddpg", []),
+        ("maddpg", ENTITY),
+        ("gn_maddpg", ENTITY),
+        ("gn_maddpg", LOCAL),
+    ],
 )
 def test_estimates_match_the_built_networks_and_critic_inputs(algorithm, inputs, built):
     cfg, algo, batch = built(algorithm, "env.num_agents=4", "control.share_params=false", *inputs)
@@ -136,7 +144,7 @@ def test_estimates_match_the_built_networks_and_critic_inputs(algorithm, inputs,
     # the GN module's weights (a few hundred) are in neither, and left out of the estimate
     critics = [loss.value_network for loss in algo.losses.values()]
     encoders = {m for n in (algo, *critics) for m in n.modules() if isinstance(m, EntityEncoder)}
-    assert len(encoders) == (2 if inputs else 0)
+    assert len(encoders) == (2 if inputs == ENTITY else 0)
     weights -= sum(p.numel() for m in encoders for p in m.parameters())  # left out as well
     env = build_env(cfg)
     assert network_bytes(cfg, env) == pytest.approx(5 * 4 * weights, rel=0.1)
