@@ -309,6 +309,13 @@ class ControlConfig:
     """Transitions per gradient update."""
     warmup_frames: int = setting(25_600, ge=0)
     """Frames collected before the first update."""
+    init_from: str | None = None
+    """A training run folder (or its ``checkpoint.pt``) whose learner this run starts from: every
+    actor, critic, target and GN-module tensor whose name and shape match is copied (with
+    ``share_params`` and inputs that do not grow with N, ``policy_obs: local`` and
+    ``critic_obs: local``, all of them, from a run at any N); the optimizers, the replay buffer
+    and the exploration schedule start fresh. Null: random initial weights. A curriculum trains
+    at N = 3, then at 6 from that run, and so on (EPC, Long et al. 2020)."""
     actor_lr: float = setting(1e-2, gt=0)
     """Adam learning rate of the actors."""
     critic_lr: float = setting(1e-2, gt=0)

@@ -101,6 +101,58 @@ def load_policy(cfg, state: dict, num_agents: int | None = None):
     return algo
 
 
+def _fresh(algo: MultiAgentDDPG) -> set[str]:
+    """The ``state_dict`` entries of ``algo`` that a run starts afresh, not learnt weights: the
+    exploration schedules (under every name that shares them), the update count, the
+    discount."""
+    noise = {t.data_ptr() for m in algo.explorations.values() for t in m.state_dict().values()}
+    return {
+        k
+        for k, v in algo.state_dict().items()
+        if v.data_ptr() in noise or k == "update_count" or "_value_estimator" in k
+    }
+
+
+def init_weights(algo: MultiAgentDDPG, source: str | Path) -> list[str]:
+    """Copy into ``algo`` every tensor of a training run's learner that fits it
+    (``control.init_from``): the same name and shape; the rest keep their initial values.
+
+    Args:
+        algo (MultiAgentDDPG): The learner, as built.
+        source (str | Path): A run folder or a ``checkpoint.pt``.
+
+    Returns:
+        list[str]: The names of the tensors left as they were: critics whose shapes depend on
+        N (MADDPG's, or any critic on ``o_i``), parts the source does not have, and what
+        every run starts afresh (the exploration schedules).
+
+    Raises:
+        RecipeError: No checkpoint there, or a tensor of the policy (actors, GN module) that
+            does not fit (another task, network size or policy input): a policy is copied
+            whole or not at all.
+    """
+    path = Path(source)
+    path = path / CHECKPOINT_FILE if path.is_dir() else path
+    if not path.is_file():
+        raise RecipeError(f"no training checkpoint at {path}", source="control.init_from")
+    saved = load_checkpoint(path)["algo"]
+    own = {k: v for k, v in algo.state_dict().items() if k not in _fresh(algo)}
+    fits = {k: v for k, v in saved.items() if k in own and own[k].shape == v.shape}
+    misfit = [k for k in own if k.startswith(POLICY_PREFIXES) and k not in fits]
+    if misfit:
+        raise RecipeError(
+            f"the policy's weights do not fit the checkpoint {path} (e.g. {misfit[0]}): it was "
+            "trained for another task, network size or policy input",
+            source="control.init_from",
+        )
+    algo.load_state_dict(fits, strict=False)
+    kept = [k for k in own if k not in fits]
+    log.info("control.init_from: %d tensors from %s, %d kept", len(fits), path, len(kept))
+    if kept:
+        log.warning("control.init_from: not in or not fitting %s: %s", path, ", ".join(kept[:5]))
+    return kept
+
+
 def run_recipe(run_dir: str | Path):
     """The recipe of the training run in ``run_dir`` as the run trained with it.
 

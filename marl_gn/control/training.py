@@ -25,6 +25,7 @@ from marl_gn.control.algorithm import MultiAgentDDPG, build_algorithm
 from marl_gn.control.builders import build_env, build_optimizers, build_replay_buffer, check_memory
 from marl_gn.control.checkpoint import CHECKPOINT_FILE, restore_training, save_training
 from marl_gn.control.evaluation import Evaluator
+from marl_gn.control.policy import init_weights
 from marl_gn.control.recording import EpisodeRecorder
 from marl_gn.control.returns import NStepReturns, build_returns
 from marl_gn.control.schedules import build_schedulers, rebase
@@ -162,6 +163,8 @@ def build_training(cfg: RecipeConfig, run_dir: str | Path) -> Training:
     env = build_env(cfg, init_tracker=c.exploration.kind == "ou")
     log.info("replay buffer, networks and update: about %.1f MiB", check_memory(cfg, env) / 2**20)
     algo = build_algorithm(cfg, env)
+    if c.init_from is not None:
+        init_weights(algo, c.init_from)
     hidden = algo.embedding.hidden_size if algo.embedding is not None else None
     if hidden is not None:
         env.append_transform(gn_hidden_primer(algo.groups, hidden, env.num_envs))
