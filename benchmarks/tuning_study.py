@@ -241,6 +241,13 @@ STUDIES: dict[str, Study] = {
         "schedule), each agent learning from its difference reward (env.task_kwargs.credit="
         "difference; scored on the shared reward), 3 seeds",
     ),
+    "n6_local_critic": Study(
+        "spread_tuned",
+        [*N6, CREDIT, "control.critic_obs=local"],
+        dict(ALGORITHMS),
+        doc="n6_credit with every critic on the local view in place of o_i "
+        "(control.critic_obs=local: DDPG's and GN-MADDPG's critic inputs do not grow with N)",
+    ),
     "n10_credit": Study(
         "spread_tuned",
         [*N10, CREDIT],
