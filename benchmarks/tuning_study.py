@@ -248,6 +248,54 @@ STUDIES: dict[str, Study] = {
         doc="n6_credit with every critic on the local view in place of o_i "
         "(control.critic_obs=local: DDPG's and GN-MADDPG's critic inputs do not grow with N)",
     ),
+    "n6_local_critic_shared": Study(
+        "spread_tuned",
+        [*N6, "control.critic_obs=local"],
+        {"gn_maddpg": [], "maddpg": ["control.algorithm=maddpg"]},
+        doc="n6_local_critic's critics on the local view with mpe2's shared reward: which of "
+        "the two levers does it",
+    ),
+    "n6_imitation": Study(
+        "spread_tuned",
+        [*N6, CREDIT, "control.critic_obs=local", "control.imitation.policy=unclaimed_landmark"],
+        {"gn_maddpg": []},
+        doc="n6_local_critic's GN-MADDPG from a warm start that imitates the unclaimed-landmark "
+        "rule (a reference: how far RL climbs above the rule it starts from)",
+    ),
+    "n10_local_critic": Study(
+        "spread_tuned",
+        [*N10, CREDIT, "control.critic_obs=local"],
+        dict(ALGORITHMS),
+        doc="n6_local_critic's cells at N = 10 (n10_algorithms' schedule, 150k frames)",
+    ),
+    "n3_local_critic": Study(
+        "spread_tuned",
+        [CREDIT, "control.critic_obs=local"],
+        dict(ALGORITHMS),
+        doc="n6_local_critic's cells at N = 3 on the quickstart's schedule (260k frames)",
+    ),
+    "n30_local_critic": Study(
+        "spread_tuned",
+        [
+            *schedule(30_000, num_agents=30),
+            "control.replay.size=50000",
+            DENSITY,
+            CREDIT,
+            "control.critic_obs=local",
+            *KNN4,
+        ],
+        {
+            "gn_maddpg": [],
+            "gn_maddpg_from_n10": [
+                "control.init_from={root}/n10_local_critic/gn_maddpg/seed{seed}"
+            ],
+            "ddpg": ["control.algorithm=ddpg"],
+        },
+        doc="N = 30 on the constant-density world, 30k frames, difference rewards, critics on "
+        "the local view, GN-MADDPG on a 4-nearest-neighbour graph: from scratch, and from the "
+        "n10_local_critic run of the same seed (control.init_from: the policy, the critic and the "
+        "GN do not depend on N); DDPG from scratch",
+    ),
     "n10_credit": Study(
         "spread_tuned",
         [*N10, CREDIT],
@@ -317,9 +365,10 @@ def train_one(root: Path, name: str, study: Study, cell: str, seed: int) -> str:
     out.parent.mkdir(parents=True, exist_ok=True)
     from marl_gn.config import merge_overrides
 
-    args = merge_overrides(
-        study.base, study.cells[cell], [f"seed={seed}"], COMMON, [f"run.dir={out}"]
-    )
+    cell_overrides = [
+        o.replace("{seed}", str(seed)).replace("{root}", str(root)) for o in study.cells[cell]
+    ]
+    args = merge_overrides(study.base, cell_overrides, [f"seed={seed}"], COMMON, [f"run.dir={out}"])
     t0 = time.perf_counter()
     proc = subprocess.run(
         [*MARL_GN, "train", study.recipe, *args, "--no-progress"],

@@ -198,6 +198,21 @@ def check_control(cfg: RecipeConfig) -> None:
                 f"{e.task}'s agents need their observation o_i",
             )
         )
+    if c.imitation.policy is not None and e.task not in LOCAL_OBS_TASKS:
+        problems.append(
+            (
+                "control.imitation.policy",
+                f"the scripted policies are {', '.join(LOCAL_OBS_TASKS)}'s; {e.task} has none",
+            )
+        )
+    if c.imitation.policy is not None and c.action != "tanh":
+        problems.append(
+            (
+                "control.imitation.policy",
+                "imitates the scripted actions with control.action: tanh only (a Gumbel-softmax "
+                "policy's actions are samples)",
+            )
+        )
     local = "local" in (c.policy_obs, c.critic_obs)
     if local and c.local_obs.landmarks + c.local_obs.agents == 0:
         problems.append(("control.local_obs", "keeps no landmark and no teammate"))

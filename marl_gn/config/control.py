@@ -243,6 +243,30 @@ class TD3Config:
 
 
 @dataclass
+class ImitationConfig:
+    """A warm start that imitates a scripted simple_spread policy before the first RL update
+    (``marl_gn.control.imitation``): a reference for how far RL climbs above the rule, not a
+    default. The actors regress onto the rule's actions on states the rule visits with Gaussian
+    exploration noise on its actions; the critics, the replay buffer and the schedule are as
+    without it."""
+
+    policy: Literal["unclaimed_landmark", "nearest_landmark", "greedy"] | None = None
+    """The scripted policy imitated (``marl_gn.envs.SCRIPTED_REFERENCES`` and the greedy
+    expert); null: no warm start."""
+    frames: int = setting(20_000, ge=1)
+    """Frames of the rule's (noisy) behaviour collected as the imitation data."""
+    noise: float = setting(0.1, ge=0)
+    """Standard deviation of the Gaussian noise on the rule's actions while collecting (the
+    states off the rule's path that the policy will meet)."""
+    updates: int = setting(2000, ge=1)
+    """Adam steps on the mean squared error between the actors' and the rule's actions."""
+    batch_size: int = setting(512, ge=1)
+    """Transitions per imitation step."""
+    lr: float = setting(1e-3, gt=0)
+    """Adam learning rate of the imitation steps."""
+
+
+@dataclass
 class ControlConfig:
     """Multi-agent DDPG with one of three critic views (``marl-gn train``)."""
 
@@ -309,6 +333,8 @@ class ControlConfig:
     """Transitions per gradient update."""
     warmup_frames: int = setting(25_600, ge=0)
     """Frames collected before the first update."""
+    imitation: ImitationConfig = field(default_factory=ImitationConfig)
+    """A warm start that imitates a scripted policy (simple_spread; off by default)."""
     init_from: str | None = None
     """A training run folder (or its ``checkpoint.pt``) whose learner this run starts from: every
     actor, critic, target and GN-module tensor whose name and shape match is copied (with

@@ -201,6 +201,12 @@ class MultiAgentDDPG(nn.Module):
         for updater in self.updaters.values():
             updater.step()
 
+    def copy_target_actors(self) -> None:
+        """Set every target actor to its online actor, at once (after a warm start that trained
+        the actors, :func:`~marl_gn.control.imitation.imitate`)."""
+        for loss in self.losses.values():
+            loss.target_actor_network_params.data.update_(loss.actor_network_params.data)
+
     def step_exploration(self, steps: int = 1) -> None:
         """Anneal every exploration module by ``steps``."""
         for module in self.explorations.values():

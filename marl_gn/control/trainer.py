@@ -85,7 +85,7 @@ def train(
         NonFiniteLossError: A NaN or Inf loss (the last good checkpoint is kept).
     """
     check_control(cfg)
-    run = build_training(cfg, run_dir)  # build
+    run = build_training(cfg, run_dir, warm_start=not resume)  # build
     rng = run.restore() if resume else None  # restore
     remaining = cfg.control.total_frames - run.counters["frames"]
     collector = _collector(run, remaining)
@@ -154,8 +154,9 @@ def _collector(run: Training, remaining: int) -> Collector:
 
 
 def _logger(run: Training, resume: bool) -> MetricLogger:
+    """The run's metric logger, with the warm start's metrics at frame 0 (a new run's)."""
     cfg, c = run.cfg, run.cfg.control
-    return MetricLogger(
+    logger = MetricLogger(
         run.run_dir,
         cfg.logger,
         name=cfg.name,
@@ -170,6 +171,9 @@ def _logger(run: Training, resume: bool) -> MetricLogger:
             num_agents=sum(len(a) for a in run.env.base_env.group_map.values()),
         ),
     )
+    if run.warm_start:
+        logger.log(run.warm_start, step=0)
+    return logger
 
 
 def _batches(run: Training, collector: Collector) -> Iterator[TensorDictBase]:

@@ -25,6 +25,7 @@ from marl_gn.control.algorithm import MultiAgentDDPG, build_algorithm
 from marl_gn.control.builders import build_env, build_optimizers, build_replay_buffer, check_memory
 from marl_gn.control.checkpoint import CHECKPOINT_FILE, restore_training, save_training
 from marl_gn.control.evaluation import Evaluator
+from marl_gn.control.imitation import imitate
 from marl_gn.control.policy import init_weights
 from marl_gn.control.recording import EpisodeRecorder
 from marl_gn.control.returns import NStepReturns, build_returns
@@ -84,6 +85,9 @@ class Training:
         }
     )
     wandb_id: str | None = None
+    warm_start: dict = field(default_factory=dict)
+    """The metrics of the warm start (``train/imitation/...``, :func:`~marl_gn.control.imitation.
+    imitate`), logged at frame 0; empty without one."""
 
     @contextmanager
     def timed(self, part: str) -> Iterator[None]:
@@ -146,10 +150,12 @@ class Training:
             self.env.set_seed(batch_seed(self.cfg.seed, batches, e.num_envs))
 
 
-def build_training(cfg: RecipeConfig, run_dir: str | Path) -> Training:
+def build_training(cfg: RecipeConfig, run_dir: str | Path, *, warm_start: bool = True) -> Training:
     """The build step of :func:`train`: runtime, env, learner, buffer, optimizers, evaluator.
 
     The order is fixed (each part draws from the seeded random streams as it is built).
+    ``warm_start``: start the learner from ``control.init_from`` and ``control.imitation`` (a
+    resumed run does not: its checkpoint holds the learner).
     """
     c = cfg.control
     if c.warmup_frames > c.total_frames:
@@ -163,11 +169,20 @@ def build_training(cfg: RecipeConfig, run_dir: str | Path) -> Training:
     env = build_env(cfg, init_tracker=c.exploration.kind == "ou")
     log.info("replay buffer, networks and update: about %.1f MiB", check_memory(cfg, env) / 2**20)
     algo = build_algorithm(cfg, env)
-    if c.init_from is not None:
+    if c.init_from is not None and warm_start:
         init_weights(algo, c.init_from)
     hidden = algo.embedding.hidden_size if algo.embedding is not None else None
     if hidden is not None:
         env.append_transform(gn_hidden_primer(algo.groups, hidden, env.num_envs))
+    warm = imitate(cfg, algo, env) if c.imitation.policy is not None and warm_start else {}
+    if warm:
+        log.info(
+            "imitation of %s: mean squared error %.4f -> %.4f on %d frames",
+            c.imitation.policy,
+            warm["train/imitation/loss_start"],
+            warm["train/imitation/loss"],
+            warm["train/imitation/frames"],
+        )
     buffer = build_replay_buffer(cfg)
     optimizers = build_optimizers(cfg, algo)
     evaluator = Evaluator(cfg, hidden_size=hidden)
@@ -175,6 +190,7 @@ def build_training(cfg: RecipeConfig, run_dir: str | Path) -> Training:
     if c.eval.video:
         recorder = EpisodeRecorder(cfg, hidden_size=hidden, episodes=c.eval.video_episodes)
     run = Training(cfg, Path(run_dir), env, algo, buffer, optimizers, evaluator, recorder)
+    run.warm_start = warm
     run.schedulers, run.returns = build_schedulers(cfg, optimizers), build_returns(cfg, algo.groups)
     return run
 

@@ -38,6 +38,15 @@ CONTROL = [
     (["env.task=simple_tag", "control.policy_obs=entity"], "control.policy_obs"),
     (["env.task=simple_tag", "control.critic_obs=entity"], "control.critic_obs"),
     (["env.task=simple_tag", "control.critic_obs=local"], "control.critic_obs"),
+    (["env.task=simple_tag", "control.imitation.policy=greedy"], "control.imitation.policy"),
+    (
+        [
+            "control.imitation.policy=greedy",
+            "control.action=gumbel_softmax",
+            "control.exploration.kind=none",
+        ],
+        "control.imitation.policy",
+    ),
     (
         ["control.critic_obs=local", "control.local_obs.landmarks=0", "control.local_obs.agents=0"],
         "control.local_obs",
