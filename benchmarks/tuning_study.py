@@ -262,6 +262,13 @@ STUDIES: dict[str, Study] = {
         doc="n6_local_critic's GN-MADDPG from a warm start that imitates the unclaimed-landmark "
         "rule (a reference: how far RL climbs above the rule it starts from)",
     ),
+    "n6_view": Study(
+        "spread_tuned",
+        [*N6, CREDIT, "control.critic_obs=local"],
+        {"landmarks4_agents3": ["control.local_obs.landmarks=4", "control.local_obs.agents=3"]},
+        doc="n6_local_critic's GN-MADDPG with a local view sized for N = 6 (4 landmarks, 3 "
+        "teammates, against 3 and 2 chosen at N = 3), for policy and critic",
+    ),
     "n10_local_critic": Study(
         "spread_tuned",
         [*N10, CREDIT, "control.critic_obs=local"],
