@@ -262,6 +262,13 @@ STUDIES: dict[str, Study] = {
         doc="n6_local_critic's GN-MADDPG from a warm start that imitates the unclaimed-landmark "
         "rule (a reference: how far RL climbs above the rule it starts from)",
     ),
+    "n6_long": Study(
+        "spread_tuned",
+        [*schedule(150_000, num_agents=6), CREDIT, "control.critic_obs=local"],
+        {"gn_maddpg": []},
+        doc="n6_local_critic's GN-MADDPG on the N = 10 schedule (150k frames, noise annealed "
+        "over 90k): does N = 6 gain from the longer schedule as N = 10 did",
+    ),
     "n6_view": Study(
         "spread_tuned",
         [*N6, CREDIT, "control.critic_obs=local"],

@@ -6,6 +6,8 @@ import json
 import sys
 from pathlib import Path
 
+import pytest
+
 from commandline import TINY, overridden
 
 SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "tuning_study.py"
@@ -56,3 +58,17 @@ def test_every_cell_of_every_study_is_a_recipe_that_trains():
         for overrides in study.cells.values():
             cfg = load_recipe(study.recipe, merge_overrides(study.base, overrides, ts.COMMON))
             check_control(cfg)  # a cell that does not fit raises a RecipeError naming it
+
+
+@pytest.mark.parametrize(
+    ("recipe", "study"), [("spread_n6", "n6_local_critic"), ("spread_n10", "n10_local_critic")]
+)
+def test_the_many_agent_recipes_are_the_studys_gn_maddpg_runs(recipe, study):
+    import dataclasses
+
+    from marl_gn.config import load_recipe, merge_overrides
+
+    s = _module().STUDIES[study]
+    shipped = load_recipe(recipe)
+    cell = load_recipe(s.recipe, merge_overrides(s.base, s.cells["gn_maddpg"]))
+    assert dataclasses.replace(shipped, name="x") == dataclasses.replace(cell, name="x")

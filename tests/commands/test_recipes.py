@@ -10,6 +10,8 @@ CONTROL_RECIPES = [
     "quickstart",
     "quickstart_paper",
     "spread_tuned",
+    "spread_n6",
+    "spread_n10",
     "spread_mve",
     "ddpg_spread",
     "maddpg_spread",
