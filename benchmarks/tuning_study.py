@@ -310,6 +310,20 @@ STUDIES: dict[str, Study] = {
         "n10_local_critic run of the same seed (control.init_from: the policy, the critic and the "
         "GN do not depend on N); DDPG from scratch",
     ),
+    "n30_long": Study(
+        "spread_tuned",
+        [
+            *schedule(100_000, num_agents=30),
+            "control.replay.size=50000",
+            DENSITY,
+            CREDIT,
+            "control.critic_obs=local",
+            *KNN4,
+        ],
+        {"gn_maddpg": []},
+        doc="n30_local_critic's GN-MADDPG from scratch on 100k frames (its 30k-frame curve was "
+        "still rising)",
+    ),
     "n10_credit": Study(
         "spread_tuned",
         [*N10, CREDIT],
