@@ -310,6 +310,13 @@ STUDIES: dict[str, Study] = {
         "n10_local_critic run of the same seed (control.init_from: the policy, the critic and the "
         "GN do not depend on N); DDPG from scratch",
     ),
+    "n3_quick": Study(
+        "spread_tuned",
+        [*schedule(100_000, num_agents=3), CREDIT, "control.critic_obs=local"],
+        {"gn_maddpg": []},
+        doc="n3_local_critic's GN-MADDPG on 100k frames (its curves are level from 60k on): "
+        "the quickstart's schedule since the many-agent settings",
+    ),
     "n30_long": Study(
         "spread_tuned",
         [
