@@ -61,7 +61,12 @@ def test_every_cell_of_every_study_is_a_recipe_that_trains():
 
 
 @pytest.mark.parametrize(
-    ("recipe", "study"), [("spread_n6", "n6_local_critic"), ("spread_n10", "n10_local_critic")]
+    ("recipe", "study"),
+    [
+        ("spread_n6", "n6_local_critic"),
+        ("spread_n10", "n10_local_critic"),
+        ("quickstart", "n3_quick"),
+    ],
 )
 def test_the_many_agent_recipes_are_the_studys_gn_maddpg_runs(recipe, study):
     import dataclasses
