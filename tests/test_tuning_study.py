@@ -66,6 +66,7 @@ def test_every_cell_of_every_study_is_a_recipe_that_trains():
         ("spread_n6", "n6_local_critic"),
         ("spread_n10", "n10_local_critic"),
         ("quickstart", "n3_quick"),
+        ("spread_n30", "n30_long"),
     ],
 )
 def test_the_many_agent_recipes_are_the_studys_gn_maddpg_runs(recipe, study):

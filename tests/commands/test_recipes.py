@@ -12,6 +12,7 @@ CONTROL_RECIPES = [
     "spread_tuned",
     "spread_n6",
     "spread_n10",
+    "spread_n30",
     "spread_mve",
     "ddpg_spread",
     "maddpg_spread",
