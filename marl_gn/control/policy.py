@@ -122,9 +122,9 @@ def init_weights(algo: MultiAgentDDPG, source: str | Path) -> list[str]:
         source (str | Path): A run folder or a ``checkpoint.pt``.
 
     Returns:
-        list[str]: The names of the tensors left as they were: critics whose shapes depend on
-        N (MADDPG's, or any critic on ``o_i``), parts the source does not have, and what
-        every run starts afresh (the exploration schedules).
+        list[str]: The names of the learnt tensors left as they were: critics whose shapes
+        depend on N (MADDPG's, or any critic on ``o_i``) and parts the source does not have.
+        The exploration schedules, the update count and the discount always start afresh.
 
     Raises:
         RecipeError: No checkpoint there, or a tensor of the policy (actors, GN module) that

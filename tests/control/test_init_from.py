@@ -50,7 +50,7 @@ def test_every_learnt_tensor_comes_from_the_source_at_any_n(source, tiny, num_ag
     changed = [k for k in after if not torch.equal(after[k], before[k])]
     assert any(k.startswith("actors.") for k in changed)  # not the weights it was built with
     # the exploration schedule and the update count start afresh
-    assert all("sigma" in k or "update_count" in k or "_value" in k for k in kept), kept
+    assert kept == []  # local inputs and shared parameters: every learnt tensor fits at any N
     noise = [k for k in after if k.startswith("explorations.")]
     assert noise and all(torch.equal(after[k], before[k]) for k in noise)
 
