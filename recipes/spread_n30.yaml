@@ -3,8 +3,8 @@
 # crowding, not coordination): spread_n6's settings (GN-MADDPG, difference rewards, critics on the
 # local view; docs/results.md, "Do the agents learn at 6, 10 and 30 agents?") with the GN
 # embedding on each agent's 4 nearest neighbours, 100k frames (ten evaluations, noise annealed
-# over 60k), a replay buffer of 50k transitions, 17-18 minutes on 2 CPU cores: 0.73 and 0.72 on
-# seeds 0 and 1 (100-episode final evaluations; the unclaimed-landmark rule 0.69). The gn_maddpg
+# over 60k), a replay buffer of 50k transitions, 17-18 minutes on 2 CPU cores: 0.73 [0.72, 0.73] over
+# seeds 0-2 (0.73, 0.72, 0.73; the unclaimed-landmark rule 0.69). The gn_maddpg
 # cell of `python benchmarks/tuning_study.py run n30_long`. `control.init_from=RUN` starts it from
 # a spread_n10 run (every weight fits at any N).
 extends: spread_tuned
