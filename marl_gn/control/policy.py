@@ -88,9 +88,9 @@ def load_policy(cfg, state: dict, num_agents: int | None = None):
                 )
         cfg = _graph_at(cfg, env)
     algo = build_algorithm(cfg, env)
-    own = algo.state_dict()
     policy = {k: v for k, v in state["algo"].items() if k.startswith(POLICY_PREFIXES)}
-    wrong = [k for k, v in policy.items() if k not in own or own[k].shape != v.shape]
+    fits = _fitting(algo.state_dict(), policy)
+    wrong = [k for k in policy if k not in fits]
     if wrong:
         raise RecipeError(
             f"the checkpoint's policy does not fit this recipe (e.g. {wrong[0]}): another "
@@ -99,6 +99,12 @@ def load_policy(cfg, state: dict, num_agents: int | None = None):
         )
     algo.load_state_dict(policy, strict=False)
     return algo
+
+
+def _fitting(own: dict, saved: dict) -> dict:
+    """The entries of ``saved`` that ``own`` (a ``state_dict``) has under the same name and
+    shape."""
+    return {k: v for k, v in saved.items() if k in own and own[k].shape == v.shape}
 
 
 def _fresh(algo: MultiAgentDDPG) -> set[str]:
@@ -137,7 +143,7 @@ def init_weights(algo: MultiAgentDDPG, source: str | Path) -> list[str]:
         raise RecipeError(f"no training checkpoint at {path}", source="control.init_from")
     saved = load_checkpoint(path)["algo"]
     own = {k: v for k, v in algo.state_dict().items() if k not in _fresh(algo)}
-    fits = {k: v for k, v in saved.items() if k in own and own[k].shape == v.shape}
+    fits = _fitting(own, saved)
     misfit = [k for k in own if k.startswith(POLICY_PREFIXES) and k not in fits]
     if misfit:
         raise RecipeError(
