@@ -91,6 +91,7 @@ FROZEN = [
 KNN4 = ["control.embedding.graph=knn", "control.embedding.k=4"]
 DENSITY = "env.task_kwargs.constant_density=true"
 CREDIT = "env.task_kwargs.credit=difference"  # each agent's difference reward (issue 34)
+MANY = [CREDIT, "control.critic_obs=local"]  # the many-agent settings: with local critics
 ALGORITHMS = {
     "gn_maddpg": [],
     "maddpg": ["control.algorithm=maddpg"],
@@ -115,6 +116,18 @@ def expansion_cells(horizons: tuple[int, ...]) -> dict[str, list[str]]:
         **{f"simulator_h{h}": expansion("simulator", h) for h in horizons},
         **{f"{kind}_h{h}": expansion(kind, h) for h in horizons for kind in ("gn", "mlp", "in")},
     }
+
+
+def n30(frames: int) -> list[str]:
+    """N = 30 on the constant-density world with the many-agent settings and GN-MADDPG's
+    4-nearest-neighbour graph, ``frames`` long, a replay buffer of 50k transitions."""
+    return [
+        *schedule(frames, num_agents=30),
+        "control.replay.size=50000",
+        DENSITY,
+        *MANY,
+        *KNN4,
+    ]
 
 
 STUDIES: dict[str, Study] = {
@@ -243,7 +256,7 @@ STUDIES: dict[str, Study] = {
     ),
     "n6_local_critic": Study(
         "spread_tuned",
-        [*N6, CREDIT, "control.critic_obs=local"],
+        [*N6, *MANY],
         dict(ALGORITHMS),
         doc="n6_credit with every critic on the local view in place of o_i "
         "(control.critic_obs=local: DDPG's and GN-MADDPG's critic inputs do not grow with N)",
@@ -257,47 +270,40 @@ STUDIES: dict[str, Study] = {
     ),
     "n6_imitation": Study(
         "spread_tuned",
-        [*N6, CREDIT, "control.critic_obs=local", "control.imitation.policy=unclaimed_landmark"],
+        [*N6, *MANY, "control.imitation.policy=unclaimed_landmark"],
         {"gn_maddpg": []},
         doc="n6_local_critic's GN-MADDPG from a warm start that imitates the unclaimed-landmark "
         "rule (a reference: how far RL climbs above the rule it starts from)",
     ),
     "n6_long": Study(
         "spread_tuned",
-        [*schedule(150_000, num_agents=6), CREDIT, "control.critic_obs=local"],
+        [*schedule(150_000, num_agents=6), *MANY],
         {"gn_maddpg": []},
         doc="n6_local_critic's GN-MADDPG on the N = 10 schedule (150k frames, noise annealed "
         "over 90k): does N = 6 gain from the longer schedule as N = 10 did",
     ),
     "n6_view": Study(
         "spread_tuned",
-        [*N6, CREDIT, "control.critic_obs=local"],
+        [*N6, *MANY],
         {"landmarks4_agents3": ["control.local_obs.landmarks=4", "control.local_obs.agents=3"]},
         doc="n6_local_critic's GN-MADDPG with a local view sized for N = 6 (4 landmarks, 3 "
         "teammates, against 3 and 2 chosen at N = 3), for policy and critic",
     ),
     "n10_local_critic": Study(
         "spread_tuned",
-        [*N10, CREDIT, "control.critic_obs=local"],
+        [*N10, *MANY],
         dict(ALGORITHMS),
         doc="n6_local_critic's cells at N = 10 (n10_algorithms' schedule, 150k frames)",
     ),
     "n3_local_critic": Study(
         "spread_tuned",
-        [CREDIT, "control.critic_obs=local"],
+        list(MANY),
         dict(ALGORITHMS),
         doc="n6_local_critic's cells at N = 3 on the quickstart's schedule (260k frames)",
     ),
     "n30_local_critic": Study(
         "spread_tuned",
-        [
-            *schedule(30_000, num_agents=30),
-            "control.replay.size=50000",
-            DENSITY,
-            CREDIT,
-            "control.critic_obs=local",
-            *KNN4,
-        ],
+        n30(30_000),
         {
             "gn_maddpg": [],
             "gn_maddpg_from_n10": [
@@ -312,21 +318,14 @@ STUDIES: dict[str, Study] = {
     ),
     "n3_quick": Study(
         "spread_tuned",
-        [*schedule(100_000, num_agents=3), CREDIT, "control.critic_obs=local"],
+        [*schedule(100_000, num_agents=3), *MANY],
         {"gn_maddpg": []},
         doc="n3_local_critic's GN-MADDPG on 100k frames (its curves are level from 60k on): "
         "the quickstart's schedule since the many-agent settings",
     ),
     "n30_long": Study(
         "spread_tuned",
-        [
-            *schedule(100_000, num_agents=30),
-            "control.replay.size=50000",
-            DENSITY,
-            CREDIT,
-            "control.critic_obs=local",
-            *KNN4,
-        ],
+        n30(100_000),
         {"gn_maddpg": []},
         doc="n30_local_critic's GN-MADDPG from scratch on 100k frames (its 30k-frame curve was "
         "still rising)",
