@@ -319,16 +319,24 @@ STUDIES: dict[str, Study] = {
     "n3_quick": Study(
         "spread_tuned",
         [*schedule(100_000, num_agents=3), *MANY],
-        {"gn_maddpg": []},
-        doc="n3_local_critic's GN-MADDPG on 100k frames (its curves are level from 60k on): "
+        dict(ALGORITHMS),
+        doc="n3_local_critic's cells on 100k frames (its curves are level from 60k on): "
         "the quickstart's schedule since the many-agent settings",
     ),
     "n30_long": Study(
         "spread_tuned",
         n30(100_000),
-        {"gn_maddpg": []},
+        dict(ALGORITHMS),
         doc="n30_local_critic's GN-MADDPG from scratch on 100k frames (its 30k-frame curve was "
-        "still rising)",
+        "still rising), and MADDPG and DDPG on the same settings",
+    ),
+    "n30_curriculum": Study(
+        "spread_n30_curriculum",
+        [],
+        {"gn_maddpg": []},
+        doc="the curriculum N = 3 -> 6 -> 10 -> 30 in one run folder (spread_n30_curriculum: "
+        "the quickstart's 100k frames, then 50k at N = 6, 75k at N = 10 and 50k at N = 30 on the "
+        "constant-density world, each stage started from the one before)",
     ),
     "n10_credit": Study(
         "spread_tuned",
@@ -471,15 +479,16 @@ def table(root: Path, name: str, study: Study, seeds) -> str:
 
 
 def collect(root: Path, name: str, dest: Path) -> int:
-    """Copy every finished run's ``recipe.yaml`` and ``metrics.csv`` to ``dest/STUDY/...``."""
+    """Copy every finished run's ``recipe.yaml`` and ``metrics.csv`` to ``dest/STUDY/...``, and
+    those of its stage folders (a curriculum's ``curriculum/curriculum/...``)."""
     count = 0
     for done in sorted((root / name).glob("*/seed*/DONE")):
-        src = done.parent
-        target = dest / name / src.relative_to(root / name)
-        target.mkdir(parents=True, exist_ok=True)
-        for f in ("recipe.yaml", "metrics.csv", FINAL_EVAL):
-            if (src / f).exists():
-                shutil.copy2(src / f, target / f)
+        for src in [done.parent, *sorted(p.parent for p in done.parent.rglob("*/recipe.yaml"))]:
+            target = dest / name / src.relative_to(root / name)
+            target.mkdir(parents=True, exist_ok=True)
+            for f in ("recipe.yaml", "metrics.csv", FINAL_EVAL):
+                if (src / f).exists():
+                    shutil.copy2(src / f, target / f)
         count += 1
     return count
 

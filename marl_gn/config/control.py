@@ -54,6 +54,23 @@ class PretrainConfig:
 
 
 @dataclass
+class CurriculumConfig:
+    """Train another control recipe first, in ``RUN_DIR/curriculum``, and start this run from its
+    learner (``init_from`` that folder): a curriculum over N in one run folder (EPC, Long et al.
+    2020; Agarwal et al. 2019). The stage's recipe may name a curriculum of its own, so N = 3 ->
+    6 -> 10 -> 30 is one chain of recipes, each stage a folder inside the next
+    (``RUN_DIR/curriculum/curriculum/...``). The stage gets this recipe's ``seed``, ``threads``,
+    ``device``, ``logger.console`` and ``control.checkpoint.save_buffer``; its own N, world and
+    schedule are its recipe's. A finished stage (``stage.yaml``) is skipped on ``--resume``, an
+    unfinished one resumes from its checkpoint."""
+
+    recipe: str | None = None
+    """A control recipe (name or file) trained first; null: no curriculum stage."""
+    overrides: list[str] = field(default_factory=list)
+    """``key=value`` overrides of the stage's recipe (``control.total_frames=50000``)."""
+
+
+@dataclass
 class EmbeddingConfig:
     """The GN embedding E of ``algorithm: gn_maddpg`` (paper section 4.1)."""
 
@@ -335,6 +352,8 @@ class ControlConfig:
     """Frames collected before the first update."""
     imitation: ImitationConfig = field(default_factory=ImitationConfig)
     """A warm start that imitates a scripted policy (simple_spread; off by default)."""
+    curriculum: CurriculumConfig = field(default_factory=CurriculumConfig)
+    """A control recipe trained first, whose learner this run starts from (off by default)."""
     init_from: str | None = None
     """A training run folder (or its ``checkpoint.pt``) whose learner this run starts from: every
     actor, critic, target and GN-module tensor whose name and shape match is copied (with

@@ -2,12 +2,14 @@
 
 :func:`~marl_gn.pipeline.stages.train_recipe` is what ``marl-gn train`` and a sweep's job run:
 with ``control.embedding.pretrain`` set it trains, in one run folder, an expert (optional), a
-GN predictor, then GN-MADDPG with the predictor's embedding; otherwise it is
+GN predictor, then GN-MADDPG with the predictor's embedding; with ``control.curriculum`` set, a
+chain of control recipes (N = 3, then 6, ...), each started from the one before; otherwise it is
 :func:`marl_gn.control.train`. It sits above both learning layers, which import neither it nor
 each other's stages.
 """
 
 from marl_gn.pipeline.stages import (
+    CURRICULUM_DIR,
     EXPERT_DIR,
     PRETRAIN_DIR,
     STAGE_FILE,
@@ -18,6 +20,7 @@ from marl_gn.pipeline.stages import (
 )
 
 __all__ = [
+    "CURRICULUM_DIR",
     "EXPERT_DIR",
     "PRETRAIN_DIR",
     "STAGE_FILE",

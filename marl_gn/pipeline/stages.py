@@ -1,4 +1,4 @@
-"""The stages of a training recipe in one run folder: expert, prediction, control.
+"""The stages of a training recipe in one run folder: curriculum, expert, prediction, control.
 
 With ``control.embedding.pretrain.recipe`` set, :func:`train_recipe` runs::
 
@@ -6,6 +6,12 @@ With ``control.embedding.pretrain.recipe`` set, :func:`train_recipe` runs::
                         action prediction (predict.policy: checkpoint)      [optional]
     RUN_DIR/pretrain/   the prediction run; its predictor.pt is the embedding
     RUN_DIR/            GN-MADDPG with that embedding, frozen or finetune
+
+With ``control.curriculum.recipe`` set instead, it runs::
+
+    RUN_DIR/curriculum/ a control run of that recipe (with its own stages, so a chain of
+                        curricula nests: RUN_DIR/curriculum/curriculum/...)
+    RUN_DIR/            this recipe, its learner started from the stage's (control.init_from)
 
 Each stage folder is a run folder of its own (``recipe.yaml``, ``metrics.csv``, ``log.txt``) and
 gets ``stage.yaml`` (``status: done``) when it finishes, so that ``marl-gn train --resume
@@ -30,7 +36,7 @@ import yaml
 from marl_gn import control  # control.train is looked up at each call (tests replace it)
 from marl_gn.config import LoggerConfig, RecipeConfig, RecipeError, load_recipe, merge_overrides
 from marl_gn.config.algorithms import algorithm_spec
-from marl_gn.config.control import PretrainConfig
+from marl_gn.config.control import CurriculumConfig, PretrainConfig
 from marl_gn.config.yaml_files import read_yaml
 from marl_gn.control.checkpoint import CHECKPOINT_FILE, load_checkpoint
 from marl_gn.control.embedding import TARGET_INPUTS, LoadedModel, check_loaded_model
@@ -48,6 +54,7 @@ from marl_gn.runs.run_dir import (
 )
 
 EXPERT_DIR = "expert"
+CURRICULUM_DIR = "curriculum"
 STAGE_FILE = "stage.yaml"
 """In a finished stage folder: ``status: done`` (and the prediction stage's final metrics)."""
 
@@ -62,12 +69,16 @@ class StageRecipes:
         expert (RecipeConfig | None): The expert's control recipe, run in ``RUN_DIR/expert``.
         pretrain (RecipeConfig | None): The prediction recipe, run in ``RUN_DIR/pretrain``.
         control (RecipeConfig): The control recipe; with pretraining, its embedding checkpoint
-            is ``RUN_DIR/pretrain/predictor.pt``.
+            is ``RUN_DIR/pretrain/predictor.pt``; with a curriculum, its ``init_from`` is
+            ``RUN_DIR/curriculum``.
+        curriculum (RecipeConfig | None): The curriculum stage's recipe, run (with its own
+            stages) in ``RUN_DIR/curriculum``.
     """
 
     expert: RecipeConfig | None
     pretrain: RecipeConfig | None
     control: RecipeConfig
+    curriculum: RecipeConfig | None = None
 
 
 def stage_recipes(cfg: RecipeConfig, run_dir: str | Path) -> StageRecipes:
@@ -84,6 +95,8 @@ def stage_recipes(cfg: RecipeConfig, run_dir: str | Path) -> StageRecipes:
             state-prediction loss of an action predictor's decoder.
     """
     pre, run_dir = cfg.control.embedding.pretrain, Path(run_dir)
+    if cfg.control.curriculum.recipe:
+        return _curriculum(cfg, run_dir)
     if not pre.recipe:
         return StageRecipes(None, None, cfg)
     n = "null" if cfg.env.num_agents is None else cfg.env.num_agents
@@ -134,6 +147,43 @@ def stage_recipes(cfg: RecipeConfig, run_dir: str | Path) -> StageRecipes:
     )
     control = replace(cfg, control=replace(cfg.control, embedding=emb))
     return StageRecipes(expert, pretrain, control)
+
+
+def _curriculum(cfg: RecipeConfig, run_dir: Path) -> StageRecipes:
+    """The stages of a recipe with ``control.curriculum``: the stage's recipe in
+    ``RUN_DIR/curriculum`` (this run's seed, threads, device, console and
+    ``control.checkpoint.save_buffer``), then this recipe started from it."""
+    c, key = cfg.control, "control.curriculum.recipe"
+    clash = "control.embedding.pretrain.recipe" if c.embedding.pretrain.recipe else None
+    clash = "control.init_from" if c.init_from else clash
+    if clash:
+        raise RecipeError(
+            f"a curriculum stage sets where the learner starts, and so does {clash}; give one",
+            key=key,
+        )
+    stage_dir = run_dir / CURRICULUM_DIR
+    threads = "null" if cfg.threads is None else cfg.threads
+    common = [
+        f"seed={cfg.seed}",
+        f"threads={threads}",
+        f"device={cfg.device}",
+        f"logger.console={str(cfg.logger.console).lower()}",
+        f"control.checkpoint.save_buffer={str(c.checkpoint.save_buffer).lower()}",
+        f"run.dir={stage_dir}",
+    ]
+    stage = load_recipe(
+        c.curriculum.recipe,
+        merge_overrides(c.curriculum.overrides, common),
+        command="train",
+    )
+    if stage.env.task != cfg.env.task:
+        raise RecipeError(
+            f"{c.curriculum.recipe} trains {stage.env.task} and this recipe {cfg.env.task}: a "
+            "curriculum stage's learner starts this run only on the same task",
+            key=key,
+        )
+    own = replace(c, init_from=str(stage_dir), curriculum=CurriculumConfig())
+    return StageRecipes(None, None, replace(cfg, control=own), curriculum=stage)
 
 
 def _same_world(stage: RecipeConfig, cfg: RecipeConfig) -> RecipeConfig:
@@ -205,6 +255,9 @@ def check_training(
     if resume:
         _check_frames_left(cfg, run_dir)
     stages = stage_recipes(cfg, run_dir)
+    stage_dir = run_dir / CURRICULUM_DIR
+    if stages.curriculum is not None and not is_done(stage_dir):  # the whole chain, first
+        check_training(stages.curriculum, stage_dir, resume=_started(stage_dir))
     e = cfg.control.embedding
     if not algorithm_spec(cfg.control.algorithm).has_embedding or e.mode == "joint":
         return []
@@ -260,6 +313,12 @@ def is_done(stage_dir: str | Path) -> bool:
     return path.is_file() and (read_yaml(path) or {}).get("status") == "done"
 
 
+def _started(stage_dir: Path) -> bool:
+    """Whether a curriculum stage was started in ``stage_dir`` (it resumes, its own stages
+    included)."""
+    return (stage_dir / RECIPE_FILE).is_file()
+
+
 def _mark_done(stage_dir: Path, **extra: Any) -> None:
     tmp = stage_dir / (STAGE_FILE + ".tmp")
     tmp.write_text(yaml.safe_dump({"status": "done", **extra}, sort_keys=False))
@@ -283,10 +342,11 @@ def train_recipe(
 ) -> TrainResult:
     """Train a control recipe with its stages (see the module docstring) into ``run_dir``.
 
-    Without ``control.embedding.pretrain`` this is :func:`marl_gn.control.train`. What it could
-    not honour is refused before any stage runs (:func:`check_training`); the settings honoured
-    differently are logged and, on a new run, written at the top of ``RUN_DIR/recipe.yaml`` as
-    comment lines (``# note: ...``).
+    Without ``control.embedding.pretrain`` or ``control.curriculum`` this is
+    :func:`marl_gn.control.train`. What it could not honour is refused before any stage runs
+    (:func:`check_training`, the whole chain of curriculum stages included); the settings
+    honoured differently are logged and, on a new run, written at the top of
+    ``RUN_DIR/recipe.yaml`` as comment lines (``# note: ...``).
 
     Args:
         cfg (RecipeConfig): The resolved recipe (saved in ``run_dir`` already).
@@ -309,6 +369,15 @@ def train_recipe(
         log.info("note: %s", note)
     if notes and not resume:
         add_recipe_notes(run_dir / RECIPE_FILE, notes)
+    stage_dir = run_dir / CURRICULUM_DIR
+    if stages.curriculum is not None and not is_done(stage_dir):
+        again = _started(stage_dir)
+        log.info("stage curriculum: %s -> %s", cfg.control.curriculum.recipe, stage_dir)
+        create_run_dir(stages.curriculum, resume=again)
+        result = train_recipe(stages.curriculum, stage_dir, resume=again, progress=progress)
+        if result.interrupted:
+            return result
+        _mark_done(stage_dir)
     if stages.expert is not None and not is_done(run_dir / EXPERT_DIR):
         expert_dir = run_dir / EXPERT_DIR
         again = (expert_dir / CHECKPOINT_FILE).is_file()

@@ -4,7 +4,12 @@ import pytest
 
 from commandline import RECIPE_DIR, check_pretrained_run, train_recipes
 
-TRAIN_RECIPES = train_recipes()
+CURRICULUM_RECIPES = {  # recipe: (the recipe it trains at its own N, its stage's recipe)
+    "spread_n6_curriculum": ("spread_n6", "quickstart"),
+    "spread_n10_curriculum": ("spread_n10", "spread_n6_curriculum"),
+    "spread_n30_curriculum": ("spread_n30", "spread_n10_curriculum"),
+}
+TRAIN_RECIPES = [r for r in train_recipes() if r not in CURRICULUM_RECIPES]  # trained tiny
 
 CONTROL_RECIPES = [
     "quickstart",
@@ -30,6 +35,33 @@ CONTROL_RECIPES = [
 def test_the_control_recipes_are_shipped():
     assert {p.stem for p in RECIPE_DIR.glob("*.yaml")} >= set(CONTROL_RECIPES)
     assert set(TRAIN_RECIPES) == set(CONTROL_RECIPES)  # a new one is trained below too
+    assert set(train_recipes()) == set(CONTROL_RECIPES) | set(CURRICULUM_RECIPES)
+
+
+@pytest.mark.parametrize("recipe", sorted(CURRICULUM_RECIPES))
+def test_a_curriculum_recipe_is_its_n_s_recipe_started_from_the_chain_below(recipe, tmp_path):
+    """Each link: the recipe at its own N with a shorter schedule, its stage the next recipe
+    down (a tiny chain trains in tests/pipeline/test_stages.py)."""
+    from dataclasses import asdict, replace
+
+    from marl_gn.config import load_recipe
+    from marl_gn.pipeline import stage_recipes
+
+    own, below = CURRICULUM_RECIPES[recipe]
+    cfg = load_recipe(recipe, command="train")
+    stages = stage_recipes(cfg, tmp_path)
+    assert stages.curriculum.name == below
+    c = cfg.control
+    assert c.total_frames < load_recipe(own, command="train").control.total_frames
+    schedule = [
+        f"control.total_frames={c.total_frames}",
+        f"control.exploration.annealing_frames={c.exploration.annealing_frames}",
+        f"control.eval.every_frames={c.eval.every_frames}",
+        f"control.checkpoint.every_frames={c.checkpoint.every_frames}",
+    ]
+    same = load_recipe(own, schedule, command="train")
+    ours = replace(cfg, name=own, control=replace(c, curriculum=same.control.curriculum))
+    assert asdict(ours) == asdict(same)  # the N's recipe, on the shorter schedule
 
 
 @pytest.mark.parametrize("recipe", TRAIN_RECIPES)

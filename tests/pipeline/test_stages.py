@@ -219,3 +219,77 @@ def test_a_resume_with_nothing_left_to_do_is_refused_and_one_with_its_final_eval
     assert result.frames == 100 and result.final_episodes == 2 and "final/return" in result.final
     with pytest.raises(RecipeError, match="its final evaluation done"):
         check_training(tiny("control.eval.final_episodes=2"), tmp_path, resume=True)
+
+
+def _chain(tmp_path):
+    """Two tiny curriculum recipes: N = 2, then N = 3 from it (quickstart's local inputs)."""
+    tiny = "\n".join(f"  - {o}" for o in TINY_CONTROL)
+    first = tmp_path / "first.yaml"
+    first.write_text("extends: quickstart\nenv: {num_agents: 2}\n")
+    second = tmp_path / "second.yaml"
+    second.write_text(
+        "extends: quickstart\nenv: {num_agents: 3}\ncontrol:\n  curriculum:\n"
+        f"    recipe: {first}\n    overrides:\n  {tiny.replace(chr(10), chr(10) + '  ')}\n"
+    )
+    return second
+
+
+def test_a_curriculum_stage_gets_the_runs_seed_and_starts_the_run(tmp_path):
+    from marl_gn.config import RecipeError
+    from marl_gn.pipeline import CURRICULUM_DIR
+
+    cfg = load_recipe("spread_n30_curriculum", ["seed=4", "threads=null"], command="train")
+    stages = stage_recipes(cfg, tmp_path)
+    stage = stages.curriculum
+    assert (stage.seed, stage.threads, stage.env.num_agents) == (4, None, 10)
+    assert stage.run.dir == str(tmp_path / CURRICULUM_DIR)
+    assert stage.control.curriculum.recipe == "spread_n6_curriculum"  # its own, resolved later
+    own = stages.control.control
+    assert own.init_from == str(tmp_path / CURRICULUM_DIR) and own.curriculum.recipe is None
+    assert stages.control.env.num_agents == 30
+    clash = load_recipe("spread_n6_curriculum", ["control.init_from=elsewhere"], command="train")
+    with pytest.raises(RecipeError, match="give one"):
+        stage_recipes(clash, tmp_path)
+    other = ["control.curriculum.recipe=maddpg_tag"]
+    with pytest.raises(RecipeError, match="same task"):
+        stage_recipes(load_recipe("quickstart", other, command="train"), tmp_path)
+
+
+def test_a_curriculum_chain_trains_each_stage_in_one_folder_and_starts_from_the_last(tmp_path):
+    from marl_gn.cli import main
+    from marl_gn.pipeline import CURRICULUM_DIR
+
+    second = _chain(tmp_path)
+    run = tmp_path / "run"
+    chain = [
+        f"control.curriculum.recipe={second}",
+        f"control.curriculum.overrides=[{','.join(TINY_CONTROL)}]",
+    ]
+    assert (
+        main(
+            [
+                "train",
+                "quickstart",
+                *TINY_CONTROL,
+                "env.num_agents=4",
+                *chain,
+                f"run.dir={run}",
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
+    inner, innermost = run / CURRICULUM_DIR, run / CURRICULUM_DIR / CURRICULUM_DIR
+    for folder, n in ((innermost, 2), (inner, 3), (run, 4)):
+        assert yaml.safe_load((folder / "recipe.yaml").read_text())["env"]["num_agents"] == n
+        assert read_metrics(folder)["eval/normalized_score"], folder
+    assert (inner / STAGE_FILE).is_file() and (innermost / STAGE_FILE).is_file()
+    log = (run / "log.txt").read_text()
+    assert f"tensors from {inner}" in log  # the run started from the N = 3 stage
+    assert f"tensors from {innermost}" in (inner / "log.txt").read_text()
+    assert "control.init_from" not in (innermost / "log.txt").read_text()
+    before = (innermost / "metrics.csv").read_text()
+    resumed = ["train", "--resume", str(run), "control.total_frames=300", "--no-progress"]
+    assert main(resumed) == 0  # the finished stages are skipped, the run continues
+    assert (innermost / "metrics.csv").read_text() == before
+    assert read_metrics(run)["eval/normalized_score"][-1][0] == 300
