@@ -365,6 +365,14 @@ class ControlConfig:
     """Adam learning rate of the actors."""
     critic_lr: float = setting(1e-2, gt=0)
     """Adam learning rate of the critics (and of the GN module when it is trained)."""
+    lr_reference_agents: int | None = setting(None, ge=1)
+    """Learning rates per N: the number of agents at which ``actor_lr``, ``critic_lr`` and
+    ``embedding.lr`` hold as given; at N agents each is multiplied by ``(reference / N) **
+    lr_agents_power`` (``marl_gn.control.builders.lr_factor``), so one recipe carries its rates
+    to another N. Null: the rates as given at every N."""
+    lr_agents_power: float = setting(0.5, ge=0)
+    """The exponent of ``lr_reference_agents``' factor (1: rates inversely proportional to N;
+    0.5: to its square root)."""
     lr_schedule: Literal["constant", "linear", "cosine"] = "constant"
     """Every learning rate over the training's updates: ``constant``, or a ``linear`` or
     ``cosine`` decay from the recipe's rate, after u of the run's U updates ``1 - (1 - f) u / U``
@@ -384,6 +392,12 @@ class ControlConfig:
     reward_scale: float = setting(1.0, gt=0)
     """Rewards are multiplied by this in the critic target only (the replay buffer stores the
     scaled rewards; logged returns stay in the task's units)."""
+    return_norm: Literal["none", "running"] = "none"
+    """Value scale: ``none``, the rewards as they are (times ``reward_scale``); ``running``,
+    every group's rewards divided by the running standard deviation of its discounted
+    return-to-go over the episodes collected so far (``marl_gn.control.returns.ReturnScale``,
+    saved in checkpoints), so that Q stays near unit scale at any N. Stored scaled, in the
+    replay buffer; logged returns and evaluations stay in the task's units."""
     tau: float = setting(0.01, gt=0, le=1)
     """Soft target update: target <- (1 - tau) target + tau online, after every update."""
     actor_reg: float = setting(1e-3, ge=0)

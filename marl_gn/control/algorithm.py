@@ -33,6 +33,7 @@ from marl_gn.control.embedding import build_embedding
 from marl_gn.control.expansion import build_dynamics
 from marl_gn.control.learner import MultiAgentDDPG
 from marl_gn.control.losses import OwnActionDDPGLoss
+from marl_gn.control.returns import ReturnScale
 from marl_gn.control.td3 import OwnActionTD3Loss, TargetSmoothing, TD3DDPGLoss, td3_parts
 from marl_gn.modules import (
     CriticInput,
@@ -135,6 +136,7 @@ def build_algorithm(recipe: RecipeConfig, env) -> MultiAgentDDPG:
         dynamics,
         expansion,
         spec=spec,
+        return_scale=ReturnScale(groups, gamma=cfg.gamma) if cfg.return_norm == "running" else None,
     )
     check_keys(algo, env)
     if cfg.compile:

@@ -95,26 +95,45 @@ def build_replay_buffer(cfg: RecipeConfig) -> TensorDictReplayBuffer:
     )
 
 
+def lr_factor(cfg: RecipeConfig, num_agents: int) -> float:
+    """``(control.lr_reference_agents / N) ** control.lr_agents_power``: the factor of the
+    actor, critic and embedding learning rates at ``num_agents`` agents; 1 without a reference.
+
+    Example:
+        >>> from marl_gn.config import load_recipe
+        >>> cfg = load_recipe("quickstart", ["control.lr_reference_agents=3"])
+        >>> lr_factor(cfg, 12)  # (3 / 12) ** 0.5
+        0.5
+    """
+    c = cfg.control
+    if c.lr_reference_agents is None:
+        return 1.0
+    return (c.lr_reference_agents / num_agents) ** c.lr_agents_power
+
+
 def build_optimizers(cfg: RecipeConfig, algo: MultiAgentDDPG) -> dict[str, torch.optim.Adam]:
     """Separate Adam optimizers: ``actor`` (one parameter group per group) and ``critic``, and
     ``model`` for a trained dynamics model (``control.model``, at ``control.model.lr``).
 
     The critic optimizer also holds the GN embedding's trainable parameters (``joint`` and
     ``finetune`` modes), as its own parameter group, at ``control.embedding.lr`` when set.
-    Both use ``control.adam_eps`` and the ``foreach`` implementation (one call per step for all
+    With ``control.lr_reference_agents`` every rate but the model's is scaled by
+    :func:`lr_factor` at the learner's number of agents. Both use ``control.adam_eps`` and the
+    ``foreach`` implementation (one call per step for all
     tensors; on CPU the same numbers as the per-tensor loop, fewer dispatches).
     """
     c = cfg.control
+    f = lr_factor(cfg, sum(algo.groups.values()))
     actor = [{"params": algo.actor_parameters(g)} for g in algo.groups]
     critic = [{"params": algo.critic_parameters(g)} for g in algo.groups]
     if algo.embedding_parameters():
         group = {"params": algo.embedding_parameters()}
         if c.embedding.lr is not None:
-            group["lr"] = c.embedding.lr
+            group["lr"] = c.embedding.lr * f
         critic.append(group)
     out = {
-        "actor": torch.optim.Adam(actor, lr=c.actor_lr, eps=c.adam_eps, foreach=True),
-        "critic": torch.optim.Adam(critic, lr=c.critic_lr, eps=c.adam_eps, foreach=True),
+        "actor": torch.optim.Adam(actor, lr=c.actor_lr * f, eps=c.adam_eps, foreach=True),
+        "critic": torch.optim.Adam(critic, lr=c.critic_lr * f, eps=c.adam_eps, foreach=True),
     }
     if algo.dynamics is not None and c.model.train:
         params = list(algo.dynamics.parameters())

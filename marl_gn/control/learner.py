@@ -63,9 +63,11 @@ class MultiAgentDDPG(nn.Module):
         dynamics: DynamicsModel | None = None,
         expansion: ValueExpansion | None = None,
         spec: Algorithm | None = None,
+        return_scale: nn.Module | None = None,
     ) -> None:
         super().__init__()
         self.spec = spec
+        self.return_scale = return_scale  # control.return_norm's statistics, in state_dict
         if policy_delay < 1:
             raise ValueError(f"td3.policy_delay: must be at least 1, got {policy_delay}")
         self.policy_delay = policy_delay

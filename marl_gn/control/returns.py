@@ -38,8 +38,9 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+import torch
 from tensordict import TensorDictBase
-from torch import nn
+from torch import Tensor, nn
 from torchrl.data.postprocs import MultiStep
 
 from marl_gn import keys
@@ -48,14 +49,87 @@ from marl_gn.modules import keys as mkeys
 _DROPPED = ("gamma", "nonterminal", (keys.NEXT, "original_reward"))  # MultiStep's, unused here
 
 
+class ReturnScale(nn.Module):
+    """Running return normalisation (``control.return_norm: running``): every group's rewards
+    divided by the running standard deviation of its discounted return-to-go
+    ``G_t = r_t + gamma G_{t+1}`` over every collected episode so far, so that the critics'
+    targets stay near unit scale whatever the reward's size at this N (the scale-only reward
+    normalisation of Engstrom et al. 2020, on the returns the critics regress to). The
+    statistics (count, mean, sum of squared deviations, per group, float64) are buffers: saved
+    in the learner's checkpoint and resumed with it. Each batch updates them first (Chan et
+    al.'s merge), then is divided by the updated deviation; a batch holds whole episodes.
+
+    Args:
+        groups (Sequence[str]): The groups whose rewards are scaled.
+        gamma (float): The discount of the returns.
+        eps (float, default 1e-8): Floor of the variance.
+
+    Example:
+        >>> import torch
+        >>> from tensordict import TensorDict
+        >>> r = torch.full((2, 3, 1, 1), 10.0)  # [env, time, N, 1]: returns 17.5, 15, 10
+        >>> done = torch.tensor([False, False, True]).expand(2, 3).unsqueeze(-1)
+        >>> batch = TensorDict({"next": {"done": done, ("agents", "reward"): r}}, [2, 3])
+        >>> scale = ReturnScale(["agents"], gamma=0.5)
+        >>> round(scale(batch)["next", "agents", "reward"][0, 0].item(), 3)  # 10 / std
+        3.207
+    """
+
+    def __init__(self, groups: Sequence[str], *, gamma: float, eps: float = 1e-8) -> None:
+        super().__init__()
+        self.groups, self.gamma, self.eps = list(groups), gamma, eps
+        for g in self.groups:
+            self.register_buffer(f"{g}_stats", torch.zeros(3, dtype=torch.float64))
+
+    def std(self, group: str) -> Tensor:
+        """The running standard deviation of ``group``'s returns (1 before any batch)."""
+        count, _, m2 = getattr(self, f"{group}_stats")
+        if count < 2:
+            return torch.ones((), dtype=torch.float64)
+        return (m2 / count).clamp_min(self.eps).sqrt()
+
+    def forward(self, batch: TensorDictBase) -> TensorDictBase:
+        from marl_gn.control.diagnostics import discounted_returns
+
+        td = batch.clone(False)
+        done = td.get((keys.NEXT, keys.DONE))  # [env, time, 1]
+        for g in self.groups:
+            key = (keys.NEXT, g, keys.REWARD)
+            reward = td.get(key)  # [env, time, N, 1]
+            ends = done.reshape(*done.shape[:2], *[1] * (reward.dim() - 2))
+            self._update(g, discounted_returns(reward, ends, self.gamma).double())
+            td.set(key, reward / self.std(g).to(reward.dtype))
+        return td
+
+    def _update(self, group: str, returns: Tensor) -> None:
+        stats = getattr(self, f"{group}_stats")
+        count, mean, m2 = stats.unbind()
+        n, batch_mean = returns.numel(), returns.mean()
+        batch_m2 = (returns - batch_mean).square().sum()
+        total = count + n
+        delta = batch_mean - mean
+        stats.copy_(
+            torch.stack(
+                [
+                    total,
+                    mean + delta * n / total,
+                    m2 + batch_m2 + delta.square() * count * n / total,
+                ]
+            )
+        )
+
+
 class NStepReturns(nn.Module):
-    """Rewards times ``reward_scale``, then ``n_step``-step returns of every group.
+    """Rewards times ``reward_scale`` (or over the running return deviation of ``scale``), then
+    ``n_step``-step returns of every group.
 
     Args:
         groups (Sequence[str]): The groups whose ``("next", group, "reward")`` is summed.
         n_step (int, default 1): Steps per return (1: the rewards are only scaled).
         gamma (float, default 0.95): The discount, in ``(0, 1]`` for ``n_step > 1``.
         reward_scale (float, default 1.0): Factor of every reward.
+        scale (ReturnScale | None): Running return normalisation, applied after
+            ``reward_scale`` (the learner owns it, so its statistics live in checkpoints).
 
     Shapes:
         - reads a collected batch ``[env, time]``: ``("next", group, "reward")``
@@ -72,9 +146,11 @@ class NStepReturns(nn.Module):
         n_step: int = 1,
         gamma: float = 0.95,
         reward_scale: float = 1.0,
+        scale: ReturnScale | None = None,
     ) -> None:
         super().__init__()
         self.groups, self.n_step, self.reward_scale = list(groups), n_step, reward_scale
+        self._scale = [scale]  # not a submodule: the learner's state holds it
         self.multi_step = None
         if n_step > 1:
             self.multi_step = MultiStep(gamma=gamma, n_steps=n_step)
@@ -88,6 +164,8 @@ class NStepReturns(nn.Module):
             for g in self.groups:
                 key = (keys.NEXT, g, keys.REWARD)
                 td.set(key, td.get(key) * self.reward_scale)
+        if self._scale[0] is not None:
+            td = self._scale[0](td)
         if self.multi_step is None:
             return td
         td = self.multi_step(td)
@@ -101,10 +179,15 @@ class NStepReturns(nn.Module):
         return td
 
 
-def build_returns(cfg, groups: Sequence[str]) -> NStepReturns | None:
-    """The recipe's :class:`NStepReturns` (``control.n_step``, ``control.reward_scale``), or
-    ``None`` when both are off (the batch is stored as collected)."""
+def build_returns(
+    cfg, groups: Sequence[str], scale: ReturnScale | None = None
+) -> NStepReturns | None:
+    """The recipe's :class:`NStepReturns` (``control.n_step``, ``control.reward_scale``, the
+    learner's ``scale`` of ``control.return_norm``), or ``None`` when all are off (the batch is
+    stored as collected)."""
     c = cfg.control
-    if c.n_step == 1 and c.reward_scale == 1.0:
+    if c.n_step == 1 and c.reward_scale == 1.0 and scale is None:
         return None
-    return NStepReturns(groups, n_step=c.n_step, gamma=c.gamma, reward_scale=c.reward_scale)
+    return NStepReturns(
+        groups, n_step=c.n_step, gamma=c.gamma, reward_scale=c.reward_scale, scale=scale
+    )

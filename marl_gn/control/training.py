@@ -191,7 +191,10 @@ def build_training(cfg: RecipeConfig, run_dir: str | Path, *, warm_start: bool =
         recorder = EpisodeRecorder(cfg, hidden_size=hidden, episodes=c.eval.video_episodes)
     run = Training(cfg, Path(run_dir), env, algo, buffer, optimizers, evaluator, recorder)
     run.warm_start = warm
-    run.schedulers, run.returns = build_schedulers(cfg, optimizers), build_returns(cfg, algo.groups)
+    run.schedulers, run.returns = (
+        build_schedulers(cfg, optimizers),
+        build_returns(cfg, algo.groups, algo.return_scale),
+    )
     return run
 
 

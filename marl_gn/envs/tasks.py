@@ -29,8 +29,9 @@ TORCH_ONLY_KWARGS = {
     "world_scale": "simple_spread",
     "constant_density": "simple_spread",
     "credit": "simple_spread",
+    "coverage": "simple_spread",
 }
-TRAINING_ONLY_KWARGS = {"credit": "shared"}
+TRAINING_ONLY_KWARGS = {"credit": "shared", "coverage": "sum"}
 """task_kwargs that shape the reward agents learn from, not the task they are scored on, with the
 value of the task's own reward: the evaluator (:class:`marl_gn.control.Evaluator`) sets each to
 that value, so that scores and the scripted references stay on the task's reward."""

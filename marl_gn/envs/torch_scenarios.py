@@ -167,7 +167,12 @@ def reward(world: TorchWorld) -> Tensor:
     Tumer's, ``G_{-i}`` with agent ``i`` removed from the world): the sum, over the landmarks
     that ``i`` is the nearest agent to, of the second-nearest agent's distance minus ``i``'s;
     0 for an agent nearest to none. ``D_i`` changes with agent ``i``'s position exactly as ``G``
-    does (``G_{-i}`` does not depend on it), and does not grow with ``N``.
+    does (``G_{-i}`` does not depend on it), and does not grow with ``N``. With
+    ``coverage="mean"`` either is divided by the number of landmarks (a scale that does not grow
+    with N). A step's reward reads the positions after it, ``p + v dt`` with the velocity from
+    before it (:mod:`~marl_gn.envs.torch_sim`), so it does not depend on that step's action:
+    the one-step "agent ``i`` at a default action" counterfactual of difference rewards is 0
+    here, which is why agent ``i`` is removed instead.
 
     Args:
         world (TorchWorld): The worlds, after :meth:`~TorchWorld.step`.
@@ -182,6 +187,8 @@ def reward(world: TorchWorld) -> Tensor:
         glob = -g.nearest_agent.sum(-1, keepdim=True)  # [B, 1]
         if s.credit == "difference":
             glob = _difference(g.la_dist)
+        if s.coverage == "mean":
+            glob = glob / s.num_landmarks
         hits = g.touch_counts
         return glob * (1 - s.local_ratio) + (-hits.to(pos.dtype)) * s.local_ratio
     if task == "simple_speaker_listener":

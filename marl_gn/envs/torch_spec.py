@@ -51,6 +51,9 @@ class WorldSpec:
             minus the sum over landmarks of the nearest agent's distance, the same for every
             agent) or ``"difference"`` (agent ``i``'s difference reward, that sum with agent
             ``i`` removed minus it with ``i``: :func:`~marl_gn.envs.torch_scenarios.reward`).
+        coverage (str): simple_spread's coverage term over the landmarks: ``"sum"`` (mpe2's)
+            or ``"mean"`` (the sum over the number of landmarks, a scale that does not grow
+            with N).
         terminate_on_success (bool): End an episode when the task's success test holds.
     """
 
@@ -71,6 +74,7 @@ class WorldSpec:
     num_goals: int = 0
     local_ratio: float | None = None
     credit: str = "shared"
+    coverage: str = "sum"
     terminate_on_success: bool = False
 
     @property
@@ -98,7 +102,7 @@ class WorldSpec:
 
 
 # The arguments the torch backend takes, per task, with their defaults: mpe2's that it implements
-# and its own (TORCH_ONLY_KWARGS: simple_spread's world size and credit).
+# and its own (TORCH_ONLY_KWARGS: simple_spread's world size, credit and coverage).
 TASK_KWARGS = {
     "simple_spread": {
         "local_ratio": 0.5,
@@ -106,6 +110,7 @@ TASK_KWARGS = {
         "world_scale": 1.0,
         "constant_density": False,
         "credit": "shared",
+        "coverage": "sum",
     },
     "simple_speaker_listener": {},
     "simple_tag": {"num_good": 1, "num_obstacles": 2, "terminate_on_success": False},
@@ -116,6 +121,8 @@ _RESERVED = ("continuous_actions", "max_cycles", "render_mode")
 INF = float("inf")
 CREDITS = ("shared", "difference")
 """simple_spread's ``credit`` values: how the global part of each agent's reward is formed."""
+COVERAGES = ("sum", "mean")
+"""simple_spread's ``coverage`` values: the landmarks' distances summed (mpe2) or averaged."""
 DENSITY_REFERENCE_N = 3  # constant_density keeps the density of mpe2's simple_spread at this N
 
 
@@ -224,6 +231,10 @@ def world_spec(task: str, size: int | None, **task_kwargs) -> WorldSpec:
             raise ValueError(f"task_kwargs: local_ratio must be in [0, 1], got {lr!r}")
         if kw["credit"] not in CREDITS:
             raise ValueError(f"task_kwargs: credit must be one of {CREDITS}, got {kw['credit']!r}")
+        if kw["coverage"] not in COVERAGES:
+            raise ValueError(
+                f"task_kwargs: coverage must be one of {COVERAGES}, got {kw['coverage']!r}"
+            )
         if kw["credit"] == "difference" and n < 2:
             raise ValueError("task_kwargs: credit='difference' needs at least 2 agents")
         roles = [("agents", n, Role(0.15))]
@@ -235,6 +246,7 @@ def world_spec(task: str, size: int | None, **task_kwargs) -> WorldSpec:
             local_ratio=float(lr),
             world_scale=scale,
             credit=kw["credit"],
+            coverage=kw["coverage"],
             **end,
         )
     if task == "simple_speaker_listener":

@@ -27,3 +27,20 @@ def test_an_environment_that_cannot_fit_is_refused_before_it_is_built(monkeypatc
     assert env.batch_size == (2,) and built[0]["num_agents"] == 3
     with pytest.raises(ResourceError, match="4000000 of 100000 agents"):
         build_env(cfg, num_envs=4_000_000)
+
+
+@pytest.mark.parametrize(
+    ("num_agents", "power", "factor"), [(3, 0.5, 1.0), (12, 0.5, 0.5), (6, 1.0, 0.5)]
+)
+def test_learning_rates_per_n_scale_every_rate_from_the_reference_n(num_agents, power, factor):
+    from marl_gn.control.algorithm import build_algorithm
+
+    tiny = ["env.num_envs=2", "control.network.num_cells=8", "control.embedding.lr=0.002"]
+    per_n = ["control.lr_reference_agents=3", f"control.lr_agents_power={power}"]
+    rates = {}
+    for extra in ([], per_n):
+        cfg = load_recipe("quickstart", [*tiny, f"env.num_agents={num_agents}", *extra])
+        opt = builders.build_optimizers(cfg, build_algorithm(cfg, build_env(cfg)))
+        rates[bool(extra)] = [g["lr"] for o in opt.values() for g in o.param_groups]
+    assert len(rates[False]) == 3  # actors, critics, GN embedding
+    assert rates[True] == pytest.approx([r * factor for r in rates[False]])

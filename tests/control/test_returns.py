@@ -161,3 +161,58 @@ def test_the_buffer_holds_scaled_rewards_while_the_logged_return_is_the_task_s(
     assert torch.equal(stored, 0.5 * reward.reshape(50, 3, 1))
     episode = reward.sum(1).mean().item()  # an episode's return in the task's units
     assert metrics["train/episode_return"] == pytest.approx(episode, rel=1e-5)
+
+
+def _episodes(scale: float, seed: int) -> TensorDict:
+    """``[env 4, time 5, N 3, 1]`` rewards of size ``scale``, one whole episode per env."""
+    g = torch.Generator().manual_seed(seed)
+    done = torch.zeros(4, 5, 1, dtype=torch.bool)
+    done[:, -1] = True
+    reward = scale * torch.randn(4, 5, 3, 1, generator=g)
+    return TensorDict({"next": {"done": done, ("agents", "reward"): reward}}, [4, 5])
+
+
+def test_running_return_scale_merges_batches_exactly_and_normalizes_any_scale():
+    from marl_gn.control.diagnostics import discounted_returns
+    from marl_gn.control.returns import ReturnScale
+
+    scale = ReturnScale(["agents"], gamma=0.9)
+    batches = [_episodes(100.0, s) for s in range(3)]
+    outs = [scale(b) for b in batches]
+    every = torch.cat(
+        [
+            discounted_returns(b["next", "agents", "reward"], b["next", "done"][..., None], 0.9)
+            for b in batches
+        ]
+    ).double()
+    count, mean, _ = scale.agents_stats.tolist()
+    assert count == every.numel() and mean == pytest.approx(every.mean().item())
+    assert scale.std("agents").item() == pytest.approx(every.std(unbiased=False).item())
+    last = outs[-1]["next", "agents", "reward"]
+    torch.testing.assert_close(
+        last, batches[-1]["next", "agents", "reward"] / scale.std("agents").float()
+    )
+    assert batches[-1]["next", "agents", "reward"].abs().mean() > 50  # the batch is not changed
+    restored = ReturnScale(["agents"], gamma=0.9)
+    restored.load_state_dict(scale.state_dict())
+    assert restored.std("agents") == scale.std("agents")
+
+
+def test_return_norm_is_part_of_the_learners_state_and_scales_what_the_buffer_stores(
+    tiny, rollout, tmp_path
+):
+    from marl_gn.control import trainer
+
+    plain = trainer.build_training(tiny(), tmp_path / "plain")
+    assert plain.algo.return_scale is None
+    assert not any(k.startswith("return_scale") for k in plain.algo.state_dict())
+    cfg = tiny("control.return_norm=running", "control.warmup_frames=1000")
+    run = trainer.build_training(cfg, tmp_path / "run")
+    assert "return_scale.agents_stats" in run.algo.state_dict()  # saved and resumed with it
+    batch = rollout(cfg, run.algo, frames=50)
+    trainer._learn(run, batch, started=0.0)
+    std = run.algo.return_scale.std("agents")
+    assert run.algo.return_scale.agents_stats[0] == 50 * 3 and std > 0
+    reward = batch.get((keys.NEXT, "agents", keys.REWARD))
+    stored = run.buffer.storage[:50].get((keys.NEXT, "agents", keys.REWARD))
+    torch.testing.assert_close(stored, reward.reshape(50, 3, 1) / std.float())

@@ -73,12 +73,39 @@ def test_difference_reward_of_agent_i_moves_with_its_position_as_the_shared_one_
     [
         ({"credit": "team"}, "credit must be one of"),
         ({"credit": "difference", "N": 1}, "at least 2 agents"),
+        ({"coverage": "max"}, "coverage must be one of"),
     ],
 )
 def test_bad_credit_is_refused(kw, match):
     n = kw.pop("N", 3)
     with pytest.raises(ValueError, match=match):
         TorchMPEEnv("simple_spread", num_agents=n, **kw)
+
+
+@pytest.mark.parametrize("credit", ["shared", "difference"])
+def test_mean_coverage_divides_the_global_part_by_the_number_of_landmarks(credit):
+    for n in (3, 6):
+        kw = {"credit": credit, "local_ratio": 0.5}
+        env, summed = _step(n, 3, **kw)
+        _, mean = _step(n, 3, coverage="mean", **kw)
+        hits = env.world.geometry().touch_counts.float()
+        torch.testing.assert_close(mean + 0.5 * hits, (summed + 0.5 * hits) / n)
+
+
+def test_a_steps_reward_does_not_depend_on_its_action():
+    """Why the default-action form of difference rewards is not offered: p' = p + v dt reads
+    the velocity from before the step, so agent i at a default action changes no reward."""
+    env = TorchMPEEnv("simple_spread", num_agents=4, num_envs=8, seed=5)
+    env.reset()
+    w = env.world
+    start = {"pos": w.pos.clone(), "vel": torch.randn_like(w.vel), "landmark_pos": w.landmark_pos}
+    rewards = []
+    for action in (torch.rand(8, 4, 5), torch.zeros(8, 4, 5)):
+        td = env.set_state(**{k: v.clone() for k, v in start.items()})
+        td[keys.AGENTS, keys.ACTION] = action
+        rewards.append(env.step(td)["next"][keys.AGENTS, keys.REWARD])
+    assert torch.equal(rewards[0], rewards[1])
+    assert not torch.equal(w.vel, start["vel"])  # the step did move the world
 
 
 def test_credit_is_a_torch_option(tmp_path):
@@ -90,9 +117,9 @@ def test_credit_is_a_torch_option(tmp_path):
 
 def test_evaluation_scores_the_tasks_own_reward():
     cfg = RecipeConfig()
-    cfg.env.task_kwargs = {"credit": "difference", "local_ratio": 0.2}
+    cfg.env.task_kwargs = {"credit": "difference", "coverage": "mean", "local_ratio": 0.2}
     scored = scored_recipe(cfg)
-    assert scored.env.task_kwargs == {"credit": "shared", "local_ratio": 0.2}
+    assert scored.env.task_kwargs == {"credit": "shared", "coverage": "sum", "local_ratio": 0.2}
     assert cfg.env.task_kwargs["credit"] == "difference"  # the recipe itself is not changed
     plain = dataclasses.replace(cfg, env=dataclasses.replace(cfg.env, task_kwargs={}))
     assert scored_recipe(plain) is plain
