@@ -5,7 +5,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 EXTRAS := dev,vmas,bench,video,sweep,dashboard
-RECIPE ?= recipes/quickstart.yaml
+RECIPE ?= quickstart
 export SDL_VIDEODRIVER ?= dummy
 export MPLBACKEND ?= Agg
 

@@ -1,7 +1,7 @@
 """Next-state prediction: MLP vs Interaction Network vs GN module at 3 and 10 agents.
 
-Trains each model with the shipped recipe (``recipes/predict_state_{gn,in,mlp}.yaml``) at each
-number of agents, then writes, from one run:
+Trains each model with the shipped recipe (``marl_gn/recipes/predict_state_{gn,in,mlp}.yaml``) at
+each number of agents, then writes, from one run:
 
 - a Markdown table of position MSE at horizons 1, 5, 20, 100 under the three protocols, with the
   constant-velocity baseline and the exact physics beside the models;

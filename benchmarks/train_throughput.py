@@ -214,7 +214,7 @@ def learner(
     algorithm: str, n: int, backend: str, num_envs: int, batch_size: int, overrides=(), recipe=None
 ):
     """marl_gn's learner, its optimizers, a filled replay buffer and a collector (the defaults,
-    or ``recipe``'s settings: a name from recipes/ or a file).
+    or ``recipe``'s settings: a recipe name or a file).
 
     Returns:
         (MultiAgentDDPG, dict, TensorDictReplayBuffer, Collector, RecipeConfig)

@@ -15,8 +15,8 @@ the model's own predictions) against constant velocity::
     python examples/gn_predictor.py --agents 6 --iterations 10000
     python examples/gn_predictor.py --tiny               # a few seconds (the tests)
 
-``marl-gn predict`` (recipes/predict_state_gn.yaml) does the same with checkpoints, metrics and
-plots, and writes the predictor that ``control.embedding.mode: frozen`` loads.
+``marl-gn predict`` (marl_gn/recipes/predict_state_gn.yaml) does the same with checkpoints, metrics
+and plots, and writes the predictor that ``control.embedding.mode: frozen`` loads.
 """
 
 from __future__ import annotations

@@ -57,7 +57,7 @@ TINY_STAGES = {
 }
 """Per recipe with stages, what makes its stages tiny too."""
 
-RECIPE_DIR = Path(__file__).resolve().parents[1] / "recipes"
+RECIPE_DIR = Path(__file__).resolve().parents[1] / "marl_gn" / "recipes"
 
 
 def train_recipes() -> list[str]:

@@ -1,5 +1,6 @@
 """The real ``marl-gn`` command, run in a subprocess."""
 
+import os
 import re
 import subprocess
 import sys
@@ -15,8 +16,10 @@ SCRIPT = Path(sys.executable).with_name("marl-gn")
 COMMAND = [str(SCRIPT)] if SCRIPT.exists() else [sys.executable, "-m", "marl_gn.cli"]
 
 
-def marl_gn(*args, cwd=ROOT):
-    return subprocess.run([*COMMAND, *args], capture_output=True, text=True, cwd=cwd, timeout=120)
+def marl_gn(*args, cwd=ROOT, env=None):
+    return subprocess.run(
+        [*COMMAND, *args], capture_output=True, text=True, cwd=cwd, timeout=120, env=env
+    )
 
 
 def test_help_lists_only_working_subcommands():
@@ -38,9 +41,33 @@ def test_show_prints_the_resolved_recipe_which_loads_back(tmp_path):
     assert load_recipe(saved) == expected
 
 
-def test_recipes_lists_the_shipped_recipes():
-    out = marl_gn("recipes")
-    assert out.returncode == 0 and "quickstart" in out.stdout.split()
+def test_recipes_lists_the_shipped_recipes_one_line_each_with_its_summary(tmp_path):
+    from marl_gn.config import available_recipes, load_recipe
+
+    out = marl_gn("recipes", cwd=tmp_path)  # the package's recipes, from any folder
+    assert out.returncode == 0, out.stderr
+    lines = {line.split()[0]: line for line in out.stdout.splitlines()[1:]}
+    assert set(lines) == set(available_recipes())
+    for name, line in lines.items():
+        summary = load_recipe(name, command=None).summary
+        assert summary and line.endswith(summary), name  # every shipped recipe says what it is for
+    assert lines["spread_n30"].split()[1:5] == ["train", "simple_spread", "gn_maddpg", "30"]
+    assert lines["predict_state_in"].split()[1:4] == ["predict", "simple_spread", "in"]
+
+
+def test_a_users_recipe_folder_is_found_by_name_and_its_summary_is_not_inherited(tmp_path):
+    from marl_gn.config import RECIPES_ENV
+
+    own = tmp_path / "mine"
+    own.mkdir()
+    (own / "my_spread.yaml").write_text("extends: quickstart\nenv: {num_agents: 4}\n")
+    env = {**os.environ, RECIPES_ENV: str(own)}
+    out = marl_gn("recipes", cwd=tmp_path, env=env)
+    assert out.returncode == 0, out.stderr
+    mine = next(line for line in out.stdout.splitlines() if line.startswith("my_spread"))
+    assert mine.split()[4] == "4" and mine.endswith("(no summary)")
+    shown = marl_gn("show", "my_spread", cwd=tmp_path, env=env)
+    assert shown.returncode == 0 and "num_agents: 4" in shown.stdout
 
 
 @pytest.fixture
@@ -107,13 +134,13 @@ def test_recipe_found_from_another_working_directory(tmp_path):
 
 def test_make_train_runs_the_train_command_on_the_recipe():
     out = subprocess.run(
-        ["make", "-n", "train", "RECIPE=recipes/ddpg_spread.yaml"],
+        ["make", "-n", "train", "RECIPE=marl_gn/recipes/ddpg_spread.yaml"],
         capture_output=True,
         text=True,
         cwd=ROOT,
     )
     assert out.returncode == 0, out.stderr
-    assert "marl-gn train recipes/ddpg_spread.yaml" in out.stdout
+    assert "marl-gn train marl_gn/recipes/ddpg_spread.yaml" in out.stdout
 
 
 def test_overrides_may_follow_the_options():

@@ -77,4 +77,6 @@ def test_the_many_agent_recipes_are_the_studys_gn_maddpg_runs(recipe, study):
     s = _module().STUDIES[study]
     shipped = load_recipe(recipe)
     cell = load_recipe(s.recipe, merge_overrides(s.base, s.cells["gn_maddpg"]))
-    assert dataclasses.replace(shipped, name="x") == dataclasses.replace(cell, name="x")
+    assert dataclasses.replace(shipped, name="x", summary="") == dataclasses.replace(
+        cell, name="x", summary=""
+    )

@@ -39,7 +39,7 @@ def add_recipe_arguments(parser: argparse.ArgumentParser, *, resume: bool = Fals
     parser.add_argument(
         "recipe",
         nargs="?" if resume else None,
-        help="recipe file, or a name from recipes/ (see `marl-gn recipes`)",
+        help="recipe file, or a recipe name (see `marl-gn recipes`)",
     )
     parser.add_argument(
         "overrides", nargs="*", metavar="KEY=VALUE", help="dotted overrides, e.g. env.num_agents=10"

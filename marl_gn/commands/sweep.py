@@ -26,7 +26,7 @@ EXIT_FAILED = 1
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.__class__ = IntermixedParser  # a subclass that changes parsing only
     parser.add_argument(
-        "recipe", nargs="?", help="recipe file, or a name from recipes/ (see `marl-gn recipes`)"
+        "recipe", nargs="?", help="recipe file, or a recipe name (see `marl-gn recipes`)"
     )
     parser.add_argument(
         "overrides",

@@ -18,9 +18,12 @@ from marl_gn.config.checks import (
 from marl_gn.config.errors import RecipeError
 from marl_gn.config.fields import field_docs, setting
 from marl_gn.config.loader import (
+    RECIPES_ENV,
     available_recipes,
     load_recipe,
     merge_overrides,
+    package_recipes,
+    recipe_dirs,
     recipe_to_dict,
     resolve_recipe_path,
     save_recipe,
@@ -30,6 +33,7 @@ from marl_gn.config.schema import EnvConfig, LoggerConfig, RecipeConfig, RunConf
 from marl_gn.config.validate import from_dict
 
 __all__ = [
+    "RECIPES_ENV",
     "EnvConfig",
     "LoggerConfig",
     "RecipeConfig",
@@ -46,8 +50,10 @@ __all__ = [
     "from_dict",
     "load_recipe",
     "merge_overrides",
+    "package_recipes",
     "recipe_changes",
     "recipe_command",
+    "recipe_dirs",
     "recipe_to_dict",
     "resolve_recipe_path",
     "save_recipe",

@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+import importlib.resources
+import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any, Literal
@@ -26,12 +28,22 @@ from marl_gn.config.yaml_files import DuplicateKeyError, parse_yaml, yaml_proble
 EXTENDS = "extends"
 
 
-_PACKAGE_RECIPES = Path(__file__).resolve().parents[2] / "recipes"
+RECIPES_ENV = "MARL_GN_RECIPES"
+"""Environment variable naming folders of a user's own recipes (``os.pathsep``-separated)."""
+
+
+def package_recipes() -> Path:
+    """The folder of the recipes shipped with the package (``marl_gn/recipes``, package data
+    found through :mod:`importlib.resources`, so an installed wheel has them)."""
+    return Path(str(importlib.resources.files("marl_gn") / "recipes"))
 
 
 def recipe_dirs() -> list[Path]:
-    """Folders searched for a recipe given by name: ``./recipes``, then the repository's."""
-    dirs = [Path.cwd() / "recipes", _PACKAGE_RECIPES]
+    """Folders searched for a recipe given by name, first match wins: ``./recipes``, the
+    folders of ``$MARL_GN_RECIPES`` in order, then the package's own
+    (:func:`package_recipes`)."""
+    own = [Path(d) for d in os.environ.get(RECIPES_ENV, "").split(os.pathsep) if d]
+    dirs = [Path.cwd() / "recipes", *own, package_recipes()]
     return list(dict.fromkeys(d.resolve() for d in dirs if d.is_dir()))
 
 
@@ -163,7 +175,9 @@ def _load_chain(path: Path, origin: dict[str, str], seen: tuple[Path, ...]) -> d
                 "expected a recipe name or a list of them", source=str(path), key=EXTENDS
             )
         base_path = resolve_recipe_path(base, relative_to=path.parent)
-        _merge(merged, _load_chain(base_path, origin, (*seen, path)), {}, "")
+        inherited = _load_chain(base_path, origin, (*seen, path))
+        inherited.pop("summary", None)  # a recipe's own line, not its bases'
+        _merge(merged, inherited, {}, "")
     _merge(merged, data, origin, str(path))
     return merged
 

@@ -57,17 +57,18 @@ class EnvConfig:
     """MPE task. ``simple_spread`` is Cooperative Navigation, the paper's control task."""
     num_agents: int | None = setting(None, ge=1)
     """Number of agents (simple_spread: also the number of landmarks); null for the task default."""
-    backend: Literal["pettingzoo", "vmas", "torch"] = "pettingzoo"
-    """Simulator: ``pettingzoo`` (mpe2, the reference), ``torch`` (mpe2's semantics as a batched
-    torch simulator, CPU or CUDA) or ``vmas`` (vectorized, its own semantics, optional extra)."""
+    backend: Literal["pettingzoo", "vmas", "torch"] = "torch"
+    """Simulator: ``torch`` (mpe2's tasks as a batched torch simulator, step for step mpe2's,
+    CPU or CUDA: docs/envs.md), ``pettingzoo`` (mpe2 itself, the reference) or ``vmas``
+    (vectorized, its own semantics, optional extra)."""
     num_envs: int = setting(1, ge=1)
     """Number of environments stepped together in one batched TensorDict."""
     max_steps: int = setting(25, ge=1)
     """Episode length in steps (MPE default 25)."""
     task_kwargs: dict[str, Any] = field(default_factory=dict)
     """Extra keyword arguments of the task, passed to the simulator as they are (the torch
-    backend's simple_spread also takes ``world_scale``, ``constant_density`` and ``credit``,
-    docs/envs.md)."""
+    backend's simple_spread also takes ``world_scale``, ``constant_density``, ``credit`` and
+    ``coverage``, docs/envs.md)."""
 
 
 @dataclass
@@ -114,6 +115,9 @@ class RecipeConfig:
 
     name: str = setting("recipe", check=_check_name)
     """Name of the recipe, used for the run folder and the W&B group (default: the file's stem)."""
+    summary: str = ""
+    """One line for ``marl-gn recipes``: what the recipe is for and how long it takes. A recipe's
+    own (not inherited through ``extends``)."""
     seed: int = setting(0, ge=0, le=MAX_SEED)
     """Seeds Python, NumPy, torch and the environments; at most 2**31 - 1 (torch reads the low 32
     bits of a seed, and the training episodes' seeds are derived from it)."""

@@ -74,7 +74,7 @@ def copy_run(trained, tmp_path, name="copy"):
 
 # 1. A recipe outside the repository extends the shipped ones.
 def test_1_a_copied_recipe_extends_the_shipped_base(marl_gn, tmp_path):
-    shutil.copy(ROOT / "recipes" / "quickstart.yaml", tmp_path / "q.yaml")
+    shutil.copy(ROOT / "marl_gn" / "recipes" / "quickstart.yaml", tmp_path / "q.yaml")
     out = marl_gn("show", str(tmp_path / "q.yaml"), cwd=tmp_path)
     assert out.returncode == 0, out.stderr
     assert "algorithm: gn_maddpg" in out.stdout

@@ -10,7 +10,7 @@ from marl_gn.config import load_recipe, save_recipe
 from marl_gn.graph.checkpoint import load_predictor
 
 ROOT = Path(__file__).resolve().parents[2]
-RECIPES = sorted(p.stem for p in (ROOT / "recipes").glob("predict_*.yaml"))
+RECIPES = sorted(p.stem for p in (ROOT / "marl_gn" / "recipes").glob("predict_*.yaml"))
 TINY = [
     "predict.iterations=3",
     "predict.eval_every=2",

@@ -60,7 +60,8 @@ def test_a_curriculum_recipe_is_its_n_s_recipe_started_from_the_chain_below(reci
         f"control.checkpoint.every_frames={c.checkpoint.every_frames}",
     ]
     same = load_recipe(own, schedule, command="train")
-    ours = replace(cfg, name=own, control=replace(c, curriculum=same.control.curriculum))
+    ours = replace(cfg, name=own, summary=same.summary)
+    ours = replace(ours, control=replace(c, curriculum=same.control.curriculum))
     assert asdict(ours) == asdict(same)  # the N's recipe, on the shorter schedule
 
 

@@ -86,7 +86,7 @@ def test_saved_recipe_loads_back_equal(tmp_path, recipes):
 @pytest.mark.parametrize(
     ("data", "overrides", "expected"),
     [
-        ({"sed": 1}, [], "recipe: sed: unknown key (allowed: name, seed,"),
+        ({"sed": 1}, [], "recipe: sed: unknown key (allowed: name, summary, seed,"),
         ({"env": {"tsk": "x"}}, [], "did you mean 'task'?"),
         ({}, ["env.num_agents=abc"], "override 'env.num_agents=abc': env.num_agents: expected int"),
         ({}, ["env.num_agents=0"], "env.num_agents: invalid value 0 (allowed: >= 1)"),
@@ -157,7 +157,7 @@ def test_integers_and_strings_stay_what_they_are():
 
 
 def test_a_recipe_copied_out_of_the_repository_still_extends_the_shipped_ones(tmp_path):
-    shipped = Path(__file__).resolve().parents[2] / "recipes" / "quickstart.yaml"
+    shipped = Path(__file__).resolve().parents[2] / "marl_gn" / "recipes" / "quickstart.yaml"
     copy = write(tmp_path / "mine.yaml", shipped.read_text())  # `extends: spread_tuned`
     cfg = load_recipe(copy, ["seed=5"])
     assert cfg.name == "mine" and cfg.seed == 5
@@ -253,7 +253,7 @@ def test_a_key_given_twice_in_a_file_it_extends_names_that_file(tmp_path):
 def test_a_saved_recipe_yaml_with_a_key_given_twice_is_refused(tmp_path):
     path = save_recipe(load_recipe({}), tmp_path / "recipe.yaml")  # what --resume reads
     path.write_text(path.read_text() + "seed: 5\n")
-    with pytest.raises(RecipeError, match=r"recipe.yaml: duplicate key 'seed' \(lines 2 and \d+"):
+    with pytest.raises(RecipeError, match=r"recipe.yaml: duplicate key 'seed' \(lines 3 and \d+"):
         load_recipe(path, command="train")
 
 

@@ -7,6 +7,7 @@
 # seeds 0-2 (0.73, 0.72, 0.73; the unclaimed-landmark rule 0.69). The gn_maddpg
 # cell of `python benchmarks/tuning_study.py run n30_long`. `control.init_from=RUN` starts it from
 # a spread_n10 run (every weight fits at any N).
+summary: "GN-MADDPG at 30 agents, constant-density world, 4-NN graph, 100k frames (17-18 min)"
 extends: spread_tuned
 env:
   num_agents: 30

@@ -3,6 +3,7 @@
 # Shared parameters, so the policy runs at any N (marl-gn evaluate RUN --num-agents 10).
 # The GN module is trained with the critic (embedding.mode: joint); for the paper's pretrained,
 # frozen E: control.embedding.mode=frozen control.embedding.checkpoint=PREDICTOR.pt
+summary: "GN-MADDPG (the paper) with openai/maddpg's settings, 3 agents, 1.5M frames"
 extends: maddpg_spread
 control:
   algorithm: gn_maddpg

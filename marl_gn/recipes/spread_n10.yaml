@@ -5,6 +5,7 @@
 # [0.78, 0.86] over seeds 0-2, above the scripted unclaimed-landmark rule (0.73) on each
 # (spread_tuned alone: 0.33). The same run is the gn_maddpg cell of
 # `python benchmarks/tuning_study.py run n10_local_critic`.
+summary: "GN-MADDPG at 10 agents, difference rewards, local-view critics, 150k frames (8-10 min)"
 extends: spread_tuned
 env:
   num_agents: 10

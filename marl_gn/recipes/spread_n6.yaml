@@ -6,6 +6,7 @@
 # then the 100-episode final evaluation: 0.77 [0.75, 0.79] over seeds 0-2, above the scripted
 # unclaimed-landmark rule (0.72) on each (spread_tuned alone: 0.38). The same run is the gn_maddpg
 # cell of `python benchmarks/tuning_study.py run n6_local_critic`.
+summary: "GN-MADDPG at 6 agents, difference rewards, local-view critics, 100k frames (4-5 min)"
 extends: spread_tuned
 env:
   num_agents: 6

@@ -1,7 +1,7 @@
 # Expert-action prediction with the GN module (paper sections 4.3, 5.2): predict the scripted greedy
 # expert's action from the agents' node states [vx, vy, x, y]. predict.inputs=observation gives
 # the model each agent's whole observation, landmarks included.
-extends: base
+summary: "Expert-action prediction with the GN from node states (sections 4.3, 5.2), 3000 iterations"
 env:
   num_agents: 3
   max_steps: 25

@@ -4,6 +4,7 @@
 # targets"; measured against the model-free runs in docs/results.md). control.model.kind=simulator
 # gives the exact model instead (the upper bound), mlp or in the baselines; horizon 0 is the
 # model-free target.
+summary: "MADDPG with value expansion by 3 steps of a GN world model trained online, 3 agents, 260k frames"
 extends: spread_tuned
 control:
   algorithm: maddpg

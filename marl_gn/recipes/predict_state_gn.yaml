@@ -1,7 +1,7 @@
 # Next-state prediction with the recurrent GN module of Fig. 2 (paper sections 4.1, 4.2, 5.2).
 # Cooperative Navigation, random policy; 10 agents with env.num_agents=10.
-# A fast schedule; recipes/predict_state_paper.yaml has the paper's 100k iterations.
-extends: base
+# A fast schedule; marl_gn/recipes/predict_state_paper.yaml has the paper's 100k iterations.
+summary: "Next-state prediction with the recurrent GN of Fig. 2, random policy, 3000 iterations"
 env:
   num_agents: 3
   max_steps: 100          # episodes as long as the 100-step rollouts

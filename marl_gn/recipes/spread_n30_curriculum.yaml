@@ -4,6 +4,7 @@
 # and trains 50k frames (five evaluations, noise annealed over 30k). Every stage ends with its
 # 100-episode final evaluation. Results: docs/results.md, "Do the agents learn at 6, 10 and 30
 # agents?".
+summary: "Curriculum N = 3 -> 6 -> 10 -> 30 in one folder: spread_n10_curriculum, then spread_n30 for 50k frames"
 extends: spread_n30
 control:
   curriculum: {recipe: spread_n10_curriculum}

@@ -6,6 +6,7 @@
 # updates). GN-MADDPG by default; `control.algorithm=maddpg` or `ddpg` for
 # the others, `env.num_agents=6` with the schedule of docs/results.md for more agents. The
 # paper-faithful recipes (quickstart_paper, maddpg_spread, ...) keep openai/maddpg's settings.
+summary: "The tuned settings (local-view policies, TD3 critics) the N = 3-30 recipes extend, 3 agents, 260k frames"
 extends: quickstart_paper
 control:
   policy_obs: local

@@ -1,9 +1,10 @@
 # GN-MADDPG with the paper's other embedding (sections 4.3 and 5.2): a MADDPG expert is trained
 # first (RUN_DIR/expert, the quickstart schedule with control.algorithm=maddpg), the GN module then
 # learns to predict the expert's actions from the agents' node states (RUN_DIR/pretrain,
-# recipes/predict_action_gn.yaml with predict.policy: checkpoint), and the frozen module is the
+# marl_gn/recipes/predict_action_gn.yaml with predict.policy: checkpoint), and the frozen module is the
 # critics' embedding E_i, read by the policy too (the paper). One `marl-gn train` runs the three
 # stages in one run folder; --resume continues any of them.
+summary: "The paper's pipeline with a MADDPG expert: GN trained on its actions, then frozen in GN-MADDPG"
 extends: quickstart_paper
 control:
   embedding:

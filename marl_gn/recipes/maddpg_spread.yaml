@@ -1,6 +1,6 @@
 # MADDPG (Lowe et al. 2017) on Cooperative Navigation: every critic sees all observations and
 # actions. Settings of openai/maddpg (60,000 episodes). N by override: env.num_agents=10.
-extends: base
+summary: "MADDPG (Lowe et al. 2017) with openai/maddpg's settings, 3 agents, 1.5M frames"
 env:
   task: simple_spread
   num_agents: 3
