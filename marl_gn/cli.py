@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import re
 import sys
 import warnings
 from collections.abc import Iterator, Sequence
@@ -36,9 +37,34 @@ EXIT_USAGE = 2
 def commands() -> tuple[ModuleType, ...]:
     """The subcommand modules, in the order ``marl-gn --help`` lists them (imported on the first
     call: :func:`main` sets its signal handlers first)."""
-    from marl_gn.commands import dashboard, evaluate, plot, predict, recipes, show, sweep, train
+    from marl_gn.commands import (
+        dashboard,
+        evaluate,
+        export,
+        plot,
+        predict,
+        recipes,
+        show,
+        sweep,
+        train,
+    )
 
-    return (show, recipes, predict, train, evaluate, sweep, plot, dashboard)
+    return (show, recipes, predict, train, evaluate, export, sweep, plot, dashboard)
+
+
+def plain(text: str | None) -> str | None:
+    """``text`` without reStructuredText markup, for the terminal: ````x```` and ```x``` as x,
+    ``:func:`~a.b.c``` as c, ``:mod:`a.b``` as a.b.
+
+    Example:
+        >>> plain("reads ``recipe.yaml`` (:func:`~marl_gn.config.load_recipe`, `marl-gn show`)")
+        'reads recipe.yaml (load_recipe, marl-gn show)'
+    """
+    if text is None:
+        return None
+    text = re.sub(r":\w+:`~[\w.]*?\.?(\w+)`", r"\1", text)  # :func:`~a.b.c` -> c
+    text = re.sub(r":\w+:`([^`]+)`", r"\1", text)
+    return re.sub(r"``?([^`]+?)``?", r"\1", text)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -51,8 +77,15 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--debug", action="store_true", help="show tracebacks of errors")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for module in commands():
-        p = sub.add_parser(module.NAME, help=module.HELP, description=module.__doc__)
+        p = sub.add_parser(
+            module.NAME,
+            help=plain(module.HELP),
+            description=plain(module.__doc__),
+            formatter_class=argparse.RawDescriptionHelpFormatter,
+        )
         module.add_arguments(p)
+        for action in p._actions:  # every option's help in plain text too
+            action.help = plain(action.help)
         p.set_defaults(func=module.run)
     return parser
 

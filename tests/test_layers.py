@@ -26,6 +26,10 @@ BASE = {
 """Leaf modules any layer may import: the version, TensorDict key names, atomic file writes, the
 expected errors, the interrupt on SIGINT/SIGTERM, the private names of torch and TorchRL (for the
 layers that use those libraries)."""
+FACADE = {"marl_gn": {"marl_gn.control.export"}}
+"""The package root's public shortcuts (``marl_gn.load_policy``, ``policy_env``,
+``export_policy``): imported by ``__getattr__`` on first access, never when ``marl_gn`` is
+imported (tested below), so the root stays a leaf of :data:`BASE` and these edges make no cycle."""
 LAYERS: dict[str, set[str]] = {
     "marl_gn.config": set(),
     "marl_gn.runs": {"marl_gn.config"},
@@ -140,7 +144,7 @@ def test_every_module_belongs_to_a_layer():
 def test_imports_point_down(module):
     layer = layer_of(module)
     allowed = {layer, *BASE, *LAYERS.get(layer, ())}
-    for target in sorted(imports_of(module)):
+    for target in sorted(imports_of(module) - FACADE.get(module, set())):
         assert target in MODULES or any(target.startswith(p + ".") for p in MODULES), (
             f"{module} imports {target}, which does not exist"
         )
@@ -151,7 +155,10 @@ def test_imports_point_down(module):
 
 
 def test_no_import_cycle():
-    graph = {m: {t for t in imports_of(m) if t in MODULES and t != m} for m in MODULES}
+    graph = {
+        m: {t for t in imports_of(m) - FACADE.get(m, set()) if t in MODULES and t != m}
+        for m in MODULES
+    }
     state: dict[str, int] = {}  # 1: on the current path, 2: done
     path: list[str] = []
 
@@ -170,6 +177,19 @@ def test_no_import_cycle():
     for m in sorted(graph):
         if m not in state:
             visit(m)
+
+
+def test_the_roots_shortcuts_are_imported_on_first_use_only():
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, marl_gn; before = 'marl_gn.control' in sys.modules; "
+        "marl_gn.load_policy; print(before, 'marl_gn.control.export' in sys.modules)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.split() == ["False", "True"]
+    assert imports_of("marl_gn") == FACADE["marl_gn"]
 
 
 def test_the_reader_sees_imports_inside_functions_and_by_name(tmp_path):

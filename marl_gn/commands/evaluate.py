@@ -60,7 +60,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from marl_gn.control import CHECKPOINT_FILE, Evaluator, load_checkpoint
     from marl_gn.control.memory import check_evaluation_memory
-    from marl_gn.control.policy import load_policy, run_recipe
+    from marl_gn.control.policy import load_learner, run_recipe
 
     run_dir = Path(args.run_dir)
     if not (run_dir / CHECKPOINT_FILE).is_file():
@@ -75,7 +75,7 @@ def run(args: argparse.Namespace) -> int:
         cfg, num_agents=args.num_agents, episodes=args.episodes, networks=True, settings=names
     )
     state = load_checkpoint(run_dir / CHECKPOINT_FILE)
-    algo = load_policy(cfg, state, args.num_agents)
+    algo = load_learner(cfg, state, args.num_agents)
     hidden = algo.embedding.hidden_size if algo.embedding is not None else None
     evaluator = Evaluator(
         cfg,

@@ -29,6 +29,7 @@ from torchrl.modules import AdditiveGaussianModule, OrnsteinUhlenbeckProcessModu
 
 from marl_gn import keys
 from marl_gn.control.algorithm import MultiAgentDDPG
+from marl_gn.control.returns import discounted_returns
 from marl_gn.modules import keys as mkeys
 from marl_gn.modules.actor import TanhBounds
 from marl_gn.runs.seeding import preserved_random_state
@@ -166,31 +167,6 @@ def critic_values(algo: MultiAgentDDPG) -> dict[str, Critic]:
         return q
 
     return {g: value(g) for g in algo.groups}
-
-
-def discounted_returns(reward: Tensor, done: Tensor, gamma: float) -> Tensor:
-    """``G_t = r_t + gamma (1 - done_t) G_{t+1}``: the discounted return from every step to its
-    episode's end (truncated where the rollout ends).
-
-    Args:
-        reward (Tensor): Rewards, time on dim 1.
-        done (Tensor): Episode ends after the step (broadcast against ``reward``).
-        gamma (float): Discount.
-
-    Shapes:
-        - reward: ``[B, T, ...]``; done: ``[B, T, ...]``; output: as ``reward``
-
-    Example:
-        >>> r = torch.tensor([[1.0, 1.0, 1.0]])
-        >>> discounted_returns(r, torch.tensor([[False, False, True]]), 0.5)
-        tensor([[1.7500, 1.5000, 1.0000]])
-    """
-    out = torch.empty_like(reward)
-    ret = torch.zeros_like(reward[:, 0])
-    for t in reversed(range(reward.shape[1])):  # over time, every episode and agent at once
-        ret = reward[:, t] + gamma * ret * (~done[:, t]).to(reward.dtype)
-        out[:, t] = ret
-    return out
 
 
 def overestimation(

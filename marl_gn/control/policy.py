@@ -1,7 +1,7 @@
 """A trained policy from a training run: its recipe and checkpoint, possibly at another N.
 
-:func:`load_policy` rebuilds the learner of a run and loads the policy's weights (actors and GN
-embedding); :func:`load_run_policy` does it from a run folder. ``marl-gn evaluate`` and the
+:func:`load_learner` rebuilds the learner of a run and loads the policy's weights (actors and GN
+embedding); :func:`load_run_learner` does it from a run folder. ``marl-gn evaluate`` and the
 prediction layer's expert (``predict.policy: checkpoint``) use them.
 """
 
@@ -45,7 +45,7 @@ def _graph_at(cfg, env):
     return dataclasses.replace(cfg, control=dataclasses.replace(cfg.control, embedding=embedding))
 
 
-def load_policy(cfg, state: dict, num_agents: int | None = None):
+def load_learner(cfg, state: dict, num_agents: int | None = None):
     """The trained learner with its policy weights from a checkpoint, possibly at another N.
 
     Args:
@@ -182,7 +182,7 @@ def run_recipe(run_dir: str | Path):
     return cfg
 
 
-def load_run_policy(run_dir: str | Path, num_agents: int | None = None) -> MultiAgentDDPG:
+def load_run_learner(run_dir: str | Path, num_agents: int | None = None) -> MultiAgentDDPG:
     """The trained learner of the training run in ``run_dir`` (its ``recipe.yaml`` and
     ``checkpoint.pt``), with the policy's weights.
 
@@ -195,4 +195,4 @@ def load_run_policy(run_dir: str | Path, num_agents: int | None = None) -> Multi
             f"holds no training run ({RECIPE_FILE} and {CHECKPOINT_FILE})", source=str(run_dir)
         )
     cfg = run_recipe(run_dir)
-    return load_policy(cfg, load_checkpoint(run_dir / CHECKPOINT_FILE), num_agents=num_agents)
+    return load_learner(cfg, load_checkpoint(run_dir / CHECKPOINT_FILE), num_agents=num_agents)

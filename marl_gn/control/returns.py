@@ -49,6 +49,31 @@ from marl_gn.modules import keys as mkeys
 _DROPPED = ("gamma", "nonterminal", (keys.NEXT, "original_reward"))  # MultiStep's, unused here
 
 
+def discounted_returns(reward: Tensor, done: Tensor, gamma: float) -> Tensor:
+    """``G_t = r_t + gamma (1 - done_t) G_{t+1}``: the discounted return from every step to its
+    episode's end (truncated where the rollout ends).
+
+    Args:
+        reward (Tensor): Rewards, time on dim 1.
+        done (Tensor): Episode ends after the step (broadcast against ``reward``).
+        gamma (float): Discount.
+
+    Shapes:
+        - reward: ``[B, T, ...]``; done: ``[B, T, ...]``; output: as ``reward``
+
+    Example:
+        >>> r = torch.tensor([[1.0, 1.0, 1.0]])
+        >>> discounted_returns(r, torch.tensor([[False, False, True]]), 0.5)
+        tensor([[1.7500, 1.5000, 1.0000]])
+    """
+    out = torch.empty_like(reward)
+    ret = torch.zeros_like(reward[:, 0])
+    for t in reversed(range(reward.shape[1])):  # over time, every episode and agent at once
+        ret = reward[:, t] + gamma * ret * (~done[:, t]).to(reward.dtype)
+        out[:, t] = ret
+    return out
+
+
 class ReturnScale(nn.Module):
     """Running return normalisation (``control.return_norm: running``): every group's rewards
     divided by the running standard deviation of its discounted return-to-go
@@ -89,8 +114,6 @@ class ReturnScale(nn.Module):
         return (m2 / count).clamp_min(self.eps).sqrt()
 
     def forward(self, batch: TensorDictBase) -> TensorDictBase:
-        from marl_gn.control.diagnostics import discounted_returns
-
         td = batch.clone(False)
         done = td.get((keys.NEXT, keys.DONE))  # [env, time, 1]
         for g in self.groups:

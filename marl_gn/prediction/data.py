@@ -117,11 +117,11 @@ def _expert_policy(expert: str | Path | None, env) -> Callable:
     from marl_gn.config import RecipeError
     from marl_gn.control.algorithm import group_dims
     from marl_gn.control.builders import build_env
-    from marl_gn.control.policy import load_run_policy, run_recipe
+    from marl_gn.control.policy import load_run_learner, run_recipe
 
     if expert is None:
         raise RecipeError("the checkpoint policy needs a training run folder", key="predict.expert")
-    algo = load_run_policy(expert)
+    algo = load_run_learner(expert)
     theirs, ours = group_dims(build_env(run_recipe(expert), num_envs=1)), group_dims(env)
     if theirs != ours:
 

@@ -11,7 +11,7 @@ import torch
 from commandline import COMMAND, overridden
 from marl_gn.config import RecipeError, load_recipe
 from marl_gn.control import CHECKPOINT_FILE, load_checkpoint, train
-from marl_gn.control.policy import load_policy
+from marl_gn.control.policy import load_learner
 from marl_gn.runs import read_metrics
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -46,16 +46,16 @@ def test_evaluate_at_another_n_says_why_it_cannot(tiny_overrides, tmp_path, reci
     cfg = load_recipe(recipe, overridden(tiny_overrides, ["control.total_frames=100"]))
     train(cfg, tmp_path)
     state = load_checkpoint(tmp_path / CHECKPOINT_FILE)
-    assert load_policy(cfg, state, num_agents=3) is not None
+    assert load_learner(cfg, state, num_agents=3) is not None
     with pytest.raises(RecipeError, match=message):
-        load_policy(cfg, state, num_agents=4)
+        load_learner(cfg, state, num_agents=4)
 
 
 def test_evaluate_at_another_n_refuses_a_policy_with_agent_ids(tiny_overrides):
     ids = ["control.policy_obs=local", "control.share_params=true", "control.agent_id=true"]
     cfg = load_recipe("quickstart", [*tiny_overrides, *ids])
     with pytest.raises(RecipeError, match="one-hot id .* cannot run at 4 agents") as err:
-        load_policy(cfg, {}, num_agents=4)  # refused before the checkpoint is read
+        load_learner(cfg, {}, num_agents=4)  # refused before the checkpoint is read
     assert err.value.source == "--num-agents"
 
 
@@ -72,9 +72,9 @@ def test_a_policy_on_the_local_observation_evaluates_at_any_n(
     assert main(args) == 0, capsys.readouterr().err
     cfg = load_recipe(run_dir / "recipe.yaml")
     state = load_checkpoint(run_dir / CHECKPOINT_FILE)
-    trained = load_policy(cfg, state)
+    trained = load_learner(cfg, state)
     for n in (2, 6):
-        algo = load_policy(cfg, state, num_agents=n)
+        algo = load_learner(cfg, state, num_agents=n)
         # the very same trained weights, whatever N
         for name, value in algo.actors.state_dict().items():
             assert torch.equal(value, trained.actors.state_dict()[name])
@@ -90,8 +90,8 @@ def test_a_knn_embedding_runs_at_fewer_agents_than_k_as_the_full_graph(tiny_over
     cfg = load_recipe("quickstart", [*tiny_overrides, "env.num_agents=4", *knn])
     train(cfg, tmp_path)
     state = load_checkpoint(tmp_path / CHECKPOINT_FILE)
-    assert load_policy(cfg, state, num_agents=6).embedding.k == 3
-    small = load_policy(cfg, state, num_agents=3)
+    assert load_learner(cfg, state, num_agents=6).embedding.k == 3
+    small = load_learner(cfg, state, num_agents=3)
     # every other agent: the full graph (tests/modules/test_embedding.py: the same embedding)
     assert small.embedding.graph == "knn" and small.embedding.k == 2
     for name, value in small.embedding.state_dict().items():

@@ -74,13 +74,13 @@ def _trained(tmp_path, algorithm, *overrides):
 
 def test_a_trained_control_policy_is_the_expert_of_the_data(tmp_path):
     """predict.policy: checkpoint: the data's actions are the run's deterministic policy's."""
-    from marl_gn.control.policy import load_run_policy
+    from marl_gn.control.policy import load_run_learner
 
     run_dir = _trained(tmp_path, "maddpg")
     env = make_env("simple_spread", num_agents=3, num_envs=2, max_steps=5, seed=0)
     expert = make_data_policy("checkpoint", env, expert=run_dir)
     data = collect_trajectories(env, expert)
-    reference = load_run_policy(run_dir).policy
+    reference = load_run_learner(run_dir).policy
     env.set_seed(0)
     td = env.reset()
     with torch.no_grad():
@@ -105,13 +105,13 @@ def test_an_expert_with_a_gn_embedding_acts_with_its_hidden_graph_carried(tmp_pa
     graph of t - 1 in the embedding at t (zeros at the reset), as in its training."""
     from torchrl.envs.utils import step_mdp
 
-    from marl_gn.control.policy import load_run_policy
+    from marl_gn.control.policy import load_run_learner
     from marl_gn.modules import keys as mkeys
 
     run_dir = _trained(tmp_path, "gn_maddpg")
     env = make_env("simple_spread", num_agents=3, num_envs=2, max_steps=5, seed=0)
     data = collect_trajectories(env, make_data_policy("checkpoint", env, expert=run_dir))
-    algo = load_run_policy(run_dir)
+    algo = load_run_learner(run_dir)
     env.set_seed(0)
     td = env.reset().set(("agents", mkeys.GN_HIDDEN), torch.zeros(2, 3, 8))
     with torch.no_grad():
