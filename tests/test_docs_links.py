@@ -78,7 +78,7 @@ def test_anchors_resolve(page):
     broken = []
     for path, anchor in links(page):
         target = page.parent / path if path else page
-        if anchor and target.suffix == ".md" and target.is_file():
-            if anchor not in anchors(target):
-                broken.append(f"{path}#{anchor}")
+        md = anchor and target.suffix == ".md" and target.is_file()
+        if md and anchor not in anchors(target):
+            broken.append(f"{path}#{anchor}")
     assert not broken, f"{page.relative_to(ROOT)} links to missing anchors: {broken}"
