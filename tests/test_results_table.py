@@ -55,5 +55,5 @@ def test_the_metrics_page_quotes_the_codes_wandb_reach_timeout():
     from marl_gn.runs.wandb_mode import REACH_TIMEOUT_S
 
     words = {2.0: "two", 3.0: "three", 5.0: "five"}
-    text = (ROOT / "docs" / "metrics.md").read_text()
+    text = " ".join((ROOT / "docs" / "metrics.md").read_text().split())
     assert f"within {words[REACH_TIMEOUT_S]} seconds (`REACH_TIMEOUT_S`)" in text

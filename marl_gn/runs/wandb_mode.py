@@ -2,8 +2,9 @@
 
 The server is the one the installed ``wandb`` will talk to (its default host, a ``wandb login
 --host`` settings file, ``WANDB_BASE_URL``): :func:`wandb_base_url`. ``auto`` is online only when
-there are credentials for that host and it answers within three seconds (:data:`REACH_TIMEOUT_S`); ``online`` without them,
-or without an answer, is a one-line error instead of a long wait and a traceback.
+there are credentials for that host and it answers within three seconds
+(:data:`REACH_TIMEOUT_S`); ``online`` without them, or without an answer, is a one-line error
+instead of a long wait and a traceback.
 """
 
 from __future__ import annotations
