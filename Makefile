@@ -15,7 +15,7 @@ help:
 	@echo "make train   train the quickstart recipe (RECIPE=... to choose another)"
 	@echo "make test    run the whole test suite, docstring examples included"
 	@echo "make lint    ruff format check and lint"
-	@echo "make docs    regenerate docs/recipes.md from the recipe schema"
+	@echo "make docs    regenerate docs/recipes.md and docs/commands.md from the code"
 
 $(STAMP): pyproject.toml constraints.txt
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -41,6 +41,7 @@ format: $(STAMP)
 
 docs: $(STAMP)
 	$(BIN)/python -m marl_gn.config.docs > docs/recipes.md
+	$(BIN)/python -m marl_gn.cli_reference > docs/commands.md
 
 lock: $(STAMP)
 	@{ head -n 2 constraints.txt; $(BIN)/python -m pip freeze --exclude-editable; } > constraints.new

@@ -60,16 +60,18 @@ TINY_STAGES = {
 RECIPE_DIR = Path(__file__).resolve().parents[1] / "marl_gn" / "recipes"
 
 
-def train_recipes() -> list[str]:
-    """Every shipped recipe of ``marl-gn train``, by name (``base.yaml`` holds the settings they
-    share)."""
+def train_recipes(*, curricula: bool = False) -> list[str]:
+    """Every shipped recipe of ``marl-gn train``, by name; a curriculum recipe
+    (``control.curriculum``, whose stages train whole recipes first) only with ``curricula``:
+    tests/pipeline/test_stages.py trains a tiny chain instead."""
     from marl_gn.config import load_recipe, recipe_command
 
-    return sorted(
-        p.stem
-        for p in RECIPE_DIR.glob("*.yaml")
-        if p.stem != "base" and recipe_command(load_recipe(p)) == "train"
-    )
+    found = []
+    for p in sorted(RECIPE_DIR.glob("*.yaml")):
+        cfg = load_recipe(p)
+        if recipe_command(cfg) == "train" and (curricula or not cfg.control.curriculum.recipe):
+            found.append(p.stem)
+    return found
 
 
 def check_pretrained_run(run_dir: Path, recipe: str) -> None:

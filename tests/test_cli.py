@@ -175,3 +175,14 @@ def test_warnings_of_other_packages_go_to_the_log_file_not_stderr(tmp_path):
     for handler in logging.getLogger("marl_gn").handlers:
         handler.flush()
     assert "FutureWarning: `torch.jit.script` is deprecated" in (tmp_path / "log.txt").read_text()
+
+
+def test_commands_md_is_generated_from_the_parser_in_plain_text():
+    from marl_gn.cli_reference import reference
+
+    text = reference()
+    assert (ROOT / "docs" / "commands.md").read_text() == text, "run make docs"
+    for name in ("train", "evaluate", "export", "recipes", "sweep"):
+        assert f"## `marl-gn {name}`" in text
+    inside = re.sub(r"^```.*$", "", text, flags=re.M)  # the help, without the code fences
+    assert "``" not in inside and ":func:" not in inside  # no reStructuredText left

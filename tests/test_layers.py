@@ -74,6 +74,7 @@ LAYERS: dict[str, set[str]] = {
         "marl_gn.sweep",
     },
     "marl_gn.cli": {"marl_gn.config", "marl_gn.commands"},
+    "marl_gn.cli_reference": {"marl_gn.cli", "marl_gn.commands"},
 }
 """Each layer and the layers it may import (besides itself and :data:`BASE`)."""
 

@@ -9,7 +9,7 @@ CURRICULUM_RECIPES = {  # recipe: (the recipe it trains at its own N, its stage'
     "spread_n10_curriculum": ("spread_n10", "spread_n6_curriculum"),
     "spread_n30_curriculum": ("spread_n30", "spread_n10_curriculum"),
 }
-TRAIN_RECIPES = [r for r in train_recipes() if r not in CURRICULUM_RECIPES]  # trained tiny
+TRAIN_RECIPES = train_recipes()  # trained tiny
 
 CONTROL_RECIPES = [
     "quickstart",
@@ -35,7 +35,7 @@ CONTROL_RECIPES = [
 def test_the_control_recipes_are_shipped():
     assert {p.stem for p in RECIPE_DIR.glob("*.yaml")} >= set(CONTROL_RECIPES)
     assert set(TRAIN_RECIPES) == set(CONTROL_RECIPES)  # a new one is trained below too
-    assert set(train_recipes()) == set(CONTROL_RECIPES) | set(CURRICULUM_RECIPES)
+    assert set(train_recipes(curricula=True)) == set(CONTROL_RECIPES) | set(CURRICULUM_RECIPES)
 
 
 @pytest.mark.parametrize("recipe", sorted(CURRICULUM_RECIPES))
