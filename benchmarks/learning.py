@@ -77,7 +77,7 @@ def run_one(recipe: str, algorithm: str, n: int, seed: int, frames: int, overrid
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--recipe", default="quickstart_paper")
+    parser.add_argument("--recipe", default="spread_paper")
     parser.add_argument("--algorithms", nargs="+", default=["ddpg", "maddpg", "gn_maddpg"])
     parser.add_argument("--num-agents", type=int, default=3)
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1])

@@ -27,7 +27,7 @@ train() {  # train DIR RECIPE OVERRIDES...; a run that fails (non-finite loss) i
 fig6() {  # fig6 N FRAMES EVAL_EVERY
   for seed in $SEEDS; do
     for algo in ddpg maddpg gn_maddpg; do
-      train "$ROOT/fig6_n$1/$algo/seed$seed" quickstart_paper "control.algorithm=$algo" "env.num_agents=$1" \
+      train "$ROOT/fig6_n$1/$algo/seed$seed" spread_paper "control.algorithm=$algo" "env.num_agents=$1" \
         "seed=$seed" "control.total_frames=$2" "control.eval.every_frames=$3" \
         "control.exploration.annealing_frames=$(( $2 * 6 / 10 ))" "control.checkpoint.every_frames=$2"
     done
@@ -52,19 +52,19 @@ fig6_pipeline() {  # the N = 3 comparison with the pretrained embeddings, 2 runs
     "threads=1" "logger.console=false")
   for seed in $SEEDS; do
     for algo in ddpg maddpg gn_maddpg; do
-      train "$dir/$algo/seed$seed" quickstart_paper "control.algorithm=$algo" "seed=$seed" "${common[@]}" \
+      train "$dir/$algo/seed$seed" spread_paper "control.algorithm=$algo" "seed=$seed" "${common[@]}" \
         "control.embedding.lr=null" &
       (( $(jobs -rp | wc -l) < 2 )) || wait -n
     done
-    train "$dir/gn_state/seed$seed" gn_maddpg_pretrained_state "seed=$seed" "${common[@]}" &
+    train "$dir/gn_state/seed$seed" spread_gn_maddpg_pretrained_state "seed=$seed" "${common[@]}" &
     (( $(jobs -rp | wc -l) < 2 )) || wait -n
-    train "$dir/gn_maddpg_lr1e-3/seed$seed" quickstart_paper "control.algorithm=gn_maddpg" "seed=$seed" \
+    train "$dir/gn_maddpg_lr1e-3/seed$seed" spread_paper "control.algorithm=gn_maddpg" "seed=$seed" \
       "${common[@]}" "control.embedding.lr=0.001" &
     (( $(jobs -rp | wc -l) < 2 )) || wait -n
   done
   wait
   for seed in $SEEDS; do  # the expert of action prediction: the MADDPG run of the same seed
-    train "$dir/gn_action/seed$seed" gn_maddpg_pretrained_action "seed=$seed" "${common[@]}" \
+    train "$dir/gn_action/seed$seed" spread_gn_maddpg_pretrained_action "seed=$seed" "${common[@]}" \
       "control.embedding.pretrain.expert=null" \
       "control.embedding.pretrain.overrides=[predict.policy=checkpoint,predict.expert=$dir/maddpg/seed$seed]" &
     (( $(jobs -rp | wc -l) < 2 )) || wait -n

@@ -52,10 +52,10 @@ small() {  # small N FRAMES
   # shellcheck disable=SC2046
   for seed in $SEEDS; do
     for algo in ddpg maddpg gn_maddpg; do
-      train "$dir/$algo/seed$seed" quickstart_paper "control.algorithm=$algo" "seed=$seed" \
+      train "$dir/$algo/seed$seed" spread_paper "control.algorithm=$algo" "seed=$seed" \
         $(schedule "$n" "$frames")
     done
-    train "$dir/gn_action/seed$seed" gn_maddpg_pretrained_action "seed=$seed" \
+    train "$dir/gn_action/seed$seed" spread_gn_maddpg_pretrained_action "seed=$seed" \
       $(schedule "$n" "$frames") "control.embedding.pretrain.expert=null" \
       "control.embedding.pretrain.overrides=[predict.policy=checkpoint,predict.expert=$dir/maddpg/seed$seed]"
   done
@@ -65,13 +65,13 @@ sweep() {  # sweep N FRAMES LAUNCHER
   local n=$1 frames=$2 dir=$ROOT/n$1/sweep
   if [[ ! -f $dir/summary.csv ]]; then
     # shellcheck disable=SC2046
-    "$MARL_GN" sweep quickstart_paper --seeds "$(tr -s ' ' , <<< "$SEEDS")" \
+    "$MARL_GN" sweep spread_paper --seeds "$(tr -s ' ' , <<< "$SEEDS")" \
       control.algorithm=ddpg,maddpg,gn_maddpg $(schedule "$n" "$frames") "${common[@]}" \
       --launcher "$3" --dir "$dir"
   fi
   # shellcheck disable=SC2046
   for seed in $SEEDS; do
-    train "$ROOT/n$n/gn_action/seed$seed" gn_maddpg_pretrained_action "seed=$seed" \
+    train "$ROOT/n$n/gn_action/seed$seed" spread_gn_maddpg_pretrained_action "seed=$seed" \
       $(schedule "$n" "$frames") "control.embedding.pretrain.expert=null" \
       "control.embedding.pretrain.overrides=[predict.policy=checkpoint,predict.expert=$dir/control.algorithm=maddpg/seed$seed]"
   done
@@ -79,14 +79,14 @@ sweep() {  # sweep N FRAMES LAUNCHER
 
 local_gn() {  # local N FRAMES
   # shellcheck disable=SC2046
-  train "$ROOT/n$1/gn_local_knn4/seed0" quickstart_paper control.algorithm=gn_maddpg seed=0 \
+  train "$ROOT/n$1/gn_local_knn4/seed0" spread_paper control.algorithm=gn_maddpg seed=0 \
     control.policy_obs=local control.embedding.graph=knn control.embedding.k=4 \
     $(schedule "$1" "$2") $( (( $1 >= 30 )) && large "$1")
 }
 
 maddpg_only() {  # maddpg N FRAMES
   # shellcheck disable=SC2046
-  train "$ROOT/n$1/maddpg/seed0" quickstart_paper control.algorithm=maddpg seed=0 \
+  train "$ROOT/n$1/maddpg/seed0" spread_paper control.algorithm=maddpg seed=0 \
     $(schedule "$1" "$2") $( (( $1 >= 30 )) && large "$1")
 }
 

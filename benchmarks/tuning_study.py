@@ -70,7 +70,7 @@ class Study:
     doc: str = field(default="")
 
 
-PAPER = [  # spread_tuned with every tuned setting off: quickstart_paper's settings exactly
+PAPER = [  # spread_tuned with every tuned setting off: spread_paper's settings exactly
     "control.policy_obs=observation",
     "control.td3.twin_critics=false",
     "control.td3.target_noise=0.0",
@@ -366,7 +366,7 @@ STUDIES: dict[str, Study] = {
         "simulator on seeds 0-2)",
     ),
     "n3_frozen": Study(
-        "quickstart_paper",
+        "spread_paper",
         [*schedule(150_000, num_agents=3), "control.eval.every_frames=10000"],
         {
             "joint": [],
@@ -375,10 +375,10 @@ STUDIES: dict[str, Study] = {
                 "control.embedding.pretrain.recipe=predict_state_gn",
                 "control.embedding.normalize=checkpoint",
             ],
-            "frozen_action_standardized": [  # gn_maddpg_pretrained_action, its expert at 150k
+            "frozen_action_standardized": [  # the pretrained-action recipe, expert at 150k
                 "control.embedding.mode=frozen",
                 "control.embedding.pretrain.recipe=predict_action_gn",
-                "control.embedding.pretrain.expert=quickstart_paper",
+                "control.embedding.pretrain.expert=spread_paper",
                 "control.embedding.pretrain.expert_overrides=[control.algorithm=maddpg,"
                 "control.total_frames=150000,control.exploration.annealing_frames=90000,"
                 "control.eval.every_frames=50000,control.checkpoint.every_frames=150000]",

@@ -115,7 +115,7 @@ def run_case(overrides: list[str], extra: list[str]) -> dict[str, list[str]]:
     from marl_gn.control.trainer import train
     from marl_gn.runs import read_metrics
 
-    cfg = load_recipe("quickstart_paper", [*TINY, *overrides, *extra])
+    cfg = load_recipe("spread_paper", [*TINY, *overrides, *extra])
     with tempfile.TemporaryDirectory() as tmp:
         train(cfg, tmp)
         metrics = read_metrics(tmp)

@@ -54,7 +54,7 @@ GROUP = "agents"  # simple_spread has one group of agents
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     """The settings: openai/maddpg's learning rates, discount, target rate and networks on the
-    schedule of marl_gn/recipes/quickstart_paper.yaml (8 envs, 8 updates of 512 per 200 frames)."""
+    schedule of marl_gn/recipes/spread_paper.yaml (8 envs, 8 updates of 512 per 200 frames)."""
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--agents", type=int, default=3, help="agents (= landmarks)")
     p.add_argument("--frames", type=int, default=60_000, help="environment steps to train on")

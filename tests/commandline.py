@@ -49,8 +49,8 @@ TINY_EXPERT = (
 """Overrides of an expert stage (``control.embedding.pretrain.expert_overrides``): the recipe's
 MADDPG expert, tiny."""
 TINY_STAGES = {
-    "gn_maddpg_pretrained_state": [f"control.embedding.pretrain.overrides={TINY_PREDICT}"],
-    "gn_maddpg_pretrained_action": [
+    "spread_gn_maddpg_pretrained_state": [f"control.embedding.pretrain.overrides={TINY_PREDICT}"],
+    "spread_gn_maddpg_pretrained_action": [
         f"control.embedding.pretrain.overrides={TINY_PREDICT}",
         f"control.embedding.pretrain.expert_overrides={TINY_EXPERT}",
     ],

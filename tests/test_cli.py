@@ -134,13 +134,13 @@ def test_recipe_found_from_another_working_directory(tmp_path):
 
 def test_make_train_runs_the_train_command_on_the_recipe():
     out = subprocess.run(
-        ["make", "-n", "train", "RECIPE=marl_gn/recipes/ddpg_spread.yaml"],
+        ["make", "-n", "train", "RECIPE=marl_gn/recipes/spread_ddpg.yaml"],
         capture_output=True,
         text=True,
         cwd=ROOT,
     )
     assert out.returncode == 0, out.stderr
-    assert "marl-gn train marl_gn/recipes/ddpg_spread.yaml" in out.stdout
+    assert "marl-gn train marl_gn/recipes/spread_ddpg.yaml" in out.stdout
 
 
 def test_overrides_may_follow_the_options():

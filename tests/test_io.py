@@ -21,7 +21,7 @@ def test_a_resume_removes_the_temporary_file_of_a_killed_write(tmp_path, marl_gn
     run_dir = tmp_path / "run"
     from commandline import TINY
 
-    out = marl_gn("train", "maddpg_spread", *TINY, f"run.dir={run_dir}", "--no-progress")
+    out = marl_gn("train", "spread_maddpg", *TINY, f"run.dir={run_dir}", "--no-progress")
     assert out.returncode == 0, out.stderr
     stale = run_dir / ".checkpoint.pt.k1ll3d.tmp"  # what a SIGKILL during atomic_save leaves
     stale.write_bytes(b"\0" * 1000)

@@ -32,6 +32,24 @@ RECIPES_ENV = "MARL_GN_RECIPES"
 """Environment variable naming folders of a user's own recipes (``os.pathsep``-separated)."""
 
 
+RENAMED = {
+    "maddpg_spread": "spread_maddpg",
+    "ddpg_spread": "spread_ddpg",
+    "matd3_spread": "spread_matd3",
+    "gn_maddpg_spread": "spread_gn_maddpg",
+    "gn_maddpg_pretrained_state": "spread_gn_maddpg_pretrained_state",
+    "gn_maddpg_pretrained_action": "spread_gn_maddpg_pretrained_action",
+    "maddpg_speaker_listener": "speaker_listener_maddpg",
+    "maddpg_tag": "tag_maddpg",
+    "maddpg_adversary": "adversary_maddpg",
+    "maddpg_push": "push_maddpg",
+    "quickstart_paper": "spread_paper",
+}
+"""Shipped recipes renamed to the one scheme (control: ``TASK_WHAT``, prediction:
+``predict_TARGET_MODEL``), old name to new: a name not found is looked up here, so commands and
+scripts written before still run (the recipe loaded is the new file, under its new name)."""
+
+
 def package_recipes() -> Path:
     """The folder of the recipes shipped with the package (``marl_gn/recipes``, package data
     found through :mod:`importlib.resources`, so an installed wheel has them)."""
@@ -68,6 +86,8 @@ def resolve_recipe_path(recipe: str | Path, relative_to: Path | None = None) -> 
     for path in candidates:
         if path.is_file():
             return path
+    if name in RENAMED:
+        return resolve_recipe_path(RENAMED[name], relative_to)
     allowed = ", ".join(available_recipes()) or "none"
     raise RecipeError(f"recipe not found (available: {allowed})", source=name)
 

@@ -228,7 +228,7 @@ def check_loaded_model(cfg: RecipeConfig, loaded: LoadedModel) -> list[str]:
 
     Example:
         >>> from marl_gn.config import load_recipe
-        >>> cfg = load_recipe("quickstart_paper", ["control.embedding.mode=frozen"])
+        >>> cfg = load_recipe("spread_paper", ["control.embedding.mode=frozen"])
         >>> state = LoadedModel("p.pt", "node_state_action", 8, 8, 1, "state", "simple_spread",
         ...                     "torch", 6)
         >>> notes = check_loaded_model(cfg, state)

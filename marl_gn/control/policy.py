@@ -163,8 +163,9 @@ def run_recipe(run_dir: str | Path):
     """The recipe of the training run in ``run_dir`` as the run trained with it.
 
     A run of a recipe with a pretraining stage (``control.embedding.pretrain``, e.g.
-    ``gn_maddpg_pretrained_state``) keeps ``embedding.checkpoint: null`` in its ``recipe.yaml``
-    and trained with the stage's ``RUN_DIR/pretrain/predictor.pt``: that checkpoint is filled in.
+    ``spread_gn_maddpg_pretrained_state``) keeps ``embedding.checkpoint: null`` in its
+    ``recipe.yaml`` and trained with the stage's ``RUN_DIR/pretrain/predictor.pt``: that
+    checkpoint is filled in.
 
     Args:
         run_dir (str | Path): The run folder.

@@ -7,7 +7,7 @@
 # GN module is trained with the critics. With them the curve is level at about 0.8 from 60k
 # frames on, so the schedule is 100k frames (ten evaluations, noise annealed over 60k; about
 # 2.5 minutes of training on 2 CPU cores). The n3_quick cell of benchmarks/tuning_study.py; the
-# 260k-frame schedule with openai/maddpg's settings is marl_gn/recipes/quickstart_paper.yaml.
+# 260k-frame schedule with openai/maddpg's settings is marl_gn/recipes/spread_paper.yaml.
 summary: "Start here: GN-MADDPG, 3 agents, the many-agent settings, 100k frames (about 3 min on 2 cores)"
 extends: spread_tuned
 env:

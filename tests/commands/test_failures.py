@@ -173,7 +173,7 @@ def test_3_settings_refused_leave_no_run_folder(in_process, tmp_path, overrides,
 def test_3_a_size_for_a_task_of_fixed_size(in_process, tmp_path):
     root = tmp_path / "runs"
     out = in_process(
-        "train", "maddpg_speaker_listener", "env.num_agents=3", f"run.root={root}", "--no-progress"
+        "train", "speaker_listener_maddpg", "env.num_agents=3", f"run.root={root}", "--no-progress"
     )
     one_line_error(out, "num_agents", "fixed number of agents")
     assert nothing_in(root)
@@ -332,7 +332,7 @@ def test_11_a_second_ctrl_c_exits_130_without_a_traceback(tmp_path):
     run_dir = tmp_path / "run"
     args = overridden(TINY, ["control.total_frames=1000000", "control.checkpoint.every_frames=50"])
     proc = subprocess.Popen(
-        [*COMMAND, "train", "maddpg_spread", *args, f"run.dir={run_dir}", "--no-progress"],
+        [*COMMAND, "train", "spread_maddpg", *args, f"run.dir={run_dir}", "--no-progress"],
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,

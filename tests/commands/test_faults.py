@@ -207,7 +207,7 @@ def test_resume_of_a_folder_before_its_first_checkpoint(tmp_path, capsys):
         TINY, ["control.total_frames=100000", "control.checkpoint.every_frames=100000"]
     )
     proc = subprocess.Popen(
-        [*COMMAND, "train", "maddpg_spread", *args, f"run.dir={run_dir}", "--no-progress"],
+        [*COMMAND, "train", "spread_maddpg", *args, f"run.dir={run_dir}", "--no-progress"],
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
         cwd=ROOT,

@@ -13,22 +13,22 @@ TRAIN_RECIPES = train_recipes()  # trained tiny
 
 CONTROL_RECIPES = [
     "quickstart",
-    "quickstart_paper",
+    "spread_paper",
     "spread_tuned",
     "spread_n6",
     "spread_n10",
     "spread_n30",
     "spread_mve",
-    "ddpg_spread",
-    "maddpg_spread",
-    "matd3_spread",
-    "gn_maddpg_spread",
-    "gn_maddpg_pretrained_state",
-    "gn_maddpg_pretrained_action",
-    "maddpg_speaker_listener",
-    "maddpg_tag",
-    "maddpg_adversary",
-    "maddpg_push",
+    "spread_ddpg",
+    "spread_maddpg",
+    "spread_matd3",
+    "spread_gn_maddpg",
+    "spread_gn_maddpg_pretrained_state",
+    "spread_gn_maddpg_pretrained_action",
+    "speaker_listener_maddpg",
+    "tag_maddpg",
+    "adversary_maddpg",
+    "push_maddpg",
 ]
 
 
@@ -76,7 +76,9 @@ def test_recipe_trains_with_tiny_overrides(recipe, recipe_run):
     assert (run_dir / "recipe.yaml").is_file() and (run_dir / "checkpoint.pt").is_file()
 
 
-@pytest.mark.parametrize("recipe", ["gn_maddpg_pretrained_state", "gn_maddpg_pretrained_action"])
+@pytest.mark.parametrize(
+    "recipe", ["spread_gn_maddpg_pretrained_state", "spread_gn_maddpg_pretrained_action"]
+)
 def test_a_pretrained_recipe_runs_its_stages_in_one_folder_and_notes_what_it_loaded(
     recipe, recipe_run
 ):

@@ -15,7 +15,7 @@ from marl_gn.cli import main
 from marl_gn.config import RecipeError
 
 TRAIN_RECIPES = train_recipes()
-VIDEO_RECIPES = ["quickstart", "gn_maddpg_pretrained_action", "maddpg_tag"]
+VIDEO_RECIPES = ["quickstart", "spread_gn_maddpg_pretrained_action", "tag_maddpg"]
 """Recipes whose evaluation video is written too (a GN policy, a pretrained one, two groups)."""
 
 
@@ -89,7 +89,7 @@ def test_plot_finds_and_reads_the_run_and_its_stages(recipe, recipe_run):
 def test_plot_draws_runs(recipe_run, tmp_path, capsys):
     """``marl-gn plot`` end to end on two runs (drawing costs seconds a run; every run is read
     above): a pretrained GN policy, and one of two groups."""
-    folders = [str(recipe_run(r)[2]) for r in ("gn_maddpg_pretrained_state", "maddpg_tag")]
+    folders = [str(recipe_run(r)[2]) for r in ("spread_gn_maddpg_pretrained_state", "tag_maddpg")]
     capsys.readouterr()
     out = tmp_path / "plot.png"
     assert main(["plot", *folders, "--out", str(out)]) == 0, capsys.readouterr().err

@@ -150,7 +150,7 @@ def test_a_predictor_of_another_n_trains_and_the_run_notes_it_in_recipe_yaml(tmp
     ("recipe", "overrides", "fragments"),
     [
         (
-            "gn_maddpg_pretrained_state",
+            "spread_gn_maddpg_pretrained_state",
             ["control.embedding.pretrain.overrides=[predict.model.hidden_size=16]"],
             [
                 "control.embedding.hidden_size: 8, but the GN module of the prediction stage "
@@ -158,17 +158,20 @@ def test_a_predictor_of_another_n_trains_and_the_run_notes_it_in_recipe_yaml(tmp
             ],
         ),
         (
-            "gn_maddpg_pretrained_state",
+            "spread_gn_maddpg_pretrained_state",
             ["control.embedding.pretrain.recipe=predict_state_mlp"],
             ["predict_state_mlp trains a 'mlp' model; the embedding needs a 'gn' model"],
         ),
         (
-            "gn_maddpg_pretrained_action",
+            "spread_gn_maddpg_pretrained_action",
             [
-                "control.embedding.pretrain.expert=gn_maddpg_pretrained_state",
+                "control.embedding.pretrain.expert=spread_gn_maddpg_pretrained_state",
                 "control.embedding.pretrain.expert_overrides=[]",
             ],
-            ["control.embedding.pretrain.expert: gn_maddpg_pretrained_state has stages of its own"],
+            [
+                "control.embedding.pretrain.expert: spread_gn_maddpg_pretrained_state has stages "
+                "of its own"
+            ],
         ),
     ],
     ids=["stage-hidden-size", "stage-not-gn", "expert-with-stages"],
@@ -191,7 +194,7 @@ def _files(run_dir: Path) -> dict[str, int]:
 def test_a_resume_with_nothing_to_train_says_so_and_writes_nothing(recipe_run, capsys):
     """--resume of a finished run never said it was finished, and a total below the frames done
     was accepted without a word (and without a final evaluation)."""
-    _, result, run_dir = recipe_run("maddpg_spread")
+    _, result, run_dir = recipe_run("spread_maddpg")
     before, _ = _files(run_dir), capsys.readouterr()
     code = main(["train", "--resume", str(run_dir), "--no-progress"])
     done = f"{run_dir} is finished ({result.frames} of control.total_frames {result.frames} frames"

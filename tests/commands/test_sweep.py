@@ -24,11 +24,11 @@ def test_sweep_writes_one_run_per_point_and_seed_and_the_summary(
     the command's process)."""
     sweep_dir = tmp_path / "sweep"
     monkeypatch.chdir(tmp_path)  # Hydra must leave nothing in the working directory
-    args = ["sweep", "maddpg_spread", "--seeds", "0-1", "control.actor_lr=0.01,0.001"]
+    args = ["sweep", "spread_maddpg", "--seeds", "0-1", "control.actor_lr=0.01,0.001"]
     code = main([*args, *tiny_overrides, "--dir", str(sweep_dir)])
     out, err = capsys.readouterr()
     assert code == 0, err
-    assert "sweep: 4 runs (2 points x 2 seeds) of marl-gn train maddpg_spread" in out
+    assert "sweep: 4 runs (2 points x 2 seeds) of marl-gn train spread_maddpg" in out
     for i, (lr, seed) in enumerate([(lr, s) for lr in LRS for s in (0, 1)], start=1):
         assert f"sweep [{i}/4] control.actor_lr={lr} seed={seed}: done in" in out
 
@@ -173,7 +173,7 @@ def test_submitit_local_runs_each_job_as_its_own_process_with_the_same_results(
     sweep_dir = tmp_path / "sweep"
     out = marl_gn(
         "sweep",
-        "ddpg_spread",
+        "spread_ddpg",
         "--seeds",
         "0-1",
         *tiny_overrides,
@@ -192,7 +192,7 @@ def test_submitit_local_runs_each_job_as_its_own_process_with_the_same_results(
     assert len(workers) == 2  # one submitit job (a process of its own) per run
 
     plain = tmp_path / "plain"
-    cfg = load_recipe("ddpg_spread", [*tiny_overrides, f"run.dir={plain}"], command="train")
+    cfg = load_recipe("spread_ddpg", [*tiny_overrides, f"run.dir={plain}"], command="train")
     plain.mkdir()
     train(cfg, plain)
 

@@ -40,7 +40,7 @@ def test_train_then_evaluate_with_k_episodes(marl_gn, tiny_overrides, tmp_path, 
 
 @pytest.mark.parametrize(
     ("recipe", "message"),
-    [("maddpg_spread", "has parameters per agent"), ("quickstart_paper", "the policy reads o_i")],
+    [("spread_maddpg", "has parameters per agent"), ("spread_paper", "the policy reads o_i")],
 )
 def test_evaluate_at_another_n_says_why_it_cannot(tiny_overrides, tmp_path, recipe, message):
     cfg = load_recipe(recipe, overridden(tiny_overrides, ["control.total_frames=100"]))
@@ -101,7 +101,7 @@ def test_a_knn_embedding_runs_at_fewer_agents_than_k_as_the_full_graph(tiny_over
 def test_local_observation_is_refused_where_it_is_not_defined(tiny_overrides):
     from marl_gn.config import check_control
 
-    cfg = load_recipe("maddpg_tag", [*tiny_overrides, "control.policy_obs=local"])
+    cfg = load_recipe("tag_maddpg", [*tiny_overrides, "control.policy_obs=local"])
     with pytest.raises(RecipeError, match="control.policy_obs"):
         check_control(cfg)
 
@@ -113,7 +113,7 @@ def test_ctrl_c_checkpoints_exits_130_and_resume_finishes_the_run(tiny_overrides
     run_dir = tmp_path / "run"
     args = [
         "train",
-        "maddpg_spread",
+        "spread_maddpg",
         *overridden(
             tiny_overrides,
             ["control.total_frames=100000", "control.checkpoint.every_frames=100000"],
@@ -255,7 +255,7 @@ def test_a_run_folder_in_use_is_refused_and_free_again_when_its_process_ends(
     run_dir = tmp_path / "run"
     args = [
         "train",
-        "maddpg_spread",
+        "spread_maddpg",
         *overridden(
             tiny_overrides,
             ["control.total_frames=100000", "control.checkpoint.every_frames=100"],
@@ -275,7 +275,7 @@ def test_a_run_folder_in_use_is_refused_and_free_again_when_its_process_ends(
         assert code == 2
         (line,) = [x for x in err.splitlines() if x.startswith("marl-gn:")]
         assert f"is in use by process {proc.pid}" in line and "Traceback" not in err
-        code = main(["train", "maddpg_spread", *tiny_overrides, f"run.dir={run_dir}"])
+        code = main(["train", "spread_maddpg", *tiny_overrides, f"run.dir={run_dir}"])
         assert code == 2 and "already holds a run" in capsys.readouterr().err
     finally:
         proc.send_signal(signal.SIGINT)
@@ -306,7 +306,7 @@ def test_resume_refuses_changes_it_cannot_honour_and_records_those_it_applies(
     from marl_gn.cli import main
 
     run_dir = tmp_path / "run"
-    args = ["train", "maddpg_spread", *tiny_overrides, f"run.dir={run_dir}", "--no-progress"]
+    args = ["train", "spread_maddpg", *tiny_overrides, f"run.dir={run_dir}", "--no-progress"]
     assert main(args) == 0, capsys.readouterr().err
     before = (run_dir / "recipe.yaml").read_text()
     for bad, listed in [

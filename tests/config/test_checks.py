@@ -75,12 +75,12 @@ def test_without_a_command_loading_checks_each_value_only():
 
 def test_each_command_applies_its_own_checks():
     # a valid control recipe is no valid prediction recipe on simple_tag, and the other way round
-    tag = load_recipe("maddpg_tag")
+    tag = load_recipe("tag_maddpg")
     with pytest.raises(RecipeError) as info:
         check_predict(tag)
     assert info.value.key == "env.task"
     with pytest.raises(RecipeError) as info:
-        load_recipe("maddpg_tag", command="predict")
+        load_recipe("tag_maddpg", command="predict")
     assert info.value.key == "env.task"
     # a prediction recipe whose episodes do not fit control batches still loads for predict
     predict = load_recipe("predict_state_gn", ["env.max_steps=120"], command="predict")

@@ -285,3 +285,12 @@ def test_a_float_that_is_not_whole_is_refused_with_the_ints_to_write(tmp_path):
     )
     with pytest.raises(RecipeError, match=r"invalid value -100 \(allowed: >= 1\)"):
         load_recipe({}, ["env.num_agents=-1e2"])  # converted, then held to the field's bounds
+
+
+def test_a_renamed_recipes_old_name_still_loads_the_new_file():
+    from marl_gn.config import available_recipes
+    from marl_gn.config.loader import RENAMED
+
+    for old, new in RENAMED.items():
+        assert new in available_recipes() and old not in available_recipes()
+        assert load_recipe(old) == load_recipe(new)  # the new file, under its new name

@@ -16,8 +16,8 @@ TINY = overridden(commandline.TINY, ["control.total_frames=300", "control.update
 
 
 def tiny_recipe(*overrides):
-    """The quickstart_paper recipe (the quickstart before issue 22), a few seconds of training."""
-    return load_recipe("quickstart_paper", overridden(TINY, overrides))
+    """The spread_paper recipe (the quickstart before issue 22), a few seconds of training."""
+    return load_recipe("spread_paper", overridden(TINY, overrides))
 
 
 @pytest.fixture

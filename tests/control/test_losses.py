@@ -116,7 +116,7 @@ def test_cross_group_maddpg_targets_equal_a_hand_computation():
 
     torch.manual_seed(0)
     cfg = load_recipe(
-        "maddpg_tag",
+        "tag_maddpg",
         ["env.num_envs=2", "control.frames_per_batch=50", "control.network.num_cells=16"],
     )
     env = build_env(cfg)

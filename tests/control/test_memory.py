@@ -46,7 +46,7 @@ GIB = 2**30
 def _recipe(task, n, backend, *overrides):
     size = f"env.num_agents={'null' if n is None else n}"
     return load_recipe(
-        "maddpg_spread",
+        "spread_maddpg",
         [f"env.task={task}", size, f"env.backend={backend}", "env.num_envs=1", *overrides],
     )
 

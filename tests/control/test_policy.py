@@ -8,7 +8,9 @@ from marl_gn.runs.run_dir import PREDICTOR_FILE, PRETRAIN_DIR, RECIPE_FILE
 
 def test_a_pretrained_run_reads_the_checkpoint_of_its_own_prediction_stage(tmp_path):
     # the pipeline trains with RUN_DIR/pretrain/predictor.pt, recipe.yaml keeps checkpoint: null
-    save_recipe(load_recipe("gn_maddpg_pretrained_state", command="train"), tmp_path / RECIPE_FILE)
+    save_recipe(
+        load_recipe("spread_gn_maddpg_pretrained_state", command="train"), tmp_path / RECIPE_FILE
+    )
     assert run_recipe(tmp_path).control.embedding.checkpoint is None  # no stage written yet
     stage = tmp_path / PRETRAIN_DIR / PREDICTOR_FILE
     stage.parent.mkdir()

@@ -244,7 +244,7 @@ def test_wandb_offline_run_stores_labels_config_summary_and_videos(tiny, tmp_pat
     run_dir = tmp_path / "run"
     result = train(cfg, run_dir)
     stored = read_offline_run(run_dir)
-    assert (stored.group, stored.job_type) == ("quickstart_paper", "gn_maddpg")
+    assert (stored.group, stored.job_type) == ("spread_paper", "gn_maddpg")
     assert sorted(stored.tags) == sorted(["mine", "simple_spread", "gn_maddpg", "torch", "N=3"])
     config = {k: v for k, v in stored.config.items() if k != "_wandb"}
     assert config == json.loads(json.dumps(recipe_to_dict(cfg)))  # the resolved recipe

@@ -19,8 +19,8 @@ TINY_PREDICT = (
 )
 TINY_EXPERT = "[control.algorithm=maddpg," + ",".join(TINY_CONTROL[:-1]) + "]"
 STAGES = {
-    "gn_maddpg_pretrained_state": [f"control.embedding.pretrain.overrides={TINY_PREDICT}"],
-    "gn_maddpg_pretrained_action": [
+    "spread_gn_maddpg_pretrained_state": [f"control.embedding.pretrain.overrides={TINY_PREDICT}"],
+    "spread_gn_maddpg_pretrained_action": [
         f"control.embedding.pretrain.overrides={TINY_PREDICT}",
         f"control.embedding.pretrain.expert_overrides={TINY_EXPERT}",
     ],
@@ -30,7 +30,9 @@ STAGES = {
 def test_stage_recipes_share_seed_task_and_n_and_chain_their_folders(tmp_path):
     world = ["env.task_kwargs.world_scale=2.0"]  # the world the node states come from
     cfg = load_recipe(
-        "gn_maddpg_pretrained_action", ["seed=7", "env.num_agents=4", *world], command="train"
+        "spread_gn_maddpg_pretrained_action",
+        ["seed=7", "env.num_agents=4", *world],
+        command="train",
     )
     stages = stage_recipes(cfg, tmp_path)
     for stage in (stages.expert, stages.pretrain):
@@ -47,7 +49,9 @@ def test_stage_recipes_share_seed_task_and_n_and_chain_their_folders(tmp_path):
     assert stage_recipes(plain, tmp_path).control is plain
 
 
-@pytest.mark.parametrize("recipe", ["gn_maddpg_pretrained_action"])  # the state one: in-process
+@pytest.mark.parametrize(
+    "recipe", ["spread_gn_maddpg_pretrained_action"]
+)  # the state one: in-process
 def test_a_pretrained_recipe_runs_from_marl_gn_train_alone(recipe, tmp_path, marl_gn):
     """Its three stages through the real command (tests/commands/test_recipes.py checks both
     pretrained recipes the same way in-process)."""
@@ -64,8 +68,8 @@ def test_an_auxiliary_state_loss_is_refused_for_an_action_predictor_before_any_s
     from marl_gn.config import RecipeError
 
     aux = ["control.embedding.mode=finetune", "control.embedding.aux_weight=0.1"]
-    stage_recipes(load_recipe("gn_maddpg_pretrained_state", aux, command="train"), tmp_path)
-    cfg = load_recipe("gn_maddpg_pretrained_action", aux, command="train")
+    stage_recipes(load_recipe("spread_gn_maddpg_pretrained_state", aux, command="train"), tmp_path)
+    cfg = load_recipe("spread_gn_maddpg_pretrained_action", aux, command="train")
     with pytest.raises(RecipeError, match="trains an action predictor") as info:
         stage_recipes(cfg, tmp_path)
     assert info.value.key == "control.embedding.aux_weight"
@@ -82,7 +86,7 @@ def test_resume_continues_in_the_stage_where_the_run_stopped(tmp_path, capsys):
     long_expert = TINY_EXPERT.replace("control.total_frames=200", "control.total_frames=100000")
     args = [
         "train",
-        "gn_maddpg_pretrained_action",
+        "spread_gn_maddpg_pretrained_action",
         *TINY_CONTROL,
         f"control.embedding.pretrain.overrides={TINY_PREDICT}",
         f"control.embedding.pretrain.expert_overrides={long_expert}",
@@ -150,11 +154,11 @@ def test_resume_continues_in_the_stage_where_the_run_stopped(tmp_path, capsys):
         ),
         (
             [
-                "control.embedding.pretrain.expert=gn_maddpg_pretrained_state",
+                "control.embedding.pretrain.expert=spread_gn_maddpg_pretrained_state",
                 "control.embedding.pretrain.expert_overrides=[]",
             ],
             "control.embedding.pretrain.expert",
-            "gn_maddpg_pretrained_state has stages of its own",
+            "spread_gn_maddpg_pretrained_state has stages of its own",
         ),
     ],
     ids=["hidden-size", "not-gn", "edge-features", "inputs", "nested-stages"],
@@ -166,7 +170,9 @@ def test_what_the_stages_cannot_honour_is_refused_before_any_stage_runs(
     from marl_gn.pipeline import check_training, train_recipe
 
     recipe = (
-        "gn_maddpg_pretrained_action" if "expert" in overrides[0] else "gn_maddpg_pretrained_state"
+        "spread_gn_maddpg_pretrained_action"
+        if "expert" in overrides[0]
+        else "spread_gn_maddpg_pretrained_state"
     )
     cfg = load_recipe(recipe, overrides, command="train")
     for check in (lambda: check_training(cfg), lambda: train_recipe(cfg, tmp_path)):
@@ -183,7 +189,7 @@ def test_a_gn_maddpg_expert_is_a_stage_like_any_other_and_the_loaded_inputs_are_
     from marl_gn.pipeline import check_training
 
     cfg = load_recipe(
-        "gn_maddpg_pretrained_action",
+        "spread_gn_maddpg_pretrained_action",
         ["control.embedding.pretrain.expert_overrides=[control.total_frames=200]"],
         command="train",
     )
@@ -205,7 +211,7 @@ def test_a_resume_with_nothing_left_to_do_is_refused_and_one_with_its_final_eval
 
     def tiny(*overrides):
         return load_recipe(
-            "maddpg_spread", overridden(TINY, ["control.total_frames=100", *overrides])
+            "spread_maddpg", overridden(TINY, ["control.total_frames=100", *overrides])
         )
 
     train_recipe(tiny(), tmp_path)  # no final evaluation: final_episodes 0
@@ -250,7 +256,7 @@ def test_a_curriculum_stage_gets_the_runs_seed_and_starts_the_run(tmp_path):
     clash = load_recipe("spread_n6_curriculum", ["control.init_from=elsewhere"], command="train")
     with pytest.raises(RecipeError, match="give one"):
         stage_recipes(clash, tmp_path)
-    other = ["control.curriculum.recipe=maddpg_tag"]
+    other = ["control.curriculum.recipe=tag_maddpg"]
     with pytest.raises(RecipeError, match="same task"):
         stage_recipes(load_recipe("quickstart", other, command="train"), tmp_path)
 

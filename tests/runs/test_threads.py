@@ -35,6 +35,6 @@ def test_a_training_run_is_built_on_the_recipe_s_threads(threads, tmp_path):
     from commandline import TINY
     from marl_gn.control.training import build_training
 
-    cfg = load_recipe("quickstart_paper", [*TINY, "control.algorithm=ddpg", f"threads={OTHER}"])
+    cfg = load_recipe("spread_paper", [*TINY, "control.algorithm=ddpg", f"threads={OTHER}"])
     build_training(cfg, tmp_path)
     assert torch.get_num_threads() == OTHER

@@ -11,7 +11,7 @@ TINY = ["env.num_envs=2", "control.frames_per_batch=50", "control.batch_size=32"
 def test_launcher_jobs_grid_and_seeds_reach_hydras_command_line():
     pytest.importorskip("hydra_plugins.hydra_joblib_launcher")
     plan = plan_sweep(
-        "maddpg_spread",
+        "spread_maddpg",
         [*TINY, "control.actor_lr=0.01,0.001"],
         seeds="0-2",
         launcher="joblib",

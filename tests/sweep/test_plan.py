@@ -114,7 +114,7 @@ def test_plan_reads_the_command_and_default_seed():
         ),
         ("quickstart", ["control.actor_lrr=0.1,0.2"], "control.actor_lrr: unknown key"),
         (
-            "maddpg_spread",
+            "spread_maddpg",
             ["env.num_envs=2", "control.frames_per_batch=50,30"],
             "^sweep point control.frames_per_batch=30: control.frames_per_batch: must be a mult",
         ),
@@ -144,9 +144,9 @@ def test_launcher_options_are_checked(kwargs, message):
 
 
 def test_default_folder_and_a_folder_that_holds_a_sweep(tmp_path):
-    plan = plan_sweep("maddpg_spread", [f"run.root={tmp_path}"], seeds="0")
+    plan = plan_sweep("spread_maddpg", [f"run.root={tmp_path}"], seeds="0")
     path = default_sweep_dir(plan, now=datetime(2026, 1, 2, 3, 4, 5))
-    assert path == tmp_path / "sweeps" / "maddpg_spread" / "20260102-030405"
+    assert path == tmp_path / "sweeps" / "spread_maddpg" / "20260102-030405"
     (tmp_path / SWEEP_FILE).write_text("{}")
     with pytest.raises(RecipeError, match="already holds a sweep"):
         run_sweep(plan, tmp_path)  # before Hydra starts: nothing else is written

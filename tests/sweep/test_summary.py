@@ -33,8 +33,8 @@ def _mkdir(path):
 
 def test_summary_aggregates_the_last_eval_metrics_over_the_seeds_done(tmp_path):
     plan = SweepPlan(
-        recipe="maddpg_spread",
-        recipe_path="maddpg_spread",
+        recipe="spread_maddpg",
+        recipe_path="spread_maddpg",
         command="train",
         seeds=(0, 1, 2),
         grid={"control.actor_lr": ("0.01", "0.001")},
@@ -118,7 +118,7 @@ def test_a_final_evaluation_stands_for_the_last_periodic_one(tmp_path):
         (200, {"eval/return": -20.0, "eval/normalized_score": 0.5, "eval/collisions": 3.0}),
         (200, {"final/return": -18.0, "final/normalized_score": 0.6}),  # more episodes
     ]
-    _write_run(tmp_path / "run", "maddpg_spread", [], metrics)
+    _write_run(tmp_path / "run", "spread_maddpg", [], metrics)
     assert final_metrics(tmp_path / "run", "train") == {
         "eval/return": -18.0,
         "eval/normalized_score": 0.6,

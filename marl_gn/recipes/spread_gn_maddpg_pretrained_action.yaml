@@ -5,11 +5,11 @@
 # critics' embedding E_i, read by the policy too (the paper). One `marl-gn train` runs the three
 # stages in one run folder; --resume continues any of them.
 summary: "The paper's pipeline with a MADDPG expert: GN trained on its actions, then frozen in GN-MADDPG"
-extends: quickstart_paper
+extends: spread_paper
 control:
   embedding:
     mode: frozen
     pretrain:
       recipe: predict_action_gn
-      expert: quickstart_paper
+      expert: spread_paper
       expert_overrides: [control.algorithm=maddpg]

@@ -1,6 +1,6 @@
 # DDPG with independent learners on Cooperative Navigation: each critic sees only its own
-# observation and action. Same settings as maddpg_spread; N by override: env.num_agents=10.
+# observation and action. Same settings as spread_maddpg; N by override: env.num_agents=10.
 summary: "Independent DDPG learners with openai/maddpg's settings, 3 agents, 1.5M frames"
-extends: maddpg_spread
+extends: spread_maddpg
 control:
   algorithm: ddpg

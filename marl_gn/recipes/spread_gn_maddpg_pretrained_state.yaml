@@ -7,7 +7,7 @@
 # folder (RUN_DIR/pretrain, then RUN_DIR); --resume continues either. The control schedule is the
 # quickstart's.
 summary: "The paper's pipeline: GN trained on next-state prediction, then frozen in GN-MADDPG's critics"
-extends: quickstart_paper
+extends: spread_paper
 control:
   embedding:
     mode: frozen

@@ -3,7 +3,7 @@
 # docs/results.md measured with it (Fig. 6 with the paper's method, the scaling study) can be made
 # again, and the base of the paper-faithful pretrained recipes. Each critic sees its own
 # observation and action and the GN embedding E_i of all agents' node states; the GN module is
-# trained with the critics. Compared with the openai/maddpg settings (marl_gn/recipes/gn_maddpg_spread.yaml)
+# trained with the critics. Compared with the openai/maddpg settings (marl_gn/recipes/spread_gn_maddpg.yaml)
 # it collects from 8 environments at once and makes 4x more updates per frame.
 summary: "GN-MADDPG with openai/maddpg's settings (the paper's method), 3 agents, 260k frames"
 env:

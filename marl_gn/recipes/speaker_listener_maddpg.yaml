@@ -1,7 +1,7 @@
 # MADDPG on simple_speaker_listener (MADDPG paper, and this paper's Fig. 4): one set of actors and critics per
 # group, every critic sees the observations and actions of all groups. openai/maddpg settings.
 summary: "MADDPG on simple_speaker_listener (paper Fig. 4), openai/maddpg's settings, 1.5M frames"
-extends: maddpg_spread
+extends: spread_maddpg
 env:
   task: simple_speaker_listener
   num_agents: null

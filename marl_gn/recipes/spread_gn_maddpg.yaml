@@ -4,7 +4,7 @@
 # The GN module is trained with the critic (embedding.mode: joint); for the paper's pretrained,
 # frozen E: control.embedding.mode=frozen control.embedding.checkpoint=PREDICTOR.pt
 summary: "GN-MADDPG (the paper) with openai/maddpg's settings, 3 agents, 1.5M frames"
-extends: maddpg_spread
+extends: spread_maddpg
 control:
   algorithm: gn_maddpg
   share_params: true
