@@ -7,10 +7,12 @@ import sys
 import zipfile
 from pathlib import Path
 
+from commandline import TINY
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def test_an_installed_wheel_lists_shows_and_loads_its_recipes_from_another_folder(tmp_path):
+def test_an_installed_wheel_lists_shows_trains_and_evaluates_from_another_folder(tmp_path):
     src = tmp_path / "src"  # a copy: the build leaves nothing in the checkout
     shutil.copytree(ROOT / "marl_gn", src / "marl_gn", ignore=shutil.ignore_patterns("__pycache__"))
     for name in ("pyproject.toml", "README.md", "LICENSE"):
@@ -41,3 +43,8 @@ def test_an_installed_wheel_lists_shows_and_loads_its_recipes_from_another_folde
     assert listed.returncode == 0 and "quickstart" in listed.stdout.split(), listed.stderr
     shown = run("-m", "marl_gn.cli", "show", "quickstart")
     assert shown.returncode == 0 and "num_agents: 3" in shown.stdout, shown.stderr
+    trained = run("-m", "marl_gn.cli", "train", "quickstart", *TINY, "run.dir=run", "--no-progress")
+    assert trained.returncode == 0, trained.stderr
+    assert (elsewhere / "run" / "checkpoint.pt").is_file()  # in the folder it ran from
+    evaluated = run("-m", "marl_gn.cli", "evaluate", "run", "--episodes", "2", "--no-progress")
+    assert evaluated.returncode == 0 and "normalized_score" in evaluated.stdout, evaluated.stderr
