@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import argparse
 import logging
-import re
 import sys
 import warnings
 from collections.abc import Iterator, Sequence
@@ -21,6 +20,7 @@ from pathlib import Path
 from types import ModuleType
 
 from marl_gn import __version__
+from marl_gn.commands.common import PlainParser, plain
 from marl_gn.errors import MarlGnError, os_error
 from marl_gn.interrupts import (
     EXIT_INTERRUPTED,
@@ -52,30 +52,18 @@ def commands() -> tuple[ModuleType, ...]:
     return (show, recipes, predict, train, evaluate, export, sweep, plot, dashboard)
 
 
-def plain(text: str | None) -> str | None:
-    """``text`` without reStructuredText markup, for the terminal: ````x```` and ```x``` as x,
-    ``:func:`~a.b.c``` as c, ``:mod:`a.b``` as a.b.
-
-    Example:
-        >>> plain("reads ``recipe.yaml`` (:func:`~marl_gn.config.load_recipe`, `marl-gn show`)")
-        'reads recipe.yaml (load_recipe, marl-gn show)'
-    """
-    if text is None:
-        return None
-    text = re.sub(r":\w+:`~[\w.]*?\.?(\w+)`", r"\1", text)  # :func:`~a.b.c` -> c
-    text = re.sub(r":\w+:`([^`]+)`", r"\1", text)
-    return re.sub(r"``?([^`]+?)``?", r"\1", text)
-
-
-def build_parser() -> argparse.ArgumentParser:
+def build_parser() -> PlainParser:
     """The argument parser of ``marl-gn``: one subparser per module of :func:`commands`."""
-    parser = argparse.ArgumentParser(
+    parser = PlainParser(
         prog="marl-gn",
         description="Multi-agent reinforcement learning with Graph Networks (TorchRL).",
     )
     parser.add_argument("--version", action="version", version=f"marl-gn {__version__}")
     parser.add_argument("--debug", action="store_true", help="show tracebacks of errors")
-    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    sub = parser.add_subparsers(
+        dest="command", required=True, metavar="COMMAND", parser_class=PlainParser
+    )
+    parser.commands = {}
     for module in commands():
         p = sub.add_parser(
             module.NAME,
@@ -84,9 +72,8 @@ def build_parser() -> argparse.ArgumentParser:
             formatter_class=argparse.RawDescriptionHelpFormatter,
         )
         module.add_arguments(p)
-        for action in p._actions:  # every option's help in plain text too
-            action.help = plain(action.help)
         p.set_defaults(func=module.run)
+        parser.commands[module.NAME] = p
     return parser
 
 

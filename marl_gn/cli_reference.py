@@ -31,10 +31,9 @@ def reference() -> str:
     os.environ["COLUMNS"] = WIDTH  # argparse wraps at the terminal's width
     try:
         parser = build_parser()
-        sub = next(a for a in parser._actions if a.dest == "command")
         parts = [HEADER, "## `marl-gn`\n", "```text\n" + parser.format_help() + "```\n"]
         for module in commands():
-            help_text = sub.choices[module.NAME].format_help()
+            help_text = parser.commands[module.NAME].format_help()
             parts += [f"## `marl-gn {module.NAME}`\n", "```text\n" + help_text + "```\n"]
     finally:
         if before is None:

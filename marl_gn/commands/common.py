@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import logging
+import re
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -14,7 +15,34 @@ from marl_gn.interrupts import deferred_interrupts
 log = logging.getLogger("marl_gn")
 
 
-class IntermixedParser(argparse.ArgumentParser):
+def plain(text: str | None) -> str | None:
+    """``text`` without reStructuredText markup, for the terminal: ````x```` and ```x``` as x,
+    ``:func:`~a.b.c``` as c, ``:mod:`a.b``` as a.b.
+
+    Example:
+        >>> plain("reads ``recipe.yaml`` (:func:`~marl_gn.config.load_recipe`, `marl-gn show`)")
+        'reads recipe.yaml (load_recipe, marl-gn show)'
+    """
+    if text is None:
+        return None
+    text = re.sub(r":\w+:`~[\w.]*?\.?(\w+)`", r"\1", text)  # :func:`~a.b.c` -> c
+    text = re.sub(r":\w+:`([^`]+)`", r"\1", text)
+    return re.sub(r"``?([^`]+?)``?", r"\1", text)
+
+
+class PlainParser(argparse.ArgumentParser):
+    """An ``ArgumentParser`` whose arguments' help is :func:`plain` text, and which keeps its
+    subcommands' parsers by name in ``commands`` (:mod:`marl_gn.cli_reference` prints them)."""
+
+    commands: dict[str, argparse.ArgumentParser]
+
+    def add_argument(self, *args, **kwargs):
+        if kwargs.get("help") not in (None, argparse.SUPPRESS):
+            kwargs["help"] = plain(kwargs["help"])
+        return super().add_argument(*args, **kwargs)
+
+
+class IntermixedParser(PlainParser):
     """Lets ``KEY=VALUE`` overrides stand before and after the options, as in
     ``marl-gn train RECIPE --no-progress seed=1`` or ``marl-gn sweep RECIPE --seeds 0-4
     KEY=V1,V2``: a plain parser (Python < 3.13) takes the positionals of the first run only, and
