@@ -330,6 +330,14 @@ STUDIES: dict[str, Study] = {
         doc="n30_local_critic's GN-MADDPG from scratch on 100k frames (its 30k-frame curve was "
         "still rising), and MADDPG and DDPG on the same settings",
     ),
+    "n6_cosine": Study(
+        "spread_tuned",
+        [*N6, *MANY, "control.lr_schedule=cosine"],
+        {"gn_maddpg": []},
+        doc="n6_local_critic's GN-MADDPG with every learning rate decayed on a cosine to 0.1x "
+        "over the run: after the exploration noise reaches its floor the critics' TD error "
+        "doubles, Q keeps rising and the score falls (n6_long); does a decaying rate hold the peak",
+    ),
     "n30_curriculum": Study(
         "spread_n30_curriculum",
         [],
