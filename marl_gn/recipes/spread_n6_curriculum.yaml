@@ -4,7 +4,7 @@
 # GN-MADDPG fits at N = 6, its inputs do not grow with N) and trains 50k frames (five
 # evaluations, noise annealed over 30k). One `marl-gn train` runs both stages; --resume continues
 # either. Results: docs/results.md, "Do the agents learn at 6, 10 and 30 agents?".
-summary: "Curriculum N = 3 -> 6 in one folder: the quickstart, then spread_n6 for 50k frames"
+summary: "Curriculum N = 3 -> 6 in one folder: the quickstart, then spread_n6 for 50k frames (4-5 min)"
 extends: spread_n6
 control:
   curriculum: {recipe: quickstart}
