@@ -28,9 +28,9 @@ from torchrl.envs import EnvBase
 
 from marl_gn.config import RecipeError, load_recipe, recipe_to_dict
 from marl_gn.control.builders import build_env
-from marl_gn.control.checkpoint import CHECKPOINT_FILE, load_checkpoint
+from marl_gn.control.checkpoint import CHECKPOINT_FILE
 from marl_gn.control.evaluation import scored_recipe
-from marl_gn.control.policy import POLICY_PREFIXES, load_learner, run_recipe
+from marl_gn.control.policy import POLICY_PREFIXES, load_learner, training_run
 from marl_gn.errors import FileFormatError
 from marl_gn.runs.run_dir import RECIPE_FILE
 
@@ -53,7 +53,7 @@ def export_policy(run: str | Path, out: str | Path) -> Path:
             predictor (``embedding.mode: frozen`` or ``finetune``), which the file cannot hold
             (evaluate such a run from its folder: ``load_policy(RUN_DIR)``).
     """
-    cfg, state = _training_run(Path(run))
+    cfg, state = training_run(Path(run))
     if cfg.control.embedding.mode != "joint":
         raise RecipeError(
             f"the policy's GN embedding is built from a predictor checkpoint "
@@ -130,20 +130,12 @@ def policy_env(
     )
 
 
-def _training_run(run: Path):
-    if not (run / RECIPE_FILE).is_file() or not (run / CHECKPOINT_FILE).is_file():
-        raise RecipeError(
-            f"holds no training run ({RECIPE_FILE} and {CHECKPOINT_FILE})", source=str(run)
-        )
-    return run_recipe(run), load_checkpoint(run / CHECKPOINT_FILE)
-
-
 def _read(source: Path):
     """``(recipe, state)`` of an exported file, a run folder or a run's checkpoint."""
     if source.is_dir():
-        return _training_run(source)
+        return training_run(source)
     if source.name == CHECKPOINT_FILE and (source.parent / RECIPE_FILE).is_file():
-        return _training_run(source.parent)
+        return training_run(source.parent)
     if not source.is_file():
         raise RecipeError(
             "is neither a policy file (marl-gn export) nor a training run folder",

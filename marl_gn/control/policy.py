@@ -190,10 +190,20 @@ def load_run_learner(run_dir: str | Path, num_agents: int | None = None) -> Mult
     Raises:
         RecipeError: ``run_dir`` holds no training run, or the policy does not fit.
     """
+    cfg, state = training_run(run_dir)
+    return load_learner(cfg, state, num_agents=num_agents)
+
+
+def training_run(run_dir: str | Path) -> tuple:
+    """``(recipe, checkpoint)`` of the training run in ``run_dir``: :func:`run_recipe` and its
+    ``checkpoint.pt``.
+
+    Raises:
+        RecipeError: ``run_dir`` holds no training run.
+    """
     run_dir = Path(run_dir)
     if not (run_dir / RECIPE_FILE).is_file() or not (run_dir / CHECKPOINT_FILE).is_file():
         raise RecipeError(
             f"holds no training run ({RECIPE_FILE} and {CHECKPOINT_FILE})", source=str(run_dir)
         )
-    cfg = run_recipe(run_dir)
-    return load_learner(cfg, load_checkpoint(run_dir / CHECKPOINT_FILE), num_agents=num_agents)
+    return run_recipe(run_dir), load_checkpoint(run_dir / CHECKPOINT_FILE)
