@@ -1,12 +1,11 @@
 """Bit-identity of training before and after a change to the update: tiny runs, exact metrics.
 
-Runs six tiny trainings (the control tests' ``TINY`` schedule with 64-wide networks and batch 64):
-``ddpg``, ``maddpg``, ``gn_maddpg`` with the default node-state embedding, ``gn_maddpg`` with a
-joint ``node_state_action`` embedding, ``gn_maddpg`` on a k-NN graph with edge features, and
-prioritized ``maddpg`` on ``simple_tag``. Every logged
-metric outside ``time/`` is written to ``--out`` as JSON (floats as ``float.hex``, exact); with
-``--compare FILE`` the script exits 1 and names the first metric of ``FILE`` that differs or is
-missing; metrics that ``FILE`` lacks (new diagnostics) are listed, not compared.
+Runs tiny trainings, one per case of ``CASES`` (the control tests' ``TINY`` schedule with 64-wide
+networks and batch 64): the three algorithms, the GN embedding's inputs and graphs, prioritized
+replay, TD3's critics, the local and entity views, the quickstart's learner and value expansion.
+Every logged metric outside ``time/`` is written to ``--out`` as JSON (floats as ``float.hex``,
+exact); with ``--compare FILE`` the script exits 1 and names the first metric of ``FILE`` that
+differs or is missing; metrics that ``FILE`` lacks (new diagnostics) are listed, not compared.
 
 Usage:
     python benchmarks/update_identity.py --out before.json          # on the old commit
@@ -90,6 +89,18 @@ CASES = {
         "control.algorithm=gn_maddpg",
         "control.policy_sees_embedding=true",
         "control.actor_reg=0.001",
+    ],
+    # the quickstart's and spread_n*'s learner: difference rewards, the local view for the
+    # policy and the critic beside E_i, TD3's critics with a delayed policy
+    "gn_maddpg_quickstart": [
+        "control.algorithm=gn_maddpg",
+        "env.task_kwargs.credit=difference",
+        "control.policy_obs=local",
+        "control.critic_obs=local",
+        "control.td3.twin_critics=true",
+        "control.td3.target_noise=0.1",
+        "control.td3.target_noise_clip=0.25",
+        "control.td3.policy_delay=2",
     ],
     "maddpg_mve_gn": [
         "control.algorithm=maddpg",

@@ -11,7 +11,7 @@ critics' views, never from the algorithm's name.
 from __future__ import annotations
 
 from collections.abc import Callable
-from contextlib import AbstractContextManager, nullcontext
+from contextlib import AbstractContextManager, ExitStack, nullcontext
 
 import torch
 from tensordict import TensorDictBase
@@ -26,6 +26,7 @@ from marl_gn.control.expansion import ValueExpansion
 from marl_gn.control.td3 import TD3DDPGLoss
 from marl_gn.modules import CriticView, DynamicsModel, GNEmbedding
 from marl_gn.modules import keys as mkeys
+from marl_gn.modules.local_obs import shared_local_observations
 
 
 class MultiAgentDDPG(nn.Module):
@@ -127,11 +128,17 @@ class MultiAgentDDPG(nn.Module):
         return [*derived, (keys.METRICS,), (keys.NEXT, keys.METRICS)]
 
     def shared_passes(self) -> AbstractContextManager:
-        """Context of one update in which equal GN-embedding calls share one pass
-        (:meth:`GNEmbedding.shared_passes`); a no-op without an embedding or when compiled."""
-        if self.embedding is None or self._compiled is not None:
+        """Context of one update in which equal calls of the parts that the losses read more
+        than once share one pass: the GN embedding (:meth:`GNEmbedding.shared_passes`) and the
+        local view (:func:`~marl_gn.modules.local_obs.shared_local_observations`); a no-op
+        when compiled."""
+        if self._compiled is not None:
             return nullcontext()
-        return self.embedding.shared_passes()
+        stack = ExitStack()
+        stack.enter_context(shared_local_observations())
+        if self.embedding is not None:
+            stack.enter_context(self.embedding.shared_passes())
+        return stack
 
     def compile_losses(self, **kwargs) -> None:
         """``torch.compile`` every group's loss (``kwargs`` go to it); :meth:`loss_fns` then

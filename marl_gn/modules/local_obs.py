@@ -27,14 +27,52 @@ Example:
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
+
 import torch
 from tensordict.nn import TensorDictModuleBase
 from torch import Tensor
 
 from marl_gn import keys
+from marl_gn.compat import tensor_version
 from marl_gn.modules import keys as mkeys
 
 SLOT = 3  # dx, dy, present
+
+_PASSES: list[tuple[tuple, tuple[Tensor, ...], Tensor, int]] | None = None
+"""The passes of :func:`shared_local_observations` while it is active: the key, the inputs
+(held, so that their memory cannot pass to another tensor while the block lasts), the result and
+its version."""
+
+
+@contextmanager
+def shared_local_observations() -> Iterator[None]:
+    """Within the block, :class:`LocalObservation` calls on the same input tensors share one pass.
+
+    One update reads the local view up to four times on two inputs (the actor and the critic at
+    ``t``, the target actor and the target critic at ``t + 1``). A call whose node states and
+    landmark positions are the very tensors of an earlier call (the same memory, shape, strides
+    and version), with the same ``landmarks`` and ``agents``, returns the earlier result, which
+    is what a second pass computes bit for bit (the view has no parameters). Inputs that require
+    gradients are never shared, and nothing is shared outside the block.
+    """
+    global _PASSES
+    outer, _PASSES = _PASSES, []
+    try:
+        yield
+    finally:
+        _PASSES = outer
+
+
+def _key(sizes: tuple[int, int], tensors: tuple[Tensor, ...]) -> tuple:
+    return (
+        *sizes,
+        *(
+            (t.data_ptr(), tuple(t.shape), t.stride(), t.dtype, t.device, tensor_version(t))
+            for t in tensors
+        ),
+    )
 
 
 def local_observation_size(landmarks: int, agents: int) -> int:
@@ -146,8 +184,19 @@ class LocalObservation(TensorDictModuleBase):
         landmark_pos = td.get(self.in_keys[1])
         # landmark_pos has no agent dimension; bring it to the node states' batch shape
         landmark_pos = landmark_pos.expand(*node_state.shape[:-2], *landmark_pos.shape[-2:])
-        td.set(
-            self.out_keys[0],
-            local_observation(node_state, landmark_pos, self.landmarks, self.agents),
-        )
+        td.set(self.out_keys[0], self._observe(node_state, landmark_pos))
         return td
+
+    def _observe(self, node_state: Tensor, landmark_pos: Tensor) -> Tensor:
+        """:func:`local_observation`, or the result of an equal call inside
+        :func:`shared_local_observations`."""
+        sizes = (self.landmarks, self.agents)
+        if _PASSES is None or node_state.requires_grad or landmark_pos.requires_grad:
+            return local_observation(node_state, landmark_pos, *sizes)
+        key = _key(sizes, (node_state, landmark_pos))
+        for past, _, result, version in _PASSES:
+            if past == key and tensor_version(result) == version:
+                return result
+        result = local_observation(node_state, landmark_pos, *sizes)
+        _PASSES.append((key, (node_state, landmark_pos), result, tensor_version(result)))
+        return result

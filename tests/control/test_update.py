@@ -272,3 +272,42 @@ def test_an_update_runs_each_network_once_per_input_it_needs(built, monkeypatch,
         assert counts == expected[actors], actors
     for h in hooks:
         h.remove()
+
+
+def test_an_update_computes_the_local_view_once_at_t_and_once_at_t_plus_1(built, monkeypatch):
+    """The quickstart's learner reads the local view in the actor and the critic, at t and
+    t + 1 (targets): on both phases of the delayed policy it is computed once per input, and
+    the update is the one without sharing, bit for bit."""
+    from marl_gn.modules import local_obs
+
+    extra = ["control.critic_obs=local", *QUICKSTART]
+    calls = []
+    real = local_obs.local_observation
+
+    def counted(node_state, *args):
+        calls.append(node_state)
+        return real(node_state, *args)
+
+    runs = {}
+    for shared in (True, False):
+        cfg, algo, batch = built("gn_maddpg", *extra)
+        optimizers = build_optimizers(cfg, algo)
+        if not shared:
+            monkeypatch.setattr(type(algo), "shared_passes", lambda self: nullcontext())
+        monkeypatch.setattr(local_obs, "local_observation", counted)
+        losses = []
+        for _ in range(2):  # policy_delay 2: the critics alone, then the actors too
+            calls.clear()
+            metrics, _ = update_step(algo, optimizers, batch.clone(), max_grad_norm=10.0)
+            losses.append(metrics)
+            if shared:
+                now = batch.get((keys.AGENTS, keys.NODE_STATE))
+                assert len(calls) == 2
+                assert sum(torch.equal(x, now) for x in calls) == 1
+            else:
+                assert len(calls) > 2  # the sharing is what removes the other passes
+        runs[shared] = (losses, [p.detach().clone() for p in algo.parameters()])
+        monkeypatch.undo()
+    assert runs[True][0] == runs[False][0]
+    for a, b in zip(runs[True][1], runs[False][1], strict=True):
+        assert torch.equal(a, b)
