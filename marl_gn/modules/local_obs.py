@@ -118,25 +118,51 @@ def relative_positions(node_state: Tensor, landmark_pos: Tensor) -> tuple[Tensor
     return rel_l, rel_a, dist_a
 
 
-def _nearest(rel: Tensor, dist: Tensor, k: int) -> Tensor:
-    """The ``k`` entries of ``rel`` ``[..., M, 2]`` nearest by ``dist`` ``[..., M]`` with flags.
+MIN_SELECT_SLOTS = 4
+"""Up to this many nearest entities are picked by repeated minimum, more by ``topk``: on this
+CPU ``topk`` over a short last dimension costs as much as four or five rounds of ``min`` and
+``scatter`` (``[512, 10, 10]``: 0.35 ms against 0.07 ms a round)."""
 
-    Returns ``[..., k * 3]``; slots beyond ``M`` (or with infinite distance) are zeros.
+
+def _nearest_slots(key: Tensor, rx: Tensor, ry: Tensor, k: int) -> Tensor:
+    """The ``k`` entries of ``(rx, ry)`` ``[..., M]`` with the smallest ``key`` ``[..., M]``,
+    nearest first, each as ``(dx, dy, present)``: ``[..., 3 k]``.
+
+    Slots beyond ``M``, and entries whose key is infinite (an agent is not its own teammate),
+    are zeros with flag 0.
     """
-    lead = rel.shape[:-2]
-    available = min(k, rel.shape[-2])
-    out = rel.new_zeros((*lead, k, SLOT))
-    if available:
-        d, idx = nearest(dist, available)
-        near = gather_rows(rel, idx)
-        present = torch.isfinite(d).unsqueeze(-1)
-        out[..., :available, :2] = torch.where(present, near, torch.zeros_like(near))
-        out[..., :available, 2:] = present.to(rel.dtype)
-    return out.flatten(-2)
+    lead, available = rx.shape[:-1], min(k, key.shape[-1])
+    if available == 0:
+        return rx.new_zeros((*lead, SLOT * k))
+    if available > MIN_SELECT_SLOTS:
+        d, idx = nearest(key, available)
+    else:  # one min per slot, the chosen entry then set to infinity (the first of equal keys)
+        ds, ids = [], []
+        for slot in range(available):
+            d, i = key.min(-1, keepdim=True)
+            ds.append(d)
+            ids.append(i)
+            if slot + 1 < available:
+                key = key.scatter(-1, i, float("inf"))
+        d, idx = torch.cat(ds, -1), torch.cat(ids, -1)
+    present = torch.isfinite(d)
+    x = torch.where(present, rx.gather(-1, idx), 0.0)
+    y = torch.where(present, ry.gather(-1, idx), 0.0)
+    out = torch.stack([x, y, present.to(rx.dtype)], -1).flatten(-2)
+    if k > available:
+        out = torch.cat([out, out.new_zeros((*lead, SLOT * (k - available)))], -1)
+    return out
 
 
 def local_observation(node_state: Tensor, landmark_pos: Tensor, landmarks: int, agents: int):
     """Agent i's velocity, position and its nearest landmarks and teammates, fixed size.
+
+    The relative positions are computed per coordinate (``[*B, N, L]`` planes: on this CPU a
+    subtraction broadcast over a last dimension of 2 is several times slower) and the nearest
+    are chosen by squared distance, which orders them as the distance does; the result is that of
+    :func:`relative_positions`, their norms and :func:`nearest` (tested, bit for bit), for
+    finite positions whose distances are not exactly equal, where the order of ``topk`` is
+    itself unspecified.
 
     Args:
         node_state (Tensor): ``[*B, N, 4]``, columns ``[vx, vy, x, y]``.
@@ -147,9 +173,16 @@ def local_observation(node_state: Tensor, landmark_pos: Tensor, landmarks: int, 
     Returns:
         Tensor: ``[*B, N, 4 + 3 (k + m)]`` (see the module docstring for the layout).
     """
-    rel_l, rel_a, dist_a = relative_positions(node_state, landmark_pos)
-    parts = [node_state, _nearest(rel_l, rel_l.norm(dim=-1), landmarks)]
-    parts.append(_nearest(rel_a, dist_a, agents))
+    x, y = node_state[..., keys.POS_SLICE].unbind(-1)  # per coordinate: [*B, N]
+    land_x = landmark_pos[..., 0].unsqueeze(-2) - x.unsqueeze(-1)  # [*B, N, L]: l - i
+    land_y = landmark_pos[..., 1].unsqueeze(-2) - y.unsqueeze(-1)
+    mate_x = x.unsqueeze(-2) - x.unsqueeze(-1)  # [*B, N, N]: agent j - agent i
+    mate_y = y.unsqueeze(-2) - y.unsqueeze(-1)
+    self_mask = torch.eye(x.shape[-1], dtype=torch.bool, device=x.device)
+    land_d2 = land_x * land_x + land_y * land_y
+    mate_d2 = (mate_x * mate_x + mate_y * mate_y).masked_fill(self_mask, float("inf"))
+    parts = [node_state, _nearest_slots(land_d2, land_x, land_y, landmarks)]
+    parts.append(_nearest_slots(mate_d2, mate_x, mate_y, agents))
     return torch.cat(parts, dim=-1)
 
 

@@ -83,3 +83,34 @@ def test_module_reads_and_writes_the_declared_keys():
     assert module(td)[LOCAL].shape == (2, 3, 3, 10)
     with pytest.raises(ValueError, match=">= 0"):
         LocalObservation(G, landmarks=-1)
+
+
+def _reference(node_state, landmark_pos, k, m):
+    """The local view by definition: relative positions, their norms, ``topk`` (the nearest)."""
+    from marl_gn.modules.local_obs import gather_rows, nearest, relative_positions
+
+    rel_l, rel_a, dist_a = relative_positions(node_state, landmark_pos)
+    parts = [node_state]
+    for rel, dist, count in ((rel_l, rel_l.norm(dim=-1), k), (rel_a, dist_a, m)):
+        out = rel.new_zeros((*rel.shape[:-2], count, 3))
+        available = min(count, rel.shape[-2])
+        if available:
+            d, idx = nearest(dist, available)
+            present = torch.isfinite(d).unsqueeze(-1)
+            out[..., :available, :2] = torch.where(present, gather_rows(rel, idx), 0.0)
+            out[..., :available, 2:] = present.to(rel.dtype)
+        parts.append(out.flatten(-2))
+    return torch.cat(parts, dim=-1)
+
+
+@pytest.mark.parametrize("n", [1, 2, 3, 6, 10])
+@pytest.mark.parametrize("k,m", [(3, 2), (0, 0), (1, 1), (6, 5), (12, 11)])
+def test_the_fast_local_view_is_the_definition_bit_for_bit(n, k, m):
+    """Per-coordinate planes and squared distances, picked by repeated minimum (up to four) or
+    topk (more), give exactly the view of norms and topk; fewer entities than slots too."""
+    torch.manual_seed(n * 100 + k)
+    for batch, landmarks in (((), n), ((7,), 3), ((2, 5), 1)):
+        node_state = torch.randn(*batch, n, 4)
+        landmark_pos = torch.randn(*batch, landmarks, 2)
+        fast = local_observation(node_state, landmark_pos, k, m)
+        assert torch.equal(fast, _reference(node_state, landmark_pos, k, m))
