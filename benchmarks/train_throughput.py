@@ -225,8 +225,10 @@ def learner(
     from marl_gn.control import build_algorithm, build_env, build_optimizers, build_replay_buffer
     from marl_gn.modules import gn_hidden_primer
     from marl_gn.runs import mark_absent_modules
+    from marl_gn.runs.allocator import tune_allocator
 
     mark_absent_modules()  # as the trainer's setup_runtime does
+    tune_allocator()
     cfg = load_recipe(
         recipe or {},
         [

@@ -137,8 +137,10 @@ def _episode_return(batch: TensorDictBase, groups) -> float:
 def _collector(run: Training, remaining: int) -> Collector:
     """TorchRL's collector of the run's batches, without the per-step work the loop never reads:
     it writes each batch into buffers it allocated once and hands the same TensorDict back every
-    time (the loop stores and reads a batch before asking for the next), and tracks no
-    trajectory ids (the replay buffer drops ``"collector"``)."""
+    time (the loop stores and reads a batch before asking for the next), tracks no trajectory
+    ids (the replay buffer drops ``"collector"``), and is told that policy, environment and
+    storage share the environment's device (without it, the collector casts every step's
+    TensorDict to the environment's device: 7% of a step at N = 3)."""
     c = run.cfg.control
     return Collector(
         run.env,
@@ -150,6 +152,7 @@ def _collector(run: Training, remaining: int) -> Collector:
         use_buffers=True,
         return_same_td=True,
         track_traj_ids=False,
+        device=run.env.device,
     )
 
 

@@ -4,6 +4,7 @@
 * :mod:`~marl_gn.runs.metrics`: the metric logger (CSV always, W&B and TensorBoard optional);
 * :mod:`~marl_gn.runs.wandb_mode`: whether W&B runs online or offline;
 * :mod:`~marl_gn.runs.seeding`: one seed for Python, NumPy and torch, and the runtime settings;
+* :mod:`~marl_gn.runs.allocator`: the C allocator's thresholds of a training process;
 * :mod:`~marl_gn.runs.signals`: stopping a loop cleanly on SIGINT/SIGTERM;
 * :mod:`~marl_gn.runs.video`, :mod:`~marl_gn.runs.figures`: writing videos and figures.
 """

@@ -13,6 +13,8 @@ from collections.abc import Iterator
 import numpy as np
 import torch
 
+from marl_gn.runs.allocator import tune_allocator
+
 
 def seed_everything(seed: int, *, deterministic: bool = False) -> torch.Generator:
     """Seed Python's ``random``, NumPy and torch (CPU and CUDA) with ``seed``.
@@ -81,8 +83,9 @@ def mark_absent_modules(names=SEARCHED_MODULES) -> list[str]:
 
 
 def setup_runtime(config) -> torch.Generator:
-    """Apply a recipe's process-wide settings: ``seed``, ``deterministic`` and ``threads``, and
-    :func:`mark_absent_modules`.
+    """Apply a recipe's process-wide settings: ``seed``, ``deterministic`` and ``threads``,
+    :func:`mark_absent_modules` and the C allocator's thresholds
+    (:func:`~marl_gn.runs.allocator.tune_allocator`, which changes no number).
 
     Args:
         config (RecipeConfig): the resolved recipe.
@@ -93,6 +96,7 @@ def setup_runtime(config) -> torch.Generator:
     if config.threads is not None:
         torch.set_num_threads(config.threads)
     mark_absent_modules()
+    tune_allocator()
     return seed_everything(config.seed, deterministic=config.deterministic)
 
 
