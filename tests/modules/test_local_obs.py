@@ -114,3 +114,22 @@ def test_the_fast_local_view_is_the_definition_bit_for_bit(n, k, m):
         landmark_pos = torch.randn(*batch, landmarks, 2)
         fast = local_observation(node_state, landmark_pos, k, m)
         assert torch.equal(fast, _reference(node_state, landmark_pos, k, m))
+
+
+def test_near_ties_follow_the_norms_order_not_the_squares():
+    """Two landmarks whose squared distances order them one way and whose norms (as
+    ``Tensor.norm`` rounds them) the other: the view keeps the norms' order, as by definition."""
+    torch.manual_seed(0)
+    v = torch.rand(1_000_000, 2) + 0.5  # dense enough that neighbours in norm lie an ulp apart
+    order = v.norm(dim=-1).argsort()
+    v = v[order]
+    norm, square = v.norm(dim=-1), v.square().sum(-1)
+    flipped = (norm[:-1] < norm[1:]) & (square[:-1] > square[1:])
+    assert flipped.any()  # such pairs exist, so the norms' order is what is tested
+    i = int(flipped.nonzero()[0, 0])
+    a, b = v[i], v[i + 1]  # a nearer by its norm, b by its square
+    node_state = torch.zeros(1, 4)  # one agent at the origin
+    landmark_pos = torch.stack([b, a, torch.tensor([9.0, 9.0])])  # b first: not by index
+    for k in (1, 2):
+        fast = local_observation(node_state, landmark_pos, k, 0)
+        assert torch.equal(fast, _reference(node_state, landmark_pos, k, 0))
