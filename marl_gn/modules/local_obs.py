@@ -118,76 +118,25 @@ def relative_positions(node_state: Tensor, landmark_pos: Tensor) -> tuple[Tensor
     return rel_l, rel_a, dist_a
 
 
-MIN_SELECT_SLOTS = 4
-"""Up to this many nearest entities are picked by repeated minimum, more by ``topk``: on this
-CPU ``topk`` over a short last dimension costs as much as four or five rounds of ``min`` and
-``scatter`` (``[512, 10, 10]``: 0.35 ms against 0.07 ms a round)."""
+def _nearest(rel: Tensor, dist: Tensor, k: int) -> Tensor:
+    """The ``k`` entries of ``rel`` ``[..., M, 2]`` nearest by ``dist`` ``[..., M]`` with flags.
 
-NEAR_TIE = 4e-6
-"""Relative gap of squared distances under which two entities count as tied. The view orders
-entities by the distance as ``Tensor.norm`` rounds it, which can order two distances within an
-ulp of each other unlike their squares; rows with such a pair are picked again by the norm.
-Both roundings err by at most 2 ulp (measured: 1.9 for the norm, 2.0 for the square, over 12M
-pairs at three scales), so squares further apart than about 12 ulp (7e-7) are in the norms'
-order; the margin is 5x."""
-
-
-def _smallest(key: Tensor, count: int) -> tuple[Tensor, Tensor]:
-    """The ``count`` smallest of ``key`` ``[..., M]`` and their indices, ascending (repeated
-    minimum, the chosen entry then set to infinity, up to :data:`MIN_SELECT_SLOTS`; else
-    ``topk``)."""
-    if count > MIN_SELECT_SLOTS:
-        return nearest(key, count)
-    ds, ids = [], []
-    for slot in range(count):
-        d, i = key.min(-1, keepdim=True)
-        ds.append(d)
-        ids.append(i)
-        if slot + 1 < count:
-            key = key.scatter(-1, i, float("inf"))
-    return torch.cat(ds, -1), torch.cat(ids, -1)
-
-
-def _nearest_slots(key: Tensor, rx: Tensor, ry: Tensor, k: int) -> Tensor:
-    """The ``k`` entries of ``(rx, ry)`` ``[..., M]`` nearest by distance, nearest first, each as
-    ``(dx, dy, present)``: ``[..., 3 k]``; ``key`` ``[..., M]`` is the squared distance,
-    infinite for an entry that is not there (an agent is not its own teammate).
-
-    Slots beyond ``M``, and entries of infinite key, are zeros with flag 0. The order is that
-    of :func:`nearest` on the norms of ``(rx, ry)``: by squared distance, and where two of the
-    chosen, or the last chosen and the first left out, lie within :data:`NEAR_TIE` of each
-    other, by the norms themselves in those rows.
+    Returns ``[..., k * 3]``; slots beyond ``M`` (or with infinite distance) are zeros.
     """
-    lead, m = rx.shape[:-1], key.shape[-1]
-    available = min(k, m)
-    if available == 0:
-        return rx.new_zeros((*lead, SLOT * k))
-    d, idx = _smallest(key, min(available + 1, m))  # one more: the order at the boundary
-    after = d[..., 1:]  # a tie needs both finite: an absent entry is no candidate
-    tied = ((after - d[..., :-1] <= NEAR_TIE * after) & torch.isfinite(after)).any(-1)
-    d, idx = d[..., :available], idx[..., :available]
-    if bool(tied.any()):  # by the norms, as relative_positions and nearest give them
-        norm = torch.stack([rx[tied], ry[tied]], -1).norm(dim=-1)
-        d_t, idx_t = nearest(norm.masked_fill(torch.isinf(key[tied]), float("inf")), available)
-        d, idx = d.clone(), idx.clone()
-        d[tied], idx[tied] = d_t, idx_t
-    present = torch.isfinite(d)
-    x = torch.where(present, rx.gather(-1, idx), 0.0)
-    y = torch.where(present, ry.gather(-1, idx), 0.0)
-    out = torch.stack([x, y, present.to(rx.dtype)], -1).flatten(-2)
-    if k > available:
-        out = torch.cat([out, out.new_zeros((*lead, SLOT * (k - available)))], -1)
-    return out
+    lead = rel.shape[:-2]
+    available = min(k, rel.shape[-2])
+    out = rel.new_zeros((*lead, k, SLOT))
+    if available:
+        d, idx = nearest(dist, available)
+        near = gather_rows(rel, idx)
+        present = torch.isfinite(d).unsqueeze(-1)
+        out[..., :available, :2] = torch.where(present, near, torch.zeros_like(near))
+        out[..., :available, 2:] = present.to(rel.dtype)
+    return out.flatten(-2)
 
 
 def local_observation(node_state: Tensor, landmark_pos: Tensor, landmarks: int, agents: int):
     """Agent i's velocity, position and its nearest landmarks and teammates, fixed size.
-
-    The relative positions are computed per coordinate (``[*B, N, L]`` planes: on this CPU a
-    subtraction broadcast over a last dimension of 2 is several times slower) and the nearest
-    are chosen by squared distance, in near ties by the norm (:func:`_nearest_slots`): the
-    result is that of :func:`relative_positions`, their norms and :func:`nearest`, bit for bit
-    (tested, near ties included), for finite positions.
 
     Args:
         node_state (Tensor): ``[*B, N, 4]``, columns ``[vx, vy, x, y]``.
@@ -198,16 +147,9 @@ def local_observation(node_state: Tensor, landmark_pos: Tensor, landmarks: int, 
     Returns:
         Tensor: ``[*B, N, 4 + 3 (k + m)]`` (see the module docstring for the layout).
     """
-    x, y = node_state[..., keys.POS_SLICE].unbind(-1)  # per coordinate: [*B, N]
-    land_x = landmark_pos[..., 0].unsqueeze(-2) - x.unsqueeze(-1)  # [*B, N, L]: l - i
-    land_y = landmark_pos[..., 1].unsqueeze(-2) - y.unsqueeze(-1)
-    mate_x = x.unsqueeze(-2) - x.unsqueeze(-1)  # [*B, N, N]: agent j - agent i
-    mate_y = y.unsqueeze(-2) - y.unsqueeze(-1)
-    self_mask = torch.eye(x.shape[-1], dtype=torch.bool, device=x.device)
-    land_d2 = land_x * land_x + land_y * land_y
-    mate_d2 = (mate_x * mate_x + mate_y * mate_y).masked_fill(self_mask, float("inf"))
-    parts = [node_state, _nearest_slots(land_d2, land_x, land_y, landmarks)]
-    parts.append(_nearest_slots(mate_d2, mate_x, mate_y, agents))
+    rel_l, rel_a, dist_a = relative_positions(node_state, landmark_pos)
+    parts = [node_state, _nearest(rel_l, rel_l.norm(dim=-1), landmarks)]
+    parts.append(_nearest(rel_a, dist_a, agents))
     return torch.cat(parts, dim=-1)
 
 
