@@ -48,6 +48,14 @@ def worktree(ref: str, into: Path, name: str) -> Path:
     return path
 
 
+def commit(ref: str) -> str:
+    """The commit hash of ``ref``."""
+    out = subprocess.run(
+        ["git", "-C", str(ROOT), "rev-parse", ref], check=True, capture_output=True, text=True
+    )
+    return out.stdout.strip()
+
+
 def remove_worktree(path: Path) -> None:
     subprocess.run(
         ["git", "-C", str(ROOT), "worktree", "remove", "--force", str(path)], capture_output=True
@@ -61,15 +69,30 @@ def train(tree: Path, recipe: str, overrides: list[str], run_dir: Path) -> dict:
     command += [f"run.dir={run_dir}", "threads=1", "logger.console=false", *overrides]
     start = time.perf_counter()
     subprocess.run(command, check=True, cwd=tree, env=env, capture_output=True)
-    wall = time.perf_counter() - start
+    return read_run(run_dir, time.perf_counter() - start)
+
+
+def read_run(run_dir: Path, wall_s: float) -> dict:
+    """A finished run's elapsed time, its split, its frame rate over ``wall_s`` seconds of
+    process time, and its behaviour: every ``(step, metric, value)`` row outside ``time/``."""
     rows = list(csv.DictReader((run_dir / "metrics.csv").open()))
     last = {r["metric"]: float(r["value"]) for r in rows}
     frames = max(int(r["step"]) for r in rows)
-    out = {"wall_s": wall, "elapsed_s": last["time/elapsed_s"], "fps": frames / wall}
+    out = {"wall_s": wall_s, "elapsed_s": last["time/elapsed_s"], "fps": frames / wall_s}
     out.update({p: last[f"time/split/{p}"] for p in PARTS})
     behaviour = [(r["step"], r["metric"], r["value"]) for r in rows]
     out["behaviour"] = [r for r in behaviour if not r[1].startswith("time/")]
     return out
+
+
+def speedups(base: list[dict], new: list[dict]) -> dict[str, float]:
+    """Base over new seconds, the median over rounds, for the elapsed time and each part that
+    took at least 0.05 s in every run (shorter parts give no ratio)."""
+    return {
+        key: statistics.median(b[key] / n[key] for b, n in zip(base, new, strict=True))
+        for key in ("elapsed_s", *PARTS)
+        if all(run[key] >= 0.05 for run in (*base, *new))
+    }
 
 
 def first_difference(a: list, b: list) -> str | None:
@@ -107,13 +130,7 @@ def main() -> None:
             remove_worktree(base)
             if new != ROOT:
                 remove_worktree(new)
-    ratios = {
-        key: statistics.median(
-            b[key] / n[key] for b, n in zip(runs["base"], runs["new"], strict=True)
-        )
-        for key in ("elapsed_s", *PARTS)
-        if all(run[key] >= 0.05 for run in (*runs["base"], *runs["new"]))  # else too short
-    }
+    ratios = speedups(runs["base"], runs["new"])
     print(
         "base / new (median over rounds): " + ", ".join(f"{k} {v:.2f}x" for k, v in ratios.items())
     )
@@ -123,7 +140,8 @@ def main() -> None:
     if args.json:
         for run in (*runs["base"], *runs["new"]):
             run.pop("behaviour")
-        record = {"base": args.base, "new": args.new or "working tree", "recipe": args.recipe}
+        new_ref = "working tree" if args.new is None else commit(args.new)
+        record = {"base": commit(args.base), "new": new_ref, "recipe": args.recipe}
         record["overrides"] = args.overrides
         record.update(runs=runs, ratios=ratios, identical=diff is None, rows=rows)
         args.json.write_text(json.dumps(record, indent=1))
