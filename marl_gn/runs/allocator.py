@@ -5,8 +5,8 @@ Torch's CPU tensors come from the C library's ``malloc``. With glibc's defaults,
 free memory at the top of the heap above 128 KiB goes back to the system: an update that
 allocates and frees the same megabyte-sized intermediates thousands of times then pays page
 faults on memory it just returned. :func:`tune_allocator` keeps blocks up to 32 MiB in the heap
-and up to 256 MiB of free heap in the process, which made one GN-MADDPG update 5% faster at
-N = 10 and 10% at N = 30 on the development machine (batch 512, the quickstart's learner). It
+and up to 256 MiB of free heap in the process, which made one GN-MADDPG update 7% faster at
+N = 10 and 9% at N = 30 on a 2-core CPU host (batch 512, the quickstart's learner). It
 changes where memory comes from, never a number: runs are the same bit for bit.
 
 Nothing is changed where the C library is not glibc, or where the user set glibc's own
