@@ -140,11 +140,19 @@ def run_case(overrides: list[str], extra: list[str]) -> dict[str, list[str]]:
     return out
 
 
+DERIVED = "/local_observation"
+"""Stored local views: the buffer keeps them beside the node states they are computed from
+(``MultiAgentDDPG.store_views``); the digest reads the states, not what the update derives."""
+
+
 def _digest(obj) -> str:
-    """SHA-256 over every tensor of a checkpoint (networks, targets, Adam states, buffer)."""
+    """SHA-256 over every tensor of a checkpoint (networks, targets, Adam states, buffer), the
+    buffer's stored local views left out (:data:`DERIVED`)."""
     h = hashlib.sha256()
 
     def walk(x, path):
+        if DERIVED in path:
+            return
         if isinstance(x, torch.Tensor):
             h.update(path.encode())
             h.update(x.detach().contiguous().view(-1).view(torch.uint8).numpy().tobytes())

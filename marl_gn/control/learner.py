@@ -10,8 +10,8 @@ critics' views, never from the algorithm's name.
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from contextlib import AbstractContextManager, ExitStack, nullcontext
+from collections.abc import Callable, Iterator
+from contextlib import AbstractContextManager, ExitStack, contextmanager, nullcontext
 
 import torch
 from tensordict import TensorDictBase
@@ -26,7 +26,7 @@ from marl_gn.control.expansion import ValueExpansion
 from marl_gn.control.td3 import TD3DDPGLoss
 from marl_gn.modules import CriticView, DynamicsModel, GNEmbedding
 from marl_gn.modules import keys as mkeys
-from marl_gn.modules.local_obs import shared_local_observations
+from marl_gn.modules.local_obs import LocalObservation, shared_local_observations
 
 
 class MultiAgentDDPG(nn.Module):
@@ -127,11 +127,55 @@ class MultiAgentDDPG(nn.Module):
             derived += [(g, keys.EPISODE_REWARD), (keys.NEXT, g, keys.EPISODE_REWARD)]
         return [*derived, (keys.METRICS,), (keys.NEXT, keys.METRICS)]
 
+    def replay_views(self) -> list[LocalObservation]:
+        """The local-view modules whose views the replay buffer can store with each transition,
+        one per output key (:meth:`store_views`); none where two modules write one key with
+        different sizes."""
+        found: dict = {}
+        for module in self.modules():
+            if isinstance(module, LocalObservation):
+                found.setdefault(module.out_keys[0], []).append(module)
+        sizes = {k: {(m.landmarks, m.agents) for m in ms} for k, ms in found.items()}
+        return [ms[0] for k, ms in found.items() if len(sizes[k]) == 1]
+
+    def view_keys(self) -> list[tuple[str, ...]]:
+        """The keys of the stored views at ``t`` and ``t + 1`` (:meth:`store_views`)."""
+        now = [tuple(m.out_keys[0]) for m in self.replay_views()]
+        return [*now, *((keys.NEXT, *k) for k in now)]
+
+    def store_views(self, batch: TensorDictBase) -> TensorDictBase:
+        """``batch`` (collected transitions) with the local views at ``t`` and ``t + 1`` that
+        the update reads, in a shallow copy: the update then takes them from the replayed
+        transition instead of computing them for every sampled batch
+        (:meth:`replayed_views`). The same numbers as computed there (the view of a row does
+        not depend on the batch around it, tested)."""
+        batch = batch.clone(recurse=False)
+        for module in self.replay_views():
+            module(batch)
+            module(batch.get(keys.NEXT))
+        return batch
+
+    @contextmanager
+    def replayed_views(self, batch: TensorDictBase) -> Iterator[None]:
+        """Context of one update on the replayed ``batch``: the local views it holds
+        (:meth:`store_views`) are the local view module's results for its node states at ``t``
+        and ``t + 1``, registered before anything (value expansion's imagined steps) writes
+        other states into it, so that only these very tensors take them."""
+        if self._compiled is not None:  # compiled losses share nothing (shared_passes)
+            yield
+            return
+        with shared_local_observations():
+            for module in self.replay_views():
+                module.share(batch)
+                module.share(batch.get(keys.NEXT))
+            yield
+
     def shared_passes(self) -> AbstractContextManager:
         """Context of one update in which equal calls of the parts that the losses read more
         than once share one pass: the GN embedding (:meth:`GNEmbedding.shared_passes`) and the
-        local view (:func:`~marl_gn.modules.local_obs.shared_local_observations`); a no-op
-        when compiled."""
+        local view (:func:`~marl_gn.modules.local_obs.shared_local_observations`, with the
+        views of :meth:`replayed_views` where the update runs inside it); a no-op when
+        compiled."""
         if self._compiled is not None:
             return nullcontext()
         stack = ExitStack()

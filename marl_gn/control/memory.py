@@ -158,8 +158,9 @@ def _sizes(env) -> EnvSizes:
 def transition_bytes(cfg: RecipeConfig, env) -> int:
     """Bytes of one stored transition (what the replay buffer keeps of a step: no episode
     returns, no task metrics; the GN hidden graphs of ``gn_maddpg``, ``is_init`` of
-    Ornstein-Uhlenbeck noise, ``step_count`` of value expansion and the steps of
-    ``control.n_step`` included).
+    Ornstein-Uhlenbeck noise, ``step_count`` of value expansion, the steps of
+    ``control.n_step`` and the local views at ``t`` and ``t + 1`` of a local-view policy or
+    critic included).
 
     Args:
         cfg (RecipeConfig): The recipe.
@@ -179,6 +180,10 @@ def transition_bytes(cfg: RecipeConfig, env) -> int:
         size += 2 * s.agents * c.embedding.hidden_size * F32
     if c.n_step > 1:  # steps_to_next_obs of every agent
         size += s.agents * I64
+    if "local" in (c.policy_obs, c.critic_obs):  # MultiAgentDDPG.store_views
+        size += (
+            2 * s.agents * local_observation_size(c.local_obs.landmarks, c.local_obs.agents) * F32
+        )
     return size + I64  # the buffer's own index
 
 

@@ -224,7 +224,11 @@ def _store(run: Training, batch: TensorDictBase) -> int:
     frames = run.counters["frames"] = run.counters["frames"] + batch.numel()
     run.counters["batches"] += 1
     stored = batch if run.returns is None else run.returns(batch)  # [env, time]
-    run.buffer.extend(stored.reshape(-1).exclude("collector", *run.algo.replay_exclude()))
+    if run.store_views:  # the local views at t and t + 1, once per transition
+        stored = run.algo.store_views(stored)
+    kept = run.algo.view_keys() if run.store_views else []
+    dropped = [k for k in run.algo.replay_exclude() if tuple(k) not in kept]
+    run.buffer.extend(stored.reshape(-1).exclude("collector", *dropped))
     run.algo.step_exploration()
     return frames
 

@@ -63,6 +63,9 @@ class Training:
             seconds of each part of the run (:data:`TIME_SPLIT`: collection, updates,
             evaluation, checkpoints).
         wandb_id (str | None): The W&B run a resumed run continues.
+        store_views (bool): The buffer stores the local views the update reads
+            (:meth:`~marl_gn.control.learner.MultiAgentDDPG.store_views`); not for a buffer
+            restored without them (a checkpoint written before they were stored).
     """
 
     cfg: RecipeConfig
@@ -85,6 +88,7 @@ class Training:
         }
     )
     wandb_id: str | None = None
+    store_views: bool = False
     warm_start: dict = field(default_factory=dict)
     """The metrics of the warm start (``train/imitation/...``, :func:`~marl_gn.control.imitation.
     imitate`), logged at frame 0; empty without one."""
@@ -124,8 +128,18 @@ class Training:
             rebase(scheduler)
         for part in TIME_SPLIT:  # a checkpoint written before the split was counted has none
             self.counters.setdefault(part, 0.0)
+        self.store_views = self.store_views and self.buffer_holds_views()
         log.info("resuming %s at frame %d", self.run_dir, self.counters["frames"])
         return rng
+
+    def buffer_holds_views(self) -> bool:
+        """Whether every stored transition holds the local views the update reads (an empty
+        buffer does; one restored from a checkpoint written before they were stored does not,
+        and then keeps storing none, since rows without them would read as zeros)."""
+        if len(self.buffer) == 0:
+            return True
+        held = {tuple(k) for k in self.buffer[0].keys(True, True)}
+        return all(k in held for k in self.algo.view_keys())
 
     def save(self, elapsed_s: float) -> None:
         """Write ``checkpoint.pt`` (between batches: every random state is at a batch boundary)."""
@@ -190,7 +204,7 @@ def build_training(cfg: RecipeConfig, run_dir: str | Path, *, warm_start: bool =
     if c.eval.video:
         recorder = EpisodeRecorder(cfg, hidden_size=hidden, episodes=c.eval.video_episodes)
     run = Training(cfg, Path(run_dir), env, algo, buffer, optimizers, evaluator, recorder)
-    run.warm_start = warm
+    run.warm_start, run.store_views = warm, bool(algo.view_keys())
     run.schedulers, run.returns = (
         build_schedulers(cfg, optimizers),
         build_returns(cfg, algo.groups, algo.return_scale),

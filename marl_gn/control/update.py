@@ -71,10 +71,11 @@ def update_step(
         NonFiniteLossError: A loss is NaN or Inf (nothing is updated).
     """
     replayed = batch  # the real transitions: the auxiliary and model losses read s_{t+1}
-    batch = _target_batch(algo, batch, cross_group_targets)
-    actors = algo.actor_update_due()
-    outs, metrics, total = _control_losses(algo, batch, actors, actor_reg)
-    total = _model_losses(algo, optimizers, replayed, aux_weight, metrics, total)
+    with algo.replayed_views(replayed):  # the stored local views, before any state changes
+        batch = _target_batch(algo, batch, cross_group_targets)
+        actors = algo.actor_update_due()
+        outs, metrics, total = _control_losses(algo, batch, actors, actor_reg)
+        total = _model_losses(algo, optimizers, replayed, aux_weight, metrics, total)
     _check_finite(metrics)
     norms = _step(optimizers, total, max_grad_norm, actors)
     if actors:

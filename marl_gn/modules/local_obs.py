@@ -55,10 +55,12 @@ def shared_local_observations() -> Iterator[None]:
     landmark positions are the very tensors of an earlier call (the same memory, shape, strides
     and version), with the same ``landmarks`` and ``agents``, returns the earlier result, which
     is what a second pass computes bit for bit (the view has no parameters). Inputs that require
-    gradients are never shared, and nothing is shared outside the block.
+    gradients are never shared, and nothing is shared outside the block. A block inside another
+    starts from the outer block's passes (those of :meth:`LocalObservation.share` among them).
     """
     global _PASSES
-    outer, _PASSES = _PASSES, []
+    outer = _PASSES
+    _PASSES = [] if outer is None else list(outer)
     try:
         yield
     finally:
@@ -180,12 +182,32 @@ class LocalObservation(TensorDictModuleBase):
         return local_observation_size(self.landmarks, self.agents)
 
     def forward(self, td):
+        node_state, landmark_pos = self._inputs(td)
+        td.set(self.out_keys[0], self._observe(node_state, landmark_pos))
+        return td
+
+    def _inputs(self, td) -> tuple[Tensor, Tensor]:
         node_state = td.get(self.in_keys[0])
         landmark_pos = td.get(self.in_keys[1])
         # landmark_pos has no agent dimension; bring it to the node states' batch shape
-        landmark_pos = landmark_pos.expand(*node_state.shape[:-2], *landmark_pos.shape[-2:])
-        td.set(self.out_keys[0], self._observe(node_state, landmark_pos))
-        return td
+        return node_state, landmark_pos.expand(*node_state.shape[:-2], *landmark_pos.shape[-2:])
+
+    def share(self, td) -> bool:
+        """Inside :func:`shared_local_observations`, make the view that ``td`` holds at this
+        module's output key the result of a call on ``td``'s node states and landmarks (a
+        replayed view, computed when the transition was stored: the same numbers).
+
+        Returns:
+            bool: Whether it was registered (``False`` outside the block, or where ``td`` holds
+            no view).
+        """
+        view = td.get(self.out_keys[0], None)
+        if _PASSES is None or view is None:
+            return False
+        node_state, landmark_pos = self._inputs(td)
+        key = _key((self.landmarks, self.agents), (node_state, landmark_pos))
+        _PASSES.append((key, (node_state, landmark_pos), view, tensor_version(view)))
+        return True
 
     def _observe(self, node_state: Tensor, landmark_pos: Tensor) -> Tensor:
         """:func:`local_observation`, or the result of an equal call inside

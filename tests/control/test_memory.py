@@ -9,6 +9,7 @@ from marl_gn import keys
 from marl_gn.config import load_recipe
 from marl_gn.config.algorithms import algorithm_spec
 from marl_gn.control import builders, memory
+from marl_gn.control.algorithm import build_algorithm
 from marl_gn.control.builders import build_env
 from marl_gn.control.memory import (
     EVAL_CHUNK,
@@ -65,6 +66,9 @@ def _stored_row(cfg, env) -> int:
         size += 2 * agents * cfg.control.embedding.hidden_size * 4
     if cfg.control.n_step > 1:
         size += agents * 8
+    algo = build_algorithm(cfg, env)  # the local views it stores (MultiAgentDDPG.store_views)
+    views = algo.store_views(env.fake_tensordict())[0]
+    size += sum(views.get(k).numel() * views.get(k).element_size() for k in algo.view_keys())
     return size + 8
 
 

@@ -293,3 +293,29 @@ def test_a_warmup_longer_than_the_run_says_so(tiny, tmp_path, caplog):
         result = train(cfg, tmp_path)
     assert result.updates == 0
     assert "makes no update" in caplog.text
+
+
+def test_the_buffer_stores_the_local_views_as_the_update_computes_them(tmp_path):
+    """A local-view learner's buffer holds the views at t and t + 1 of every transition, equal
+    to the view module's on the replayed states; a buffer of rows without them stores none."""
+    from marl_gn.control.trainer import _store
+    from marl_gn.control.training import build_training
+
+    from .conftest import tiny_recipe
+
+    cfg = tiny_recipe("control.policy_obs=local", "control.critic_obs=local")
+    run = build_training(cfg, tmp_path)
+    assert run.store_views and run.buffer_holds_views()
+    with torch.no_grad():
+        batch = run.env.rollout(25, run.algo.collector_policy, break_when_any_done=False)
+    _store(run, batch)
+    sample = run.buffer.sample()
+    (module,) = run.algo.replay_views()
+    for td in (sample, sample.get("next")):
+        stored = td.get(module.out_keys[0]).clone()
+        assert torch.equal(stored, module(td.clone()).get(module.out_keys[0]))
+    from marl_gn.control.builders import build_replay_buffer
+
+    run.buffer = build_replay_buffer(cfg)  # as one restored from an older checkpoint
+    run.buffer.extend(batch.reshape(-1).exclude(*run.algo.view_keys(), "collector"))
+    assert not run.buffer_holds_views()

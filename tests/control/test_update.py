@@ -140,6 +140,7 @@ def test_an_update_runs_the_gn_once_per_distinct_input_with_the_same_result(
         cfg, algo, batch = built("gn_maddpg", *overrides)
         if name == "alone":
             monkeypatch.setattr(type(algo), "shared_passes", lambda self: nullcontext())
+            monkeypatch.setattr(type(algo), "replayed_views", lambda self, batch: nullcontext())
         calls = _count_gn_passes(algo)
         metrics, priority = update_step(
             algo, build_optimizers(cfg, algo), batch.clone(), max_grad_norm=0.5, actor_reg=1e-3
@@ -294,6 +295,7 @@ def test_an_update_computes_the_local_view_once_at_t_and_once_at_t_plus_1(built,
         optimizers = build_optimizers(cfg, algo)
         if not shared:
             monkeypatch.setattr(type(algo), "shared_passes", lambda self: nullcontext())
+            monkeypatch.setattr(type(algo), "replayed_views", lambda self, batch: nullcontext())
         monkeypatch.setattr(local_obs, "local_observation", counted)
         losses = []
         for _ in range(2):  # policy_delay 2: the critics alone, then the actors too
@@ -308,6 +310,35 @@ def test_an_update_computes_the_local_view_once_at_t_and_once_at_t_plus_1(built,
                 assert len(calls) > 2  # the sharing is what removes the other passes
         runs[shared] = (losses, [p.detach().clone() for p in algo.parameters()])
         monkeypatch.undo()
+    assert runs[True][0] == runs[False][0]
+    for a, b in zip(runs[True][1], runs[False][1], strict=True):
+        assert torch.equal(a, b)
+
+
+def test_stored_local_views_are_taken_and_give_the_same_update(built, monkeypatch):
+    """With the views at t and t + 1 stored with the transitions, an update computes no view
+    of the replayed states, and it is the update that computes them, bit for bit."""
+    from marl_gn.modules import local_obs
+
+    extra = ["control.critic_obs=local", *QUICKSTART]
+    calls = []
+    real = local_obs.local_observation
+    monkeypatch.setattr(local_obs, "local_observation", lambda *a: calls.append(1) or real(*a))
+    runs = {}
+    for stored in (True, False):
+        cfg, algo, batch = built("gn_maddpg", *extra)
+        optimizers = build_optimizers(cfg, algo)
+        assert algo.view_keys()  # the actor's and critic's view, at t and t + 1
+        if stored:
+            batch = algo.store_views(batch)
+            assert all(k in batch.keys(True, True) for k in algo.view_keys())
+        losses = []
+        for _ in range(2):  # policy_delay 2: the critics alone, then the actors too
+            calls.clear()
+            metrics, _ = update_step(algo, optimizers, batch.clone(), max_grad_norm=10.0)
+            losses.append(metrics)
+            assert (len(calls) == 0) if stored else (len(calls) == 2)
+        runs[stored] = (losses, [p.detach().clone() for p in algo.parameters()])
     assert runs[True][0] == runs[False][0]
     for a, b in zip(runs[True][1], runs[False][1], strict=True):
         assert torch.equal(a, b)
