@@ -256,8 +256,11 @@ def learner(
     )
     buffer = build_replay_buffer(cfg)
     it = iter(collector)
+    views = algo.view_keys()  # stored as the trainer stores them (MultiAgentDDPG.store_views)
+    dropped = [k for k in algo.replay_exclude() if tuple(k) not in views]
     while len(buffer) < batch_size:
-        buffer.extend(next(it).reshape(-1).exclude("collector", *algo.replay_exclude()))
+        batch = algo.store_views(next(it)) if views else next(it)
+        buffer.extend(batch.reshape(-1).exclude("collector", *dropped))
     return algo, build_optimizers(cfg, algo), buffer, collector, cfg
 
 
