@@ -256,8 +256,8 @@ def learner(
     )
     buffer = build_replay_buffer(cfg)
     it = iter(collector)
-    views = algo.view_keys()  # stored as the trainer stores them (MultiAgentDDPG.store_views)
-    dropped = [k for k in algo.replay_exclude() if tuple(k) not in views]
+    views = bool(algo.view_keys())  # stored as the trainer stores them (store_views)
+    dropped = algo.replay_exclude(keep_views=views)
     while len(buffer) < batch_size:
         batch = algo.store_views(next(it)) if views else next(it)
         buffer.extend(batch.reshape(-1).exclude("collector", *dropped))

@@ -1,7 +1,11 @@
-"""The ``marl-gn`` command line of this environment, and tiny overrides, for the tests."""
+"""The ``marl-gn`` command line of this environment, tiny overrides and the benchmark scripts as
+modules, for the tests."""
 
+import importlib.util
 import sys
 from pathlib import Path
+
+BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
 
 SCRIPT = Path(sys.executable).with_name("marl-gn")
 COMMAND = [str(SCRIPT)] if SCRIPT.exists() else [sys.executable, "-m", "marl_gn.cli"]
@@ -95,3 +99,15 @@ def check_pretrained_run(run_dir: Path, recipe: str) -> None:
     state = torch.load(run_dir / "checkpoint.pt", weights_only=True)["algo"]
     for name, value in model.state_dict().items():
         assert torch.equal(state[f"embedding.model.{name}"], value), name
+
+
+def benchmark_module(name: str):
+    """``benchmarks/<name>.py`` imported as the module ``name`` (registered in ``sys.modules``,
+    whose dataclasses look their module up; the folder on the path, for its own imports)."""
+    if str(BENCHMARKS) not in sys.path:
+        sys.path.insert(0, str(BENCHMARKS))
+    spec = importlib.util.spec_from_file_location(name, BENCHMARKS / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = module
+    spec.loader.exec_module(module)
+    return module

@@ -1,19 +1,13 @@
 """benchmarks/mve_summary.py on hand-written run folders: when a cell reaches the model-free
 score, its model's errors and its cost are read from its metrics."""
 
-import importlib.util
-import sys
 from pathlib import Path
 
-SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "mve_summary.py"
+from commandline import benchmark_module
 
 
 def _module():
-    sys.path.insert(0, str(SCRIPT.parent))
-    spec = importlib.util.spec_from_file_location("mve_summary", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return benchmark_module("mve_summary")
 
 
 def _run(folder: Path, scores, errors=None, final=0.5, update_s=0.2):

@@ -2,25 +2,20 @@
 is the one ``benchmarks/results_table.py`` builds from docs/results/data, and the results page's
 contents list every section."""
 
-import importlib.util
 import re
-import sys
 from pathlib import Path
 
 import pytest
 from test_docs_links import slug
 
+from commandline import benchmark_module
+
 ROOT = Path(__file__).resolve().parents[1]
-SCRIPT = ROOT / "benchmarks" / "results_table.py"
 
 
 @pytest.fixture(scope="module")
 def results_table():
-    spec = importlib.util.spec_from_file_location("results_table", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module
-    spec.loader.exec_module(module)
-    return module
+    return benchmark_module("results_table")
 
 
 @pytest.mark.parametrize("page", ["README.md", "docs/results.md"])

@@ -1,19 +1,13 @@
 """benchmarks/speed_ab.py on hand-written run folders: the split and the behaviour are read from
 the metrics, a changed metric is named, and the ratios skip parts too short to time."""
 
-import importlib.util
-import sys
 from pathlib import Path
 
-SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "speed_ab.py"
+from commandline import benchmark_module
 
 
 def _module():
-    sys.path.insert(0, str(SCRIPT.parent))
-    spec = importlib.util.spec_from_file_location("speed_ab", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return benchmark_module("speed_ab")
 
 
 def _run(folder: Path, loss: float, elapsed: float, collect: float, update: float) -> Path:

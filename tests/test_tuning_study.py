@@ -1,24 +1,15 @@
 """benchmarks/tuning_study.py on a tiny study: runs are made once, their scores tabulated, their
 data collected (the study of docs/results.md at its real size takes hours)."""
 
-import importlib.util
 import json
-import sys
-from pathlib import Path
 
 import pytest
 
-from commandline import TINY, overridden
-
-SCRIPT = Path(__file__).resolve().parents[1] / "benchmarks" / "tuning_study.py"
+from commandline import TINY, benchmark_module, overridden
 
 
 def _module():
-    spec = importlib.util.spec_from_file_location("tuning_study", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = module  # its dataclasses look their module up
-    spec.loader.exec_module(module)
-    return module
+    return benchmark_module("tuning_study")
 
 
 def test_a_tiny_study_runs_once_tabulates_and_collects(tmp_path):

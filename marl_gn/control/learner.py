@@ -82,6 +82,7 @@ class MultiAgentDDPG(nn.Module):
         self.dynamics, self.expansion = dynamics, expansion
         self.updaters = {g: FlatSoftUpdate(loss, tau=tau) for g, loss in losses.items()}
         self._compiled: dict[str, Callable] | None = None
+        self._replay_views: list[LocalObservation] | None = None  # replay_views(), found once
         # E_t from node states comes before the actors; from node states and the executed
         # actions (noise included), after them
         with_action = embedding is not None and embedding.with_action
@@ -117,12 +118,14 @@ class MultiAgentDDPG(nn.Module):
             v.layout.reads_other_groups for v in self.critic_views().values()
         )
 
-    def replay_exclude(self) -> list[tuple[str, ...]]:
+    def replay_exclude(self, *, keep_views: bool = False) -> list[tuple[str, ...]]:
         """Keys of a collected step that the replay buffer does not store: what the update
-        recomputes (the policy's outputs other than the action and the next hidden graph) and
-        what it never reads (episode returns, task metrics)."""
+        recomputes (the policy's outputs other than the action and the next hidden graph; with
+        ``keep_views`` the local views of :meth:`store_views` are kept) and what it never reads
+        (episode returns, task metrics)."""
         out = [k for k in self.collector_policy.out_keys if k[0] != keys.NEXT]
-        derived = [k for k in out if k[-1] != keys.ACTION]
+        kept = set(self.view_keys()) if keep_views else set()
+        derived = [k for k in out if k[-1] != keys.ACTION and tuple(k) not in kept]
         for g in self.groups:
             derived += [(g, keys.EPISODE_REWARD), (keys.NEXT, g, keys.EPISODE_REWARD)]
         return [*derived, (keys.METRICS,), (keys.NEXT, keys.METRICS)]
@@ -130,13 +133,15 @@ class MultiAgentDDPG(nn.Module):
     def replay_views(self) -> list[LocalObservation]:
         """The local-view modules whose views the replay buffer can store with each transition,
         one per output key (:meth:`store_views`); none where two modules write one key with
-        different sizes."""
-        found: dict = {}
-        for module in self.modules():
-            if isinstance(module, LocalObservation):
-                found.setdefault(module.out_keys[0], []).append(module)
-        sizes = {k: {(m.landmarks, m.agents) for m in ms} for k, ms in found.items()}
-        return [ms[0] for k, ms in found.items() if len(sizes[k]) == 1]
+        different sizes. Found once (the modules are fixed when the learner is built)."""
+        if self._replay_views is None:
+            found: dict = {}
+            for module in self.modules():
+                if isinstance(module, LocalObservation):
+                    found.setdefault(module.out_keys[0], []).append(module)
+            sizes = {k: {(m.landmarks, m.agents) for m in ms} for k, ms in found.items()}
+            self._replay_views = [ms[0] for k, ms in found.items() if len(sizes[k]) == 1]
+        return self._replay_views
 
     def view_keys(self) -> list[tuple[str, ...]]:
         """The keys of the stored views at ``t`` and ``t + 1`` (:meth:`store_views`)."""

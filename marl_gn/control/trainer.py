@@ -226,8 +226,7 @@ def _store(run: Training, batch: TensorDictBase) -> int:
     stored = batch if run.returns is None else run.returns(batch)  # [env, time]
     if run.store_views:  # the local views at t and t + 1, once per transition
         stored = run.algo.store_views(stored)
-    kept = run.algo.view_keys() if run.store_views else []
-    dropped = [k for k in run.algo.replay_exclude() if tuple(k) not in kept]
+    dropped = run.algo.replay_exclude(keep_views=run.store_views)
     run.buffer.extend(stored.reshape(-1).exclude("collector", *dropped))
     run.algo.step_exploration()
     return frames
